@@ -436,3 +436,40 @@ async fn clarabel_sessions_respect_the_bounds_and_match_the_law_when_inactive() 
     }
     srv.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn closing_a_session_mid_stream_ends_its_stream_with_not_found() {
+    let srv = TestServer::start_default().await;
+    let mut client = Client::connect(&srv.url(), None).await.expect("connect");
+    let resp = tuned(&mut client, pb::WeightPreset::Inverse).await;
+    let sid = client
+        .open_session(
+            &resp.controller_id,
+            pb::Solver::UnconstrainedLs,
+            vec![],
+            vec![],
+        )
+        .await
+        .expect("open");
+    let (tx, mut rx) = client.control(4).await.expect("control stream");
+    let req = |k: u64| pb::StepRequest {
+        session_id: sid.clone(),
+        sequence: k,
+        y_measured: vec![0.0; 4],
+        reference: vec![0.5, -0.5],
+        solver: 0,
+    };
+    for k in 1..=3u64 {
+        tx.send(req(k)).await.expect("send");
+        let msg = rx.message().await.expect("ok").expect("response");
+        assert_eq!(msg.sequence, k);
+    }
+    // Another call closes the session while the stream still holds it.
+    let mut other = Client::connect(&srv.url(), None).await.expect("connect");
+    other.close_session(&sid).await.expect("close");
+    tx.send(req(4)).await.expect("send");
+    let err = rx.message().await.expect_err("the session is gone");
+    assert_eq!(err.code(), Code::NotFound, "{err}");
+    assert!(err.message().contains(&sid), "{err}");
+    srv.stop().await;
+}

@@ -14,7 +14,7 @@ use std::time::Duration;
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_proto::v1::ltr_mpc_server::{LtrMpc, LtrMpcServer};
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tokio_stream::wrappers::TcpListenerStream;
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
 
@@ -310,55 +310,19 @@ impl LtrMpc for LtrMpcService {
         request: Request<Streaming<pb::StepRequest>>,
     ) -> Result<Response<Self::ControlStream>, Status> {
         let owner = self.owner(&request);
-        let mut inbound = request.into_inner();
-        let (tx, rx) = tokio::sync::mpsc::channel::<Result<pb::StepResponse, Status>>(64);
-        let sessions = Arc::clone(&self.sessions);
-        let this = StepContext {
-            sessions: Arc::clone(&self.sessions),
-        };
-        tokio::spawn(async move {
-            let mut bound: Option<String> = None;
-            let mut entry: Option<Arc<sessions::Entry>> = None;
-            while let Some(msg) = inbound.next().await {
-                let req = match msg {
-                    Ok(r) => r,
-                    Err(_) => break, // the client went away
-                };
-                match &bound {
-                    None => bound = Some(req.session_id.clone()),
-                    Some(id) if *id != req.session_id => {
-                        let _ = tx
-                            .send(Err(convert::invalid(
-                                "session_id",
-                                "one session per stream: this stream is bound to another session",
-                            )))
-                            .await;
-                        continue;
-                    }
-                    Some(_) => {}
-                }
-                let resp = match &entry {
-                    Some(e) => this.step_entry(e, &req),
-                    None => match this.lookup(&req, owner.as_deref()) {
-                        Ok(e) => {
-                            let r = this.step_entry(&e, &req);
-                            entry = Some(e);
-                            r
-                        }
-                        Err(s) => Err(s),
-                    },
-                };
-                let fatal = matches!(&resp, Err(s) if s.code() == tonic::Code::NotFound);
-                if tx.send(resp).await.is_err() || fatal {
-                    break;
-                }
-            }
-            // The stream ended or the client dropped: its session is freed.
-            if let Some(id) = bound {
-                sessions.remove(&id, owner.as_deref());
-            }
-        });
-        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+        let inbound = request.into_inner();
+        // The steps run as the response stream is polled: no task or channel between the
+        // request and the response of a step.
+        Ok(Response::new(Box::pin(ControlSteps {
+            inbound,
+            ctx: StepContext {
+                sessions: Arc::clone(&self.sessions),
+            },
+            owner,
+            bound: None,
+            entry: None,
+            done: false,
+        })))
     }
 
     async fn close_session(
@@ -412,6 +376,12 @@ impl StepContext {
         entry: &sessions::Entry,
         req: &pb::StepRequest,
     ) -> Result<pb::StepResponse, Status> {
+        if entry.is_closed() {
+            return Err(Status::not_found(format!(
+                "session_id {}: no such session (it was closed or expired)",
+                req.session_id
+            )));
+        }
         let solver = solver_from(req.solver, "solver")?;
         guarded(|| {
             let mut s = entry.session.lock().unwrap_or_else(|p| p.into_inner());
@@ -421,6 +391,79 @@ impl StepContext {
             *entry.touched.lock().unwrap_or_else(|p| p.into_inner()) = s.last_used();
             Ok(step_response(out))
         })
+    }
+}
+
+/// The response stream of `Control`: each inbound step request is answered in order as it
+/// arrives. The stream is bound to the session of its first message; when it ends (the client
+/// finished, went away, or the session is gone) the session is closed.
+struct ControlSteps {
+    inbound: Streaming<pb::StepRequest>,
+    ctx: StepContext,
+    owner: Option<String>,
+    bound: Option<String>,
+    entry: Option<Arc<sessions::Entry>>,
+    done: bool,
+}
+
+impl ControlSteps {
+    /// Answer one step request of the stream.
+    fn answer(&mut self, req: &pb::StepRequest) -> Result<pb::StepResponse, Status> {
+        match &self.bound {
+            None => self.bound = Some(req.session_id.clone()),
+            Some(id) if *id != req.session_id => {
+                return Err(convert::invalid(
+                    "session_id",
+                    "one session per stream: this stream is bound to another session",
+                ))
+            }
+            Some(_) => {}
+        }
+        if self.entry.is_none() {
+            self.entry = Some(self.ctx.lookup(req, self.owner.as_deref())?);
+        }
+        match &self.entry {
+            Some(e) => self.ctx.step_entry(e, req),
+            None => Err(Status::internal("session lookup failed")),
+        }
+    }
+}
+
+impl Stream for ControlSteps {
+    type Item = Result<pb::StepResponse, Status>;
+
+    fn poll_next(
+        mut self: Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Option<Self::Item>> {
+        use std::task::Poll;
+        if self.done {
+            return Poll::Ready(None);
+        }
+        match Pin::new(&mut self.inbound).poll_next(cx) {
+            Poll::Pending => Poll::Pending,
+            // The client finished or went away.
+            Poll::Ready(None) | Poll::Ready(Some(Err(_))) => {
+                self.done = true;
+                Poll::Ready(None)
+            }
+            Poll::Ready(Some(Ok(req))) => {
+                let resp = self.answer(&req);
+                if matches!(&resp, Err(s) if s.code() == tonic::Code::NotFound) {
+                    self.done = true;
+                }
+                Poll::Ready(Some(resp))
+            }
+        }
+    }
+}
+
+impl Drop for ControlSteps {
+    fn drop(&mut self) {
+        // The stream ended or the client dropped: its session is freed.
+        if let Some(id) = &self.bound {
+            self.ctx.sessions.remove(id, self.owner.as_deref());
+        }
     }
 }
 

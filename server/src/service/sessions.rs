@@ -2,6 +2,7 @@
 //! cache shared by sessions. The table lock is never held across a step.
 
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -16,6 +17,19 @@ pub struct Entry {
     pub owner: Option<String>,
     /// Last use, for expiry.
     pub touched: Mutex<Instant>,
+    /// Set when the session is closed or expires, so that a stream holding the entry stops using it.
+    closed: AtomicBool,
+}
+
+impl Entry {
+    /// True once the session was closed (by `CloseSession`, its stream ending, or expiry).
+    pub fn is_closed(&self) -> bool {
+        self.closed.load(Ordering::Acquire)
+    }
+
+    fn close(&self) {
+        self.closed.store(true, Ordering::Release);
+    }
 }
 
 /// All open sessions.
@@ -68,6 +82,7 @@ impl Sessions {
                 session: Mutex::new(session),
                 owner,
                 touched: Mutex::new(Instant::now()),
+                closed: AtomicBool::new(false),
             }),
         );
         Some(id)
@@ -88,6 +103,7 @@ impl Sessions {
         let mut map = self.lock();
         match map.get(id) {
             Some(e) if e.owner.as_deref() == token => {
+                e.close();
                 map.remove(id);
                 true
             }
@@ -102,7 +118,11 @@ impl Sessions {
         let before = map.len();
         map.retain(|_, e| {
             let t = *e.touched.lock().unwrap_or_else(|p| p.into_inner());
-            now.duration_since(t) <= idle
+            let keep = now.duration_since(t) <= idle;
+            if !keep {
+                e.close();
+            }
+            keep
         });
         before - map.len()
     }
