@@ -249,10 +249,16 @@ fn make_law(kind: SolverKind, qp: &ConstrainedQp) -> Result<Box<dyn Law + Send>,
             .map(|l| Box::new(l) as Box<dyn Law + Send>)
             .map_err(|e| SessionError::Numerical(e.to_string())),
         #[cfg(not(feature = "osqp"))]
-        SolverKind::OsqpQp => Err(SessionError::Unavailable(
-            "this server was built without the osqp feature; use SOLVER_CLARABEL_QP".into(),
-        )),
+        SolverKind::OsqpQp => Err(osqp_unavailable()),
     }
+}
+
+/// The refusal of OSQP by a server built without the `osqp` feature.
+#[cfg(not(feature = "osqp"))]
+fn osqp_unavailable() -> SessionError {
+    SessionError::Unavailable(
+        "this server was built without the osqp feature; use SOLVER_CLARABEL_QP".into(),
+    )
 }
 
 fn check_values(field: &'static str, v: &[f64], len: usize) -> Result<(), SessionError> {
@@ -446,9 +452,7 @@ impl Session {
 fn check_solver(solver: SolverKind) -> Result<(), SessionError> {
     #[cfg(not(feature = "osqp"))]
     if solver == SolverKind::OsqpQp {
-        return Err(SessionError::Unavailable(
-            "this server was built without the osqp feature; use SOLVER_CLARABEL_QP".into(),
-        ));
+        return Err(osqp_unavailable());
     }
     let _ = solver;
     Ok(())
