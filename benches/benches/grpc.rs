@@ -1,5 +1,9 @@
 //! Per-step cost over loopback gRPC (quadrotor, unconstrained law): unary `Step` and the
-//! streaming `Control` (one request and its response per step).
+//! streaming `Control` (one request and its response per step, as a control loop does).
+//!
+//! The server runs on its own multi-threaded runtime with one worker per core (what
+//! `ltrmpc-server` uses); the client is a single-threaded runtime on the bench thread, as a
+//! control loop in another process would be.
 
 use std::time::{Duration, Instant};
 
@@ -9,14 +13,27 @@ use ltrmpc_client::Client;
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_tests::quadrotor_request;
 
+fn request(sid: &str, k: u64, solver: pb::Solver) -> pb::StepRequest {
+    pb::StepRequest {
+        session_id: sid.to_string(),
+        sequence: k,
+        y_measured: vec![0.01 * (k as f64).sin(), 0.0, 0.0, 0.0],
+        reference: vec![0.5, -0.5],
+        solver: solver as i32,
+    }
+}
+
 fn bench_grpc(c: &mut Criterion) {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    let server_rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
-        .expect("runtime");
+        .expect("server runtime");
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("client runtime");
     let dir = ltrmpc_tests::temp_dir("bench-grpc");
-    let (url, _stop) = rt.block_on(async {
+    let (url, _stop) = server_rt.block_on(async {
         let (listener, addr) = bind("127.0.0.1:0".parse().expect("addr"))
             .await
             .expect("bind");
@@ -38,15 +55,8 @@ fn bench_grpc(c: &mut Criterion) {
         .block_on(client.tune(quadrotor_request(pb::WeightPreset::Inverse)))
         .expect("tune")
         .controller_id;
-    let request = |sid: &str, k: u64| pb::StepRequest {
-        session_id: sid.to_string(),
-        sequence: k,
-        y_measured: vec![0.01 * (k as f64).sin(), 0.0, 0.0, 0.0],
-        reference: vec![0.5, -0.5],
-        solver: 0,
-    };
     let mut group = c.benchmark_group("grpc_step_quadrotor");
-    group.measurement_time(Duration::from_secs(4));
+    group.measurement_time(Duration::from_secs(5));
     // unary Step
     let sid = rt
         .block_on(client.open_session(&id, pb::Solver::UnconstrainedLs, vec![], vec![]))
@@ -58,31 +68,41 @@ fn bench_grpc(c: &mut Criterion) {
                 let start = Instant::now();
                 for _ in 0..iters {
                     seq += 1;
-                    client.step(request(&sid, seq)).await.expect("step");
+                    client
+                        .step(request(&sid, seq, pb::Solver::Unspecified))
+                        .await
+                        .expect("step");
                 }
                 start.elapsed()
             })
         })
     });
     // streaming Control: one request in flight at a time (a control loop's pattern)
-    let sid2 = rt
-        .block_on(client.open_session(&id, pb::Solver::UnconstrainedLs, vec![], vec![]))
-        .expect("open");
-    let (tx, mut rx) = rt.block_on(client.control(4)).expect("stream");
-    let mut seq2 = 0u64;
-    group.bench_function("streaming_control_step", |b| {
-        b.iter_custom(|iters| {
-            rt.block_on(async {
-                let start = Instant::now();
-                for _ in 0..iters {
-                    seq2 += 1;
-                    tx.send(request(&sid2, seq2)).await.expect("send");
-                    rx.message().await.expect("ok").expect("response");
-                }
-                start.elapsed()
+    for (name, solver) in [
+        ("streaming_control_step", pb::Solver::UnconstrainedLs),
+        ("streaming_control_step_clarabel", pb::Solver::ClarabelQp),
+    ] {
+        let sid = rt
+            .block_on(client.open_session(&id, solver, vec![], vec![]))
+            .expect("open");
+        let (tx, mut rx) = rt.block_on(client.control(4)).expect("stream");
+        let mut seq = 0u64;
+        group.bench_function(name, |b| {
+            b.iter_custom(|iters| {
+                rt.block_on(async {
+                    let start = Instant::now();
+                    for _ in 0..iters {
+                        seq += 1;
+                        tx.send(request(&sid, seq, pb::Solver::Unspecified))
+                            .await
+                            .expect("send");
+                        rx.message().await.expect("ok").expect("response");
+                    }
+                    start.elapsed()
+                })
             })
-        })
-    });
+        });
+    }
     group.finish();
     let _ = std::fs::remove_dir_all(dir);
 }
