@@ -1,6 +1,9 @@
 //! Typed async client of the ltrmpc service, and the TOML/JSON request files of the command line.
 
 pub mod file;
+pub mod plot;
+pub mod plot_cmd;
+pub mod report;
 
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_proto::v1::ltr_mpc_client::LtrMpcClient;

@@ -58,6 +58,8 @@ enum Command {
         #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
         reference: Vec<f64>,
     },
+    /// Plots and report.md of study report JSON files (no server needed).
+    Plot(ltrmpc_client::plot_cmd::PlotArgs),
 }
 
 #[derive(Subcommand)]
@@ -127,6 +129,11 @@ async fn run(cli: Cli) -> Result<(), String> {
             .map_err(|e| e.to_string())
     };
     match &cli.command {
+        Command::Plot(args) => {
+            let (path, table) = ltrmpc_client::plot_cmd::run(args).map_err(|e| e.to_string())?;
+            print!("{table}");
+            println!("wrote {}", path.display());
+        }
         Command::Tune { file, full } => {
             let req = TuneFile::read(file)
                 .map_err(|e| e.to_string())?
