@@ -151,12 +151,12 @@ fn render(fig: &impl Figure, path: &Path, format: Format) -> Result<(), PlotErro
 // Styles and ranges
 // ---------------------------------------------------------------------------------------------
 
-/// Series colours (the "tab10" palette).
-const COLORS: [RGBColor; 8] = [
+/// Series colours (the "tab10" palette without its red, which is kept for the bounds and the
+/// paper's time budget).
+const COLORS: [RGBColor; 7] = [
     RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
     RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
@@ -210,8 +210,7 @@ fn padded(e: Option<(f64, f64)>, frac: f64) -> Range<f64> {
     (lo - pad)..(hi + pad)
 }
 
-/// A log axis range covering the positive values of `(lo, hi)` out to whole decades... padded by
-/// a quarter decade each side.
+/// A log axis range covering the positive `(lo, hi)`, padded by a quarter decade each side.
 fn log_range(e: Option<(f64, f64)>) -> Range<f64> {
     let (lo, hi) = e.unwrap_or((1.0, 10.0));
     let (lo, hi) = if hi / lo < 1.0001 {
@@ -241,6 +240,66 @@ fn log_label(v: &f64) -> String {
     } else {
         format!("{v:.0e}")
     }
+}
+
+/// A duration given in µs: `12.3 µs`, `4.56 ms`.
+pub fn time_label(us: f64) -> String {
+    if us.abs() < 1000.0 {
+        format!("{us:.1} µs")
+    } else {
+        format!("{:.2} ms", us / 1000.0)
+    }
+}
+
+/// `1e-3`, `1e0`: scientific labels of a log axis.
+fn sci_label(v: &f64) -> String {
+    format!("{v:.0e}")
+}
+
+/// A linear range around `e` with `top` of the span added above (room for a legend box).
+fn headroom(e: Option<(f64, f64)>, top: f64) -> Range<f64> {
+    let r = padded(e, 0.06);
+    let span = r.end - r.start;
+    r.start..(r.end + top * span)
+}
+
+/// One entry of a figure-wide legend strip: label, style, dashed.
+type Key = (String, ShapeStyle, bool);
+
+/// A legend strip: the entries side by side, centred, in `area` (pixel coordinates).
+fn legend_strip<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, keys: &[Key]) -> Drawn {
+    let style = TextStyle::from(font(15)).color(&BLACK);
+    let widths: Vec<i32> = keys
+        .iter()
+        .map(|(l, _, _)| {
+            let (w, _) = area.estimate_text_size(l, &style).unwrap_or((8 * l.len() as u32, 15));
+            w as i32 + 30 + 28
+        })
+        .collect();
+    let total: i32 = widths.iter().sum();
+    let (w, h) = area.dim_in_pixel();
+    let mut x = ((w as i32 - total) / 2).max(4);
+    let y = h as i32 / 2;
+    for ((label, st, dashed), wd) in keys.iter().zip(widths) {
+        if *dashed {
+            area.draw(&DashedPathElement::new(vec![(x, y), (x + 24, y)], 5, 3, *st))
+                .map_err(de)?;
+        } else {
+            area.draw(&PathElement::new(vec![(x, y), (x + 24, y)], *st))
+                .map_err(de)?;
+        }
+        area.draw(&Text::new(
+            label.clone(),
+            (x + 30, y),
+            style.pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Left,
+                plotters::style::text_anchor::VPos::Center,
+            )),
+        ))
+        .map_err(de)?;
+        x += wd;
+    }
+    Ok(())
 }
 
 fn db(x: f64) -> f64 {
@@ -452,7 +511,7 @@ impl Figure for TrackingOutputs<'_> {
                 .margin(10)
                 .x_label_area_size(40)
                 .y_label_area_size(70)
-                .build_cartesian_2d(tr.clone(), padded(e, 0.08))
+                .build_cartesian_2d(tr.clone(), headroom(e, 0.3))
                 .map_err(de)?;
             chart
                 .configure_mesh()
@@ -515,10 +574,14 @@ impl Figure for TrackingInputs<'_> {
             root,
             &with_case("Tracking: inputs u_i(t), commanded and applied, per solver", self.1),
         )?;
+        let (_, h) = area.dim_in_pixel();
+        let (grid, strip) = area.split_vertically(h.saturating_sub(36));
         let m = r.runs[0].u_commanded.len();
         let cols = r.runs.len();
-        let panels = area.split_evenly((m, cols));
+        let panels = grid.split_evenly((m, cols));
         let tr = padded(extent(&r.time), 0.0);
+        let cmd_style = stroke(RGBColor(120, 120, 120), 1);
+        let bst = stroke(BOUND, 2);
         for i in 0..m {
             // One y range per input across solvers, so the columns compare at a glance.
             let mut e = extent(r.lower.get(i).into_iter().chain(r.upper.get(i)));
@@ -548,40 +611,47 @@ impl Figure for TrackingInputs<'_> {
                 let (Some(cmd), Some(app)) = (run.u_commanded.get(i), run.u_applied.get(i)) else {
                     continue;
                 };
-                let cmd_style = stroke(RGBColor(120, 120, 120), 1);
-                chart
-                    .draw_series(LineSeries::new(series_points(&r.time, cmd), cmd_style))
-                    .map_err(de)?
-                    .label("commanded")
-                    .legend(line_key(cmd_style));
-                let app_style = stroke(color(j), 2);
-                chart
-                    .draw_series(LineSeries::new(series_points(&r.time, app), app_style))
-                    .map_err(de)?
-                    .label("applied")
-                    .legend(line_key(app_style));
-                let (t0, t1) = (tr.start, tr.end);
-                let bst = stroke(BOUND, 2);
-                let mut first = true;
                 for b in [r.lower.get(i), r.upper.get(i)].into_iter().flatten() {
-                    if !b.is_finite() {
-                        continue;
-                    }
-                    let s = chart
-                        .draw_series(DashedLineSeries::new([(t0, *b), (t1, *b)], 10, 6, bst))
-                        .map_err(de)?;
-                    if first {
-                        let lo = r.lower.get(i).copied().unwrap_or(f64::NAN);
-                        let hi = r.upper.get(i).copied().unwrap_or(f64::NAN);
-                        s.label(format!("bounds [{lo}, {hi}]"))
-                            .legend(dash_key(bst));
-                        first = false;
+                    if b.is_finite() {
+                        chart
+                            .draw_series(DashedLineSeries::new(
+                                [(tr.start, *b), (tr.end, *b)],
+                                10,
+                                6,
+                                bst,
+                            ))
+                            .map_err(de)?;
                     }
                 }
-                legend(&mut chart, SeriesLabelPosition::LowerRight)?;
+                chart
+                    .draw_series(LineSeries::new(series_points(&r.time, cmd), cmd_style))
+                    .map_err(de)?;
+                chart
+                    .draw_series(LineSeries::new(series_points(&r.time, app), stroke(color(j), 2)))
+                    .map_err(de)?;
             }
         }
-        Ok(())
+        let mut keys: Vec<Key> = vec![("commanded".into(), cmd_style, false)];
+        for (j, run) in r.runs.iter().enumerate() {
+            keys.push((format!("applied, {}", run.solver), stroke(color(j), 2), false));
+        }
+        let bounds: Vec<String> = (0..m)
+            .map(|i| {
+                format!(
+                    "[{}, {}]",
+                    r.lower.get(i).copied().unwrap_or(f64::NAN),
+                    r.upper.get(i).copied().unwrap_or(f64::NAN)
+                )
+            })
+            .collect();
+        let same = bounds.windows(2).all(|w| w[0] == w[1]);
+        let label = if same {
+            format!("bounds {}", bounds.first().cloned().unwrap_or_default())
+        } else {
+            format!("bounds {}", bounds.join(", "))
+        };
+        keys.push((label, bst, true));
+        legend_strip(&strip, &keys)
     }
 }
 
@@ -665,20 +735,22 @@ impl Figure for SolveTimes<'_> {
                         .map(|(k, v)| Rectangle::new([(edges[k], 0.0), (edges[k + 1], *v)], fill)),
                 )
                 .map_err(de)?;
-            // The outline as a step line, labelled with the percentiles.
-            let mut outline = vec![(edges[0], 0.0)];
-            for (k, v) in counts.iter().enumerate() {
-                outline.push((edges[k], *v));
-                outline.push((edges[k + 1], *v));
-            }
-            outline.push((edges[edges.len() - 1], 0.0));
+            // Outlines of the non-empty bins; the legend entry carries the percentiles.
             let st = stroke(c, 2);
             chart
-                .draw_series(LineSeries::new(outline, st))
+                .draw_series(
+                    counts
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, v)| **v > 0.0)
+                        .map(|(k, v)| Rectangle::new([(edges[k], 0.0), (edges[k + 1], *v)], st)),
+                )
                 .map_err(de)?
                 .label(format!(
-                    "{}: p50 {:.1} µs, p99 {:.1} µs",
-                    run.solver, run.solve_time.p50, run.solve_time.p99
+                    "{}: p50 {}, p99 {}",
+                    run.solver,
+                    time_label(run.solve_time.p50),
+                    time_label(run.solve_time.p99)
                 ))
                 .legend(line_key(st));
         }
@@ -749,7 +821,7 @@ impl Figure for PredictionRmse<'_> {
             .margin(15)
             .x_label_area_size(50)
             .y_label_area_size(70)
-            .build_cartesian_2d(-0.5..(nh as f64 - 0.5), 0.0..(top * 1.2).max(1e-3))
+            .build_cartesian_2d(-0.5..(nh as f64 - 0.5), 0.0..(top * 1.45).max(1e-3))
             .map_err(de)?;
         let horizons = r.horizons.clone();
         let steps = r.horizon_steps.clone();
@@ -797,9 +869,9 @@ impl Figure for PredictionRmse<'_> {
                 )
                 .map_err(de)?
                 .label(format!(
-                    "{}{} ({} disturbance states)",
+                    "{}: {}{} disturbance states",
                     d.design,
-                    if is_kalman(&d.design) { " (Kalman baseline)" } else { "" },
+                    if is_kalman(&d.design) { "Kalman baseline, " } else { "" },
                     d.disturbance_states
                 ))
                 .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], style));
@@ -813,6 +885,26 @@ impl Figure for PredictionRmse<'_> {
                             Rectangle::new(
                                 [(x0(h), 0.0), (x0(h) + 0.92 * width, v * 1e3)],
                                 stroke(BLACK, 1),
+                            )
+                        }),
+                )
+                .map_err(de)?;
+            // The value over each bar.
+            let centre = TextStyle::from(font(13)).pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Center,
+                plotters::style::text_anchor::VPos::Bottom,
+            ));
+            chart
+                .draw_series(
+                    d.position_rmse
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, v)| v.is_finite())
+                        .map(|(h, v)| {
+                            Text::new(
+                                format!("{:.1}", v * 1e3),
+                                (x0(h) + 0.46 * width, v * 1e3 + 0.01 * top),
+                                centre.clone(),
                             )
                         }),
                 )
@@ -888,6 +980,9 @@ pub fn trace_designs(report: &PredictionReport) -> Vec<String> {
     out
 }
 
+/// At most this many trace instants are shown (evenly picked).
+const MAX_TRACE_COLUMNS: usize = 4;
+
 struct PredictionTraces<'a>(&'a PredictionReport, Vec<String>);
 
 impl Figure for PredictionTraces<'_> {
@@ -895,73 +990,103 @@ impl Figure for PredictionTraces<'_> {
         let r = self.0;
         let area = titled(
             root,
-            "Open-loop prediction from the filtered estimate vs the noise-free outputs",
+            "Open-loop predictions from the filtered estimate vs the noise-free outputs",
         )?;
+        let (_, h) = area.dim_in_pixel();
+        let (grid, strip) = area.split_vertically(h.saturating_sub(36));
+        let designs: Vec<_> = self
+            .1
+            .iter()
+            .filter_map(|n| r.designs.iter().find(|d| &d.design == n))
+            .collect();
+        // The study opens every design's loop at the same instants: index traces by position.
+        let ntr = designs.iter().map(|d| d.traces.len()).min().unwrap_or(0);
+        let cols = ntr.min(MAX_TRACE_COLUMNS).max(1);
+        let picks: Vec<usize> = (0..cols).map(|c| c * ntr / cols).collect();
         let outs = &r.position_outputs;
-        let cols = self.1.len();
-        let panels = area.split_evenly((outs.len(), cols));
-        let tr = padded(extent(&r.time), 0.0);
+        let panels = grid.split_evenly((outs.len(), cols));
+        let actual = stroke(BLACK, 1);
+        let styles: Vec<(ShapeStyle, bool)> = designs
+            .iter()
+            .enumerate()
+            .map(|(j, d)| (stroke(color(j), 2), is_kalman(&d.design)))
+            .collect();
         for (oi, &out) in outs.iter().enumerate() {
-            for (ci, name) in self.1.iter().enumerate() {
-                let Some(d) = r.designs.iter().find(|d| &d.design == name) else {
+            for (ci, &k) in picks.iter().enumerate() {
+                let Some(first) = designs.first().and_then(|d| d.traces.get(k)) else {
                     continue;
                 };
-                let mut e = r.measured.get(out).and_then(|m| extent(m));
-                for t in &d.traces {
-                    if let Some(p) = t.predicted.get(out) {
+                let (Some(&t0), Some(&t1)) = (first.time.first(), first.time.last()) else {
+                    continue;
+                };
+                // A little of the past for context: a quarter of the horizon.
+                let from = first.start_time - 0.25 * (t1 - first.start_time);
+                let window: Vec<(f64, f64)> = r
+                    .measured
+                    .get(out)
+                    .map(|m| {
+                        series_points(&r.time, m)
+                            .into_iter()
+                            .filter(|(t, _)| *t >= from && *t <= t1)
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                let mut e = extent(window.iter().map(|p| &p.1));
+                for d in &designs {
+                    if let Some(p) = d.traces.get(k).and_then(|t| t.predicted.get(out)) {
                         e = merge(e, extent(p));
                     }
                 }
                 let panel = &panels[oi * cols + ci];
                 let mut chart = ChartBuilder::on(panel)
-                    .caption(format!("{name}: measured output {out}"), font(16))
+                    .caption(
+                        format!("output {out}, opened at {:.2} s", first.start_time),
+                        font(15),
+                    )
                     .margin(8)
                     .x_label_area_size(40)
                     .y_label_area_size(60)
-                    .build_cartesian_2d(tr.clone(), padded(e, 0.08))
+                    .build_cartesian_2d(from..t1, padded(e, 0.08))
                     .map_err(de)?;
                 chart
                     .configure_mesh()
                     .x_desc("time (s)")
                     .y_desc(format!("y_{out} (m)"))
+                    .x_labels(4)
                     .label_style(font(13))
                     .axis_desc_style(font(14))
                     .draw()
                     .map_err(de)?;
-                if let Some(m) = r.measured.get(out) {
-                    let st = stroke(BLACK, 1);
-                    chart
-                        .draw_series(LineSeries::new(series_points(&r.time, m), st))
-                        .map_err(de)?
-                        .label("actual (noise-free)")
-                        .legend(line_key(st));
-                }
-                let st = stroke(color(ci + 1), 2);
-                let h = r.horizons.iter().copied().fold(0.0, f64::max);
-                let mut first = true;
-                for t in &d.traces {
-                    let Some(p) = t.predicted.get(out) else {
+                chart
+                    .draw_series(LineSeries::new(window, actual))
+                    .map_err(de)?;
+                for (d, (st, dashed)) in designs.iter().zip(&styles) {
+                    let Some(p) = d.traces.get(k).and_then(|t| t.predicted.get(out)) else {
                         continue;
                     };
-                    let s = chart
-                        .draw_series(LineSeries::new(series_points(&t.time, p), st))
-                        .map_err(de)?;
-                    if first {
-                        s.label(format!("predicted, open loop {h} s"))
-                            .legend(line_key(st));
-                        first = false;
-                    }
-                    // Mark where the observer loop is opened.
-                    if let (Some(t0), Some(y0)) = (t.time.first(), p.first()) {
+                    let Some(t) = d.traces.get(k) else { continue };
+                    let pts = series_points(&t.time, p);
+                    if *dashed {
                         chart
-                            .draw_series([Circle::new((*t0, *y0), 4, color(ci + 1).filled())])
+                            .draw_series(DashedLineSeries::new(pts, 8, 5, *st))
+                            .map_err(de)?;
+                    } else {
+                        chart.draw_series(LineSeries::new(pts, *st)).map_err(de)?;
+                    }
+                    if let Some(y0) = p.first() {
+                        chart
+                            .draw_series([Circle::new((t0, *y0), 4, st.color.filled())])
                             .map_err(de)?;
                     }
                 }
-                legend(&mut chart, SeriesLabelPosition::UpperRight)?;
             }
         }
-        Ok(())
+        let hmax = r.horizons.iter().copied().fold(0.0, f64::max);
+        let mut keys: Vec<Key> = vec![("actual (noise-free)".into(), actual, false)];
+        for (d, (st, dashed)) in designs.iter().zip(&styles) {
+            keys.push((format!("{}, predicted {hmax} s open loop", d.design), *st, *dashed));
+        }
+        legend_strip(&strip, &keys)
     }
 }
 
@@ -1184,7 +1309,7 @@ impl Figure for LtrErrors<'_> {
             .configure_mesh()
             .x_desc("ρ (input weight, log scale)")
             .y_desc("error (log scale)")
-            .x_label_formatter(&log_label)
+            .x_label_formatter(&sci_label)
             .y_label_formatter(&log_label)
             .label_style(font(14))
             .axis_desc_style(font(16))

@@ -478,7 +478,18 @@ fn pct(v: f64) -> String {
 }
 
 fn us(v: f64) -> String {
-    format!("{v:.1} µs")
+    plot::time_label(v)
+}
+
+/// A factor for the text: `1.07`, `4.3`, `143`.
+fn factor(v: f64) -> String {
+    if v < 2.0 {
+        format!("{v:.2}")
+    } else if v < 10.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.0}")
+    }
 }
 
 /// A number for a table cell: fixed for ordinary magnitudes, scientific otherwise.
@@ -619,6 +630,29 @@ fn prediction_text(md: &mut String, r: &PredictionReport) {
             }
         }
         md.push('\n');
+    }
+    md.push('\n');
+    for (h, horizon) in r.horizons.iter().enumerate() {
+        let best = r
+            .designs
+            .iter()
+            .filter(|d| d.skipped.is_none())
+            .filter_map(|d| d.position_rmse.get(h).map(|v| (d, *v)))
+            .filter(|(_, v)| v.is_finite())
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((d, v)) = best {
+            let _ = writeln!(
+                md,
+                "- At {horizon} s the lowest position RMSE is `{}`'s, {}{}.",
+                d.design,
+                mm(v),
+                if is_kalman(&d.design) {
+                    " (a Kalman baseline)"
+                } else {
+                    ""
+                }
+            );
+        }
     }
     md.push('\n');
     let findings = prediction_findings(r);
@@ -853,9 +887,10 @@ fn ltr_text(md: &mut String, r: &LtrReport) {
             } else {
                 let _ = writeln!(
                     md,
-                    "Between ρ = {a:e} and ρ = {b:e} it still changes by {:.1} %: it has not \
-                     levelled off within the ρ swept.",
-                    c * 100.0
+                    "Between ρ = {a:e} and ρ = {b:e} it still {} by {:.1} %: it has not levelled \
+                     off within the ρ swept.",
+                    if c < 0.0 { "falls" } else { "rises" },
+                    c.abs() * 100.0
                 );
             }
         }
@@ -868,6 +903,14 @@ fn ltr_text(md: &mut String, r: &LtrReport) {
             num(first.2)
         );
     }
+    let _ = writeln!(
+        md,
+        "At the smallest ρ = {:e}, e_LTR = {}: at the worst frequency and output direction the \
+         actual complementary sensitivity differs from the desired one by {:.0} % of a unit gain.",
+        last.0,
+        num(last.1),
+        last.1 * 100.0
+    );
     md.push('\n');
     if f.rank_afl < f.rank_dfl {
         let _ = writeln!(
@@ -875,11 +918,16 @@ fn ltr_text(md: &mut String, r: &LtrReport) {
             "Why the recovery stops short: the loops are {0}×{0} (broken at the {0} measured \
              outputs). Over the sweep the desired loop L_DFL = Ψ_k J has numerical rank {1}, but \
              the actual loop L_AFL = G K passes through the plant inputs and has rank at most {2}. \
-             The plant is non-square (more measured outputs than inputs), the condition of the LTR \
-             theorem fails (METHOD.md §6), and the directions beyond the inputs' — here the \
-             measured velocities — cannot be recovered whatever ρ: e_LTR measures that \
-             unrecoverable part plus what a finite ρ leaves.",
-            f.outputs, f.rank_dfl, f.rank_afl
+             The plant is non-square (more measured outputs than inputs), so the LTR theorem's \
+             condition fails (METHOD.md §6): in {3} of the {0} output directions the actual loop \
+             cannot follow the desired one whatever ρ (for the quadrotor, whose measured outputs \
+             are the positions and velocities of both axes, these are the velocity channels). \
+             e_LTR measures that unrecoverable part together with what a finite ρ leaves, so it \
+             does not go to 0 as ρ → 0.",
+            f.outputs,
+            f.rank_dfl,
+            f.rank_afl,
+            f.rank_dfl - f.rank_afl
         );
     } else {
         let _ = writeln!(
@@ -902,23 +950,26 @@ fn timing_text(md: &mut String, s: &Studies<'_>) {
     for f in &t {
         let _ = writeln!(
             md,
-            "| {} | `{}` | {} | {} | {} | {:.1} |",
+            "| {} | `{}` | {} | {} | {} | {} |",
             f.case,
             f.solver,
             us(f.p50_us),
             us(f.p99_us),
             us(f.max_us),
-            f.headroom
+            factor(f.headroom)
         );
     }
     md.push('\n');
     for f in &t {
         let within = if f.p99_us <= PAPER_STEP_BUDGET_US {
-            format!("within the paper's 5 ms per step ({:.0}× below)", f.headroom)
+            format!(
+                "within the paper's 5 ms per step ({}× below)",
+                factor(f.headroom)
+            )
         } else {
             format!(
-                "over the paper's 5 ms per step ({:.1}× above)",
-                1.0 / f.headroom
+                "over the paper's 5 ms per step ({}× above)",
+                factor(1.0 / f.headroom)
             )
         };
         let _ = writeln!(
