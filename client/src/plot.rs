@@ -723,16 +723,22 @@ impl Figure for SolveTimes<'_> {
             .axis_desc_style(font(16))
             .draw()
             .map_err(de)?;
+        // Side by side within each bin (geometric sub-bins), so no solver hides another.
+        let ns = r.runs.len() as f64;
+        let sub = |k: usize, j: usize, part: f64| {
+            let ratio = edges[k + 1] / edges[k];
+            edges[k] * ratio.powf((j as f64 + part) / ns)
+        };
         for (j, (run, counts)) in r.runs.iter().zip(&hist).enumerate() {
             let c = color(j);
-            let fill = c.mix(0.35).filled();
+            let fill = c.mix(0.55).filled();
             chart
                 .draw_series(
                     counts
                         .iter()
                         .enumerate()
                         .filter(|(_, v)| **v > 0.0)
-                        .map(|(k, v)| Rectangle::new([(edges[k], 0.0), (edges[k + 1], *v)], fill)),
+                        .map(|(k, v)| Rectangle::new([(sub(k, j, 0.0), 0.0), (sub(k, j, 1.0), *v)], fill)),
                 )
                 .map_err(de)?;
             // Outlines of the non-empty bins; the legend entry carries the percentiles.
@@ -743,7 +749,7 @@ impl Figure for SolveTimes<'_> {
                         .iter()
                         .enumerate()
                         .filter(|(_, v)| **v > 0.0)
-                        .map(|(k, v)| Rectangle::new([(edges[k], 0.0), (edges[k + 1], *v)], st)),
+                        .map(|(k, v)| Rectangle::new([(sub(k, j, 0.0), 0.0), (sub(k, j, 1.0), *v)], st)),
                 )
                 .map_err(de)?
                 .label(format!(
@@ -1217,34 +1223,36 @@ impl Figure for LtrLoops<'_> {
             chart
                 .draw_series(LineSeries::new([(wr.start, 0.0), (wr.end, 0.0)], zero))
                 .map_err(de)?;
-            for (k, (p, (d, a))) in r.points.iter().zip(&curves).enumerate() {
-                if k == 0 || !same_dfl {
-                    let st = stroke(BLACK, 3);
-                    let label = if same_dfl {
-                        format!("desired {name}_DFL (all ρ)")
-                    } else {
-                        format!("desired {name}_DFL, {}", rho_label(p.rho))
-                    };
-                    chart
-                        .draw_series(DashedLineSeries::new(
-                            series_points(&p.sweep.omega, &d.iter().map(|v| db(*v)).collect::<Vec<_>>()),
-                            10,
-                            5,
-                            st,
-                        ))
-                        .map_err(de)?
-                        .label(label)
-                        .legend(dash_key(st));
+            let dfl_style = stroke(BLACK, 3);
+            let dfl_points = |p: &ltrmpc::study::LtrPoint, d: &[f64]| {
+                series_points(&p.sweep.omega, &d.iter().map(|v| db(*v)).collect::<Vec<_>>())
+            };
+            // The desired loop(s): first for the legend, again after the actual loops so they
+            // stay visible on top.
+            for pass in 0..2 {
+                for (k, (p, (d, a))) in r.points.iter().zip(&curves).enumerate() {
+                    if k == 0 || !same_dfl {
+                        let s = chart
+                            .draw_series(DashedLineSeries::new(dfl_points(p, d), 10, 5, dfl_style))
+                            .map_err(de)?;
+                        if pass == 0 {
+                            s.label(if same_dfl {
+                                format!("desired {name}_DFL (all ρ)")
+                            } else {
+                                format!("desired {name}_DFL, {}", rho_label(p.rho))
+                            })
+                            .legend(dash_key(dfl_style));
+                        }
+                    }
+                    if pass == 0 {
+                        let st = stroke(color(k), 2);
+                        chart
+                            .draw_series(LineSeries::new(dfl_points(p, a), st))
+                            .map_err(de)?
+                            .label(format!("actual {name}_AFL, {}", rho_label(p.rho)))
+                            .legend(line_key(st));
+                    }
                 }
-                let st = stroke(color(k), 2);
-                chart
-                    .draw_series(LineSeries::new(
-                        series_points(&p.sweep.omega, &a.iter().map(|v| db(*v)).collect::<Vec<_>>()),
-                        st,
-                    ))
-                    .map_err(de)?
-                    .label(format!("actual {name}_AFL, {}", rho_label(p.rho)))
-                    .legend(line_key(st));
             }
             legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
         }

@@ -632,6 +632,29 @@ fn prediction_text(md: &mut String, r: &PredictionReport) {
         md.push('\n');
     }
     md.push('\n');
+    if let Some(base) = r
+        .designs
+        .iter()
+        .find(|d| d.design == "kalman_nominal" && d.skipped.is_none())
+    {
+        md.push_str("RMSE relative to `kalman_nominal` (below 1: predicts better):\n\n| design |");
+        for h in &r.horizons {
+            let _ = write!(md, " {h} s |");
+        }
+        md.push_str("\n| --- |");
+        for _ in &r.horizons {
+            md.push_str(" --- |");
+        }
+        md.push('\n');
+        for d in r.designs.iter().filter(|d| d.skipped.is_none()) {
+            let _ = write!(md, "| `{}` |", d.design);
+            for (v, b) in d.position_rmse.iter().zip(&base.position_rmse) {
+                let _ = write!(md, " {:.3} |", v / b);
+            }
+            md.push('\n');
+        }
+        md.push('\n');
+    }
     for (h, horizon) in r.horizons.iter().enumerate() {
         let best = r
             .designs
@@ -857,8 +880,8 @@ fn ltr_text(md: &mut String, r: &LtrReport) {
         };
         let _ = writeln!(
             md,
-            "From ρ = {:e} to ρ = {:e}, e_LTR {trend} from {} to {} ({}), {}; the loop error goes \
-             from {} to {}.",
+            "From ρ = {:e} to ρ = {:e}, e_LTR {trend} from {} to {} ({}), {}; the loop error {} \
+             from {} to {} ({}).",
             first.0,
             last.0,
             num(first.1),
@@ -869,8 +892,16 @@ fn ltr_text(md: &mut String, r: &LtrReport) {
             } else {
                 "not monotonically"
             },
+            if last.2 < first.2 {
+                "falls"
+            } else if last.2 > first.2 {
+                "rises"
+            } else {
+                "stays"
+            },
             num(first.2),
             num(last.2),
+            relative_change(last.2, first.2),
         );
         if let Some(c) = f.last_change {
             let pts = &f.points;
@@ -878,10 +909,11 @@ fn ltr_text(md: &mut String, r: &LtrReport) {
             if c.abs() <= 0.1 {
                 let _ = writeln!(
                     md,
-                    "Between ρ = {a:e} and ρ = {b:e} it changes by only {:.1} %: the recovery has \
+                    "Between ρ = {a:e} and ρ = {b:e} it {} by only {:.1} %: the recovery has \
                      levelled off at e_LTR ≈ {}, so a smaller ρ does not bring the actual loop \
                      closer.",
-                    c * 100.0,
+                    if c < 0.0 { "falls" } else { "rises" },
+                    c.abs() * 100.0,
                     num(last.1)
                 );
             } else {
@@ -923,7 +955,7 @@ fn ltr_text(md: &mut String, r: &LtrReport) {
              cannot follow the desired one whatever ρ (for the quadrotor, whose measured outputs \
              are the positions and velocities of both axes, these are the velocity channels). \
              e_LTR measures that unrecoverable part together with what a finite ρ leaves, so it \
-             does not go to 0 as ρ → 0.",
+             need not go to 0 as ρ → 0.",
             f.outputs,
             f.rank_dfl,
             f.rank_afl,
@@ -1029,8 +1061,9 @@ fn summary_rows(s: &Studies<'_>) -> (Vec<&'static str>, Vec<[String; 6]>) {
                 format!("max err {maxe} m"),
                 format!("saturated {sat} %"),
                 format!(
-                    "p50/p99 {:.1}/{:.1} µs",
-                    run.solve_time.p50, run.solve_time.p99
+                    "p50 {}, p99 {}",
+                    us(run.solve_time.p50),
+                    us(run.solve_time.p99)
                 ),
             ]);
         }

@@ -418,9 +418,28 @@ fn report_statements_agree_with_the_numbers() {
     assert_eq!(s.len(), 1, "{s:?}");
     assert!(s[0].contains(&format!("e_LTR {trend} from")), "{}", s[0]);
     println!("{}", s[0]);
+    let ltrend = if lo.loop_error < hi.loop_error { "falls" } else { "rises" };
+    assert!(s[0].contains(&format!("the loop error {ltrend} from")), "{}", s[0]);
+    let (prev, last) = (&l[l.len() - 2], &l[l.len() - 1]);
+    let change = (last.ltr_error - prev.ltr_error) / prev.ltr_error;
+    assert_eq!(
+        md.contains("the recovery has levelled off"),
+        change.abs() <= 0.1,
+        "change {change}"
+    );
+    assert_eq!(md.contains("it has not levelled off"), change.abs() > 0.1);
     for p in l {
-        assert!(md.contains(&format!("| {:e} |", p.rho)));
+        assert!(md.contains(&format!("| {:e} | {:.4} |", p.rho, p.ltr_error)));
     }
+    // the ratio table against the nominal Kalman filter
+    let kn = by("kalman_nominal");
+    let ratios: String = by("input_disturbance")
+        .position_rmse
+        .iter()
+        .zip(&kn.position_rmse)
+        .map(|(v, b)| format!(" {:.3} |", v / b))
+        .collect();
+    assert!(md.contains(&format!("| `input_disturbance` |{ratios}")), "{ratios}");
     // the quadrotor: 4 measured outputs, 2 inputs
     let f = report::ltr_finding(&r.ltr).unwrap();
     assert_eq!(f.outputs, 4);
