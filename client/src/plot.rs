@@ -102,7 +102,8 @@ fn invalid(field: impl Into<String>, reason: impl Into<String>) -> PlotError {
 /// Register the embedded font once (plotters' `ab_glyph` text backend has no other font).
 fn ensure_font() -> Result<(), PlotError> {
     static OK: OnceLock<bool> = OnceLock::new();
-    let ok = *OK.get_or_init(|| plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
+    let ok =
+        *OK.get_or_init(|| plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
     if ok {
         Ok(())
     } else {
@@ -272,7 +273,9 @@ fn legend_strip<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, keys: &[Key])
     let widths: Vec<i32> = keys
         .iter()
         .map(|(l, _, _)| {
-            let (w, _) = area.estimate_text_size(l, &style).unwrap_or((8 * l.len() as u32, 15));
+            let (w, _) = area
+                .estimate_text_size(l, &style)
+                .unwrap_or((8 * l.len() as u32, 15));
             w as i32 + 30 + 28
         })
         .collect();
@@ -282,8 +285,13 @@ fn legend_strip<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, keys: &[Key])
     let y = h as i32 / 2;
     for ((label, st, dashed), wd) in keys.iter().zip(widths) {
         if *dashed {
-            area.draw(&DashedPathElement::new(vec![(x, y), (x + 24, y)], 5, 3, *st))
-                .map_err(de)?;
+            area.draw(&DashedPathElement::new(
+                vec![(x, y), (x + 24, y)],
+                5,
+                3,
+                *st,
+            ))
+            .map_err(de)?;
         } else {
             area.draw(&PathElement::new(vec![(x, y), (x + 24, y)], *st))
                 .map_err(de)?;
@@ -327,7 +335,9 @@ fn line_key(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)>
 }
 
 /// A legend entry drawn as a dashed line.
-fn dash_key(style: ShapeStyle) -> impl Fn((i32, i32)) -> DashedPathElement<std::vec::IntoIter<(i32, i32)>, i32> {
+fn dash_key(
+    style: ShapeStyle,
+) -> impl Fn((i32, i32)) -> DashedPathElement<std::vec::IntoIter<(i32, i32)>, i32> {
     move |(x, y)| DashedPathElement::new(vec![(x, y), (x + 24, y)], 5, 3, style)
 }
 
@@ -473,6 +483,13 @@ impl Figure for TrackingXy<'_> {
                     .legend(line_key(st));
             }
         }
+        // The reference again on top, so the runs do not hide it.
+        chart
+            .draw_series(LineSeries::new(
+                series_points(&r.reference[0], &r.reference[1]),
+                ref_style,
+            ))
+            .map_err(de)?;
         legend(&mut chart, SeriesLabelPosition::UpperRight)
     }
 }
@@ -497,7 +514,10 @@ impl Figure for TrackingOutputs<'_> {
         let r = self.0;
         let area = titled(
             root,
-            &with_case("Tracking: controlled outputs z_i(t) vs reference r_i(t)", self.1),
+            &with_case(
+                "Tracking: controlled outputs z_i(t) vs reference r_i(t)",
+                self.1,
+            ),
         )?;
         let p = r.reference.len();
         let panels = area.split_evenly((p, 1));
@@ -548,6 +568,12 @@ impl Figure for TrackingOutputs<'_> {
                         .legend(line_key(st));
                 }
             }
+            chart
+                .draw_series(LineSeries::new(
+                    series_points(&r.time, &r.reference[i]),
+                    ref_style,
+                ))
+                .map_err(de)?;
             legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
         Ok(())
@@ -572,7 +598,10 @@ impl Figure for TrackingInputs<'_> {
         let r = self.0;
         let area = titled(
             root,
-            &with_case("Tracking: inputs u_i(t), commanded and applied, per solver", self.1),
+            &with_case(
+                "Tracking: inputs u_i(t), commanded and applied, per solver",
+                self.1,
+            ),
         )?;
         let (_, h) = area.dim_in_pixel();
         let (grid, strip) = area.split_vertically(h.saturating_sub(36));
@@ -627,13 +656,20 @@ impl Figure for TrackingInputs<'_> {
                     .draw_series(LineSeries::new(series_points(&r.time, cmd), cmd_style))
                     .map_err(de)?;
                 chart
-                    .draw_series(LineSeries::new(series_points(&r.time, app), stroke(color(j), 2)))
+                    .draw_series(LineSeries::new(
+                        series_points(&r.time, app),
+                        stroke(color(j), 2),
+                    ))
                     .map_err(de)?;
             }
         }
         let mut keys: Vec<Key> = vec![("commanded".into(), cmd_style, false)];
         for (j, run) in r.runs.iter().enumerate() {
-            keys.push((format!("applied, {}", run.solver), stroke(color(j), 2), false));
+            keys.push((
+                format!("applied, {}", run.solver),
+                stroke(color(j), 2),
+                false,
+            ));
         }
         let bounds: Vec<String> = (0..m)
             .map(|i| {
@@ -686,10 +722,7 @@ struct SolveTimes<'a>(&'a TrackingReport, &'a str);
 impl Figure for SolveTimes<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
         let r = self.0;
-        let area = titled(
-            root,
-            &with_case("Per-step solve time per solver", self.1),
-        )?;
+        let area = titled(root, &with_case("Per-step solve time per solver", self.1))?;
         let all = positive(r.runs.iter().flat_map(|run| &run.solve_time_us));
         let (lo, hi) = all.unwrap_or((1.0, 10.0));
         let edges = log_bins(lo, hi, 10.0);
@@ -707,7 +740,10 @@ impl Figure for SolveTimes<'_> {
             top = counts.iter().copied().fold(top, f64::max);
             hist.push(counts);
         }
-        let xr = log_range(Some((edges[0], edges[edges.len() - 1].max(PAPER_STEP_BUDGET_US))));
+        let xr = log_range(Some((
+            edges[0],
+            edges[edges.len() - 1].max(PAPER_STEP_BUDGET_US),
+        )));
         let mut chart = ChartBuilder::on(&area)
             .margin(15)
             .x_label_area_size(50)
@@ -738,7 +774,9 @@ impl Figure for SolveTimes<'_> {
                         .iter()
                         .enumerate()
                         .filter(|(_, v)| **v > 0.0)
-                        .map(|(k, v)| Rectangle::new([(sub(k, j, 0.0), 0.0), (sub(k, j, 1.0), *v)], fill)),
+                        .map(|(k, v)| {
+                            Rectangle::new([(sub(k, j, 0.0), 0.0), (sub(k, j, 1.0), *v)], fill)
+                        }),
                 )
                 .map_err(de)?;
             // Outlines of the non-empty bins; the legend entry carries the percentiles.
@@ -749,7 +787,9 @@ impl Figure for SolveTimes<'_> {
                         .iter()
                         .enumerate()
                         .filter(|(_, v)| **v > 0.0)
-                        .map(|(k, v)| Rectangle::new([(sub(k, j, 0.0), 0.0), (sub(k, j, 1.0), *v)], st)),
+                        .map(|(k, v)| {
+                            Rectangle::new([(sub(k, j, 0.0), 0.0), (sub(k, j, 1.0), *v)], st)
+                        }),
                 )
                 .map_err(de)?
                 .label(format!(
@@ -877,7 +917,11 @@ impl Figure for PredictionRmse<'_> {
                 .label(format!(
                     "{}: {}{} disturbance states",
                     d.design,
-                    if is_kalman(&d.design) { "Kalman baseline, " } else { "" },
+                    if is_kalman(&d.design) {
+                        "Kalman baseline, "
+                    } else {
+                        ""
+                    },
                     d.disturbance_states
                 ))
                 .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], style));
@@ -1007,7 +1051,7 @@ impl Figure for PredictionTraces<'_> {
             .collect();
         // The study opens every design's loop at the same instants: index traces by position.
         let ntr = designs.iter().map(|d| d.traces.len()).min().unwrap_or(0);
-        let cols = ntr.min(MAX_TRACE_COLUMNS).max(1);
+        let cols = ntr.clamp(1, MAX_TRACE_COLUMNS);
         let picks: Vec<usize> = (0..cols).map(|c| c * ntr / cols).collect();
         let outs = &r.position_outputs;
         let panels = grid.split_evenly((outs.len(), cols));
@@ -1090,7 +1134,11 @@ impl Figure for PredictionTraces<'_> {
         let hmax = r.horizons.iter().copied().fold(0.0, f64::max);
         let mut keys: Vec<Key> = vec![("actual (noise-free)".into(), actual, false)];
         for (d, (st, dashed)) in designs.iter().zip(&styles) {
-            keys.push((format!("{}, predicted {hmax} s open loop", d.design), *st, *dashed));
+            keys.push((
+                format!("{}, predicted {hmax} s open loop", d.design),
+                *st,
+                *dashed,
+            ));
         }
         legend_strip(&strip, &keys)
     }
@@ -1134,7 +1182,10 @@ pub fn prediction_traces_of(
         }
     }
     if report.position_outputs.is_empty() {
-        return Err(invalid("position_outputs", "the report has no position output"));
+        return Err(invalid(
+            "position_outputs",
+            "the report has no position output",
+        ));
     }
     render(&PredictionTraces(report, designs.to_vec()), path, format)
 }
@@ -1225,7 +1276,10 @@ impl Figure for LtrLoops<'_> {
                 .map_err(de)?;
             let dfl_style = stroke(BLACK, 3);
             let dfl_points = |p: &ltrmpc::study::LtrPoint, d: &[f64]| {
-                series_points(&p.sweep.omega, &d.iter().map(|v| db(*v)).collect::<Vec<_>>())
+                series_points(
+                    &p.sweep.omega,
+                    &d.iter().map(|v| db(*v)).collect::<Vec<_>>(),
+                )
             };
             // The desired loop(s): first for the legend, again after the actual loops so they
             // stay visible on top.
@@ -1293,6 +1347,9 @@ pub fn ltr_loops(report: &LtrReport, path: &Path, format: Format) -> Result<(), 
     render(&LtrLoops(report), path, format)
 }
 
+/// Which error of an LTR point a series shows.
+type PickError = fn(&ltrmpc::study::LtrPoint) -> Option<f64>;
+
 struct LtrErrors<'a>(&'a LtrReport);
 
 impl Figure for LtrErrors<'_> {
@@ -1303,7 +1360,13 @@ impl Figure for LtrErrors<'_> {
         let xr = log_range(positive(pts.iter().map(|p| &p.rho)));
         let ys = pts
             .iter()
-            .flat_map(|p| [Some(p.ltr_error), Some(p.loop_error), p.ltr_error_other_estimate])
+            .flat_map(|p| {
+                [
+                    Some(p.ltr_error),
+                    Some(p.loop_error),
+                    p.ltr_error_other_estimate,
+                ]
+            })
             .flatten()
             .collect::<Vec<_>>();
         let yr = log_range(positive(ys.iter()));
@@ -1325,19 +1388,17 @@ impl Figure for LtrErrors<'_> {
             .map_err(de)?;
         let mut sorted = pts.clone();
         sorted.sort_by(|a, b| a.rho.total_cmp(&b.rho));
-        let series: [(&str, Box<dyn Fn(&ltrmpc::study::LtrPoint) -> Option<f64>>); 3] = [
-            (
-                "e_LTR = max_ω σ_max(T_AFL − T_DFL)",
-                Box::new(|p| Some(p.ltr_error)),
-            ),
+        let series: [(&str, PickError); 3] = [
+            ("e_LTR = max_ω σ_max(T_AFL − T_DFL)", |p| {
+                Some(p.ltr_error)
+            }),
             (
                 "loop error max_ω σ_max(L_AFL − L_DFL)/σ_max(L_DFL)",
-                Box::new(|p| Some(p.loop_error)),
+                |p| Some(p.loop_error),
             ),
-            (
-                "e_LTR with the other estimate",
-                Box::new(|p| p.ltr_error_other_estimate),
-            ),
+            ("e_LTR with the other estimate", |p| {
+                p.ltr_error_other_estimate
+            }),
         ];
         for (k, (label, f)) in series.iter().enumerate() {
             let data: Vec<(f64, f64)> = sorted

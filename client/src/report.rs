@@ -69,13 +69,17 @@ pub enum Verdict {
     Worse,
     /// Within [`SAME_TOLERANCE`] of the baseline.
     Same,
+    /// One of the two is not a finite number.
+    Incomparable,
 }
 
 impl Verdict {
     /// Compare `value` with `baseline` (lower is better; relative to the baseline).
     pub fn lower_is_better(value: f64, baseline: f64) -> Verdict {
         let scale = baseline.abs().max(value.abs());
-        if scale == 0.0 || (value - baseline).abs() <= SAME_TOLERANCE * scale {
+        if !(value.is_finite() && baseline.is_finite()) {
+            Verdict::Incomparable
+        } else if scale == 0.0 || (value - baseline).abs() <= SAME_TOLERANCE * scale {
             Verdict::Same
         } else if value < baseline {
             Verdict::Better
@@ -84,12 +88,13 @@ impl Verdict {
         }
     }
 
-    /// `better`, `worse`, `about the same`.
+    /// `better`, `worse`, `about the same`, `not comparable`.
     pub fn word(self) -> &'static str {
         match self {
             Verdict::Better => "better",
             Verdict::Worse => "worse",
             Verdict::Same => "about the same",
+            Verdict::Incomparable => "not comparable",
         }
     }
 }
@@ -146,8 +151,7 @@ pub fn prediction_findings(r: &PredictionReport) -> Vec<PredictionFinding> {
     for b in ok.iter().filter(|d| is_kalman(&d.design)) {
         for d in ok.iter().filter(|d| !is_kalman(&d.design)) {
             for (h, &horizon) in r.horizons.iter().enumerate() {
-                let (Some(&v), Some(&bv)) = (d.position_rmse.get(h), b.position_rmse.get(h))
-                else {
+                let (Some(&v), Some(&bv)) = (d.position_rmse.get(h), b.position_rmse.get(h)) else {
                     continue;
                 };
                 out.push(PredictionFinding {
@@ -209,7 +213,11 @@ pub fn constraint_findings(r: &TrackingReport) -> Vec<ConstraintFinding> {
         };
         for (i, (a, b)) in q.outputs.iter().zip(&base.outputs).enumerate() {
             push(format!("output {i} RMSE (m)"), a.rmse, b.rmse);
-            push(format!("output {i} max error (m)"), a.max_error, b.max_error);
+            push(
+                format!("output {i} max error (m)"),
+                a.max_error,
+                b.max_error,
+            );
         }
         for (j, (a, b)) in q.inputs.iter().zip(&base.inputs).enumerate() {
             push(
@@ -521,11 +529,9 @@ pub fn render_markdown(s: &Studies<'_>, facts: &TuningFacts, plots: &[PlotFile])
     );
     // Tuning facts.
     md.push_str("## Controller\n\n");
-    let ts = facts.sample_time.or_else(|| {
-        s.tracking_normal
-            .or(s.tracking_aggressive)
-            .map(|r| r.ts)
-    });
+    let ts = facts
+        .sample_time
+        .or_else(|| s.tracking_normal.or(s.tracking_aggressive).map(|r| r.ts));
     md.push_str("| fact | value |\n| --- | --- |\n");
     let _ = writeln!(
         md,
@@ -563,7 +569,9 @@ pub fn render_markdown(s: &Studies<'_>, facts: &TuningFacts, plots: &[PlotFile])
     }
 
     // (b) constraints
-    md.push_str("## (b) Tracking when the bounds bind: QP against the clipped unconstrained law\n\n");
+    md.push_str(
+        "## (b) Tracking when the bounds bind: QP against the clipped unconstrained law\n\n",
+    );
     match s.tracking_aggressive {
         None => md.push_str("No tracking study of the aggressive reference was given.\n\n"),
         Some(r) => {
@@ -578,7 +586,9 @@ pub fn render_markdown(s: &Studies<'_>, facts: &TuningFacts, plots: &[PlotFile])
     }
 
     // (c) ltr
-    md.push_str("## (c) Loop-transfer recovery: how close the actual loop is to the desired one\n\n");
+    md.push_str(
+        "## (c) Loop-transfer recovery: how close the actual loop is to the desired one\n\n",
+    );
     match s.ltr {
         None => md.push_str("No ltr study was given.\n\n"),
         Some(r) => {
@@ -799,14 +809,24 @@ fn constraint_text(md: &mut String, r: &TrackingReport) {
     solvers.dedup();
     for s in solvers {
         let fs: Vec<_> = findings.iter().filter(|f| f.solver == s).collect();
-        let track: Vec<_> = fs.iter().filter(|f| f.metric.starts_with("output")).collect();
-        let better = track.iter().filter(|f| f.verdict == Verdict::Better).count();
-        let worse = track.iter().filter(|f| f.verdict == Verdict::Worse).count();
+        let track: Vec<_> = fs
+            .iter()
+            .filter(|f| f.metric.starts_with("output"))
+            .collect();
+        let count = |v: Verdict| track.iter().filter(|f| f.verdict == v).count();
+        let odd = count(Verdict::Incomparable);
         let _ = writeln!(
             md,
-            "- `{s}` against the clipped `unconstrained_ls` law: tracking figures better in \
-             {better}, worse in {worse}, about the same in {} of {}.",
-            track.len() - better - worse,
+            "- `{s}` against the clipped `unconstrained_ls` law: tracking figures better in {}, \
+             worse in {}, about the same in {}{} of {}.",
+            count(Verdict::Better),
+            count(Verdict::Worse),
+            count(Verdict::Same),
+            if odd > 0 {
+                format!(", not comparable in {odd}")
+            } else {
+                String::new()
+            },
             track.len()
         );
         for f in fs {
@@ -855,8 +875,7 @@ fn ltr_text(md: &mut String, r: &LtrReport) {
             p.rho,
             num(p.ltr_error),
             num(p.loop_error),
-            p.ltr_error_other_estimate
-                .map_or("—".to_string(), num)
+            p.ltr_error_other_estimate.map_or("—".to_string(), num)
         );
     }
     md.push('\n');
@@ -993,7 +1012,9 @@ fn timing_text(md: &mut String, s: &Studies<'_>) {
     }
     md.push('\n');
     for f in &t {
-        let within = if f.p99_us <= PAPER_STEP_BUDGET_US {
+        let within = if !(f.p99_us.is_finite() && f.p99_us > 0.0) {
+            "no solve time recorded".to_string()
+        } else if f.p99_us <= PAPER_STEP_BUDGET_US {
             format!(
                 "within the paper's 5 ms per step ({}× below)",
                 factor(f.headroom)
@@ -1028,10 +1049,10 @@ fn summary_rows(s: &Studies<'_>) -> (Vec<&'static str>, Vec<[String; 6]>) {
     let head = vec![
         "study",
         "solver / design / ρ",
-        "figure 1",
-        "figure 2",
-        "figure 3",
-        "figure 4",
+        "metric 1",
+        "metric 2",
+        "metric 3",
+        "metric 4",
     ];
     let mut rows = Vec::new();
     for (case, r) in tracking_cases(s) {
@@ -1100,10 +1121,7 @@ fn summary_rows(s: &Studies<'_>) -> (Vec<&'static str>, Vec<[String; 6]>) {
                 format!("ρ = {:e}", p.rho),
                 format!("e_LTR {}", num(p.ltr_error)),
                 format!("loop err {}", num(p.loop_error)),
-                format!(
-                    "peak S {}",
-                    num(p.sweep.peak_sensitivity)
-                ),
+                format!("peak S {}", num(p.sweep.peak_sensitivity)),
                 format!("peak T {}", num(p.sweep.peak_complementary)),
             ]);
         }
@@ -1152,7 +1170,13 @@ pub fn summary_table(s: &Studies<'_>) -> String {
     };
     let mut out = line(head.clone());
     out.push_str(&line(
-        width.iter().map(|w| "-".repeat(*w)).collect::<Vec<_>>().iter().map(String::as_str).collect(),
+        width
+            .iter()
+            .map(|w| "-".repeat(*w))
+            .collect::<Vec<_>>()
+            .iter()
+            .map(String::as_str)
+            .collect(),
     ));
     for r in &rows {
         out.push_str(&line(r.iter().map(String::as_str).collect()));

@@ -14,8 +14,8 @@ use ltrmpc::reference::quadrotor_reference;
 use ltrmpc::session::SolverKind;
 use ltrmpc::sim::quadrotor_truth;
 use ltrmpc::study::{
-    self, LtrParams, LtrReport, ObserverDesign, PredictionParams, PredictionReport,
-    TrackingParams, TrackingReport,
+    self, LtrParams, LtrReport, ObserverDesign, PredictionParams, PredictionReport, TrackingParams,
+    TrackingReport,
 };
 use ltrmpc::tuning::{self, DisturbanceModel, WeightPreset};
 use ltrmpc_client::plot::{self, Format, PlotError, FIGURE_SIZE, PAPER_STEP_BUDGET_US};
@@ -117,7 +117,9 @@ fn facts(r: &Reports) -> TuningFacts {
 fn out_dir(tag: &str) -> PathBuf {
     let base = std::env::var_os("LTRMPC_PLOT_DIR")
         .map(PathBuf::from)
-        .unwrap_or_else(|| std::env::temp_dir().join(format!("ltrmpc-plots-{}", std::process::id())));
+        .unwrap_or_else(|| {
+            std::env::temp_dir().join(format!("ltrmpc-plots-{}", std::process::id()))
+        });
     let d = base.join(tag);
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
@@ -129,10 +131,21 @@ fn svg_texts(path: &Path) -> (roxmltree::Document<'static>, Vec<String>) {
     let text: &'static str = Box::leak(std::fs::read_to_string(path).unwrap().into_boxed_str());
     let doc = roxmltree::Document::parse(text)
         .unwrap_or_else(|e| panic!("{} is not well-formed XML: {e}", path.display()));
-    assert_eq!(doc.root_element().tag_name().name(), "svg", "{}", path.display());
+    assert_eq!(
+        doc.root_element().tag_name().name(),
+        "svg",
+        "{}",
+        path.display()
+    );
     let (w, h) = FIGURE_SIZE;
-    assert_eq!(doc.root_element().attribute("width"), Some(w.to_string().as_str()));
-    assert_eq!(doc.root_element().attribute("height"), Some(h.to_string().as_str()));
+    assert_eq!(
+        doc.root_element().attribute("width"),
+        Some(w.to_string().as_str())
+    );
+    assert_eq!(
+        doc.root_element().attribute("height"),
+        Some(h.to_string().as_str())
+    );
     let texts = doc
         .descendants()
         .filter(|n| n.has_tag_name("text"))
@@ -188,7 +201,12 @@ fn every_plot_is_valid_svg_with_its_labels() {
     let p = dir.join("outputs.svg");
     plot::tracking_outputs(&r.normal, "", &p, f).unwrap();
     let (_, t) = svg_texts(&p);
-    for want in ["r_0, reference", "r_1, reference", "z_1, clarabel_qp", "time (s)"] {
+    for want in [
+        "r_0, reference",
+        "r_1, reference",
+        "z_1, clarabel_qp",
+        "time (s)",
+    ] {
         has(&t, want, &p);
     }
 
@@ -206,7 +224,11 @@ fn every_plot_is_valid_svg_with_its_labels() {
         has(&t, want, &p);
     }
     // 2 inputs × 2 solvers panels, two dashed bounds each (several dash segments per line)
-    assert!(bound_strokes(&doc) >= 2 * 2 * 2 * 5, "{}", bound_strokes(&doc));
+    assert!(
+        bound_strokes(&doc) >= 2 * 2 * 2 * 5,
+        "{}",
+        bound_strokes(&doc)
+    );
 
     let p = dir.join("solve_time.svg");
     plot::solve_time_histogram(&r.normal, "", &p, f).unwrap();
@@ -234,7 +256,11 @@ fn every_plot_is_valid_svg_with_its_labels() {
     for d in &r.prediction.designs {
         has(&t, &d.design, &p);
     }
-    has(&t, "kalman_nominal: Kalman baseline, 0 disturbance states", &p);
+    has(
+        &t,
+        "kalman_nominal: Kalman baseline, 0 disturbance states",
+        &p,
+    );
     has(&t, "0.6 s (10 samples)", &p);
     has(&t, "1.5 s (25 samples)", &p);
 
@@ -250,7 +276,11 @@ fn every_plot_is_valid_svg_with_its_labels() {
     // rows: the position outputs; columns: the instants the loops are opened at
     for tr in &r.prediction.designs[0].traces {
         for out in [0, 2] {
-            has(&t, &format!("output {out}, opened at {:.2} s", tr.start_time), &p);
+            has(
+                &t,
+                &format!("output {out}, opened at {:.2} s", tr.start_time),
+                &p,
+            );
         }
     }
     has(&t, "actual (noise-free)", &p);
@@ -281,12 +311,30 @@ fn png_plots_decode_at_the_figure_size_with_the_bounds_drawn() {
     let f = Format::Png;
     type Draw<'a> = Box<dyn Fn(&Path) -> Result<(), PlotError> + 'a>;
     let plots: Vec<(&str, Draw)> = vec![
-        ("xy", Box::new(|p| plot::tracking_xy(&r.aggressive, "aggressive", p, f))),
-        ("outputs", Box::new(|p| plot::tracking_outputs(&r.aggressive, "aggressive", p, f))),
-        ("inputs", Box::new(|p| plot::tracking_inputs(&r.aggressive, "aggressive", p, f))),
-        ("solve_time", Box::new(|p| plot::solve_time_histogram(&r.aggressive, "", p, f))),
-        ("rmse", Box::new(|p| plot::prediction_rmse(&r.prediction, p, f))),
-        ("traces", Box::new(|p| plot::prediction_traces(&r.prediction, p, f))),
+        (
+            "xy",
+            Box::new(|p| plot::tracking_xy(&r.aggressive, "aggressive", p, f)),
+        ),
+        (
+            "outputs",
+            Box::new(|p| plot::tracking_outputs(&r.aggressive, "aggressive", p, f)),
+        ),
+        (
+            "inputs",
+            Box::new(|p| plot::tracking_inputs(&r.aggressive, "aggressive", p, f)),
+        ),
+        (
+            "solve_time",
+            Box::new(|p| plot::solve_time_histogram(&r.aggressive, "", p, f)),
+        ),
+        (
+            "rmse",
+            Box::new(|p| plot::prediction_rmse(&r.prediction, p, f)),
+        ),
+        (
+            "traces",
+            Box::new(|p| plot::prediction_traces(&r.prediction, p, f)),
+        ),
         ("loops", Box::new(|p| plot::ltr_loops(&r.ltr, p, f))),
         ("ltr_error", Box::new(|p| plot::ltr_error(&r.ltr, p, f))),
     ];
@@ -304,7 +352,10 @@ fn png_plots_decode_at_the_figure_size_with_the_bounds_drawn() {
         let frac = ink as f64 / px.len() as f64;
         // text, axes and curves: a real figure, not a blank page
         assert!(frac > 0.01, "{name}: only {frac:.4} of the pixels drawn");
-        let red = px.iter().filter(|c| c[0] >= 180 && c[1] < 40 && c[2] < 40).count();
+        let red = px
+            .iter()
+            .filter(|c| c[0] >= 180 && c[1] < 40 && c[2] < 40)
+            .count();
         if name == "inputs" {
             // four panels, two dashed bound lines each across the width
             assert!(red > 2000, "{name}: {red} bound-coloured pixels");
@@ -317,9 +368,23 @@ fn tracking_shows_what_it_should() {
     // The aggressive reference makes the bounds bind (the plots' and report's premise) and the
     // QP keeps its commands inside them.
     let r = reports();
-    let base = r.aggressive.runs.iter().find(|x| x.solver == "unconstrained_ls").unwrap();
-    let qp = r.aggressive.runs.iter().find(|x| x.solver == "clarabel_qp").unwrap();
-    let sat = base.inputs.iter().map(|u| u.saturated_fraction).fold(0.0, f64::max);
+    let base = r
+        .aggressive
+        .runs
+        .iter()
+        .find(|x| x.solver == "unconstrained_ls")
+        .unwrap();
+    let qp = r
+        .aggressive
+        .runs
+        .iter()
+        .find(|x| x.solver == "clarabel_qp")
+        .unwrap();
+    let sat = base
+        .inputs
+        .iter()
+        .map(|u| u.saturated_fraction)
+        .fold(0.0, f64::max);
     println!("aggressive, clipped law: saturated fraction {sat:.3}");
     assert!(sat > 0.0);
     let qp_excess = qp.inputs.iter().map(|u| u.max_excess).fold(0.0, f64::max);
@@ -338,14 +403,17 @@ fn line_with<'a>(md: &'a str, parts: &[&str]) -> Vec<&'a str> {
 fn report_statements_agree_with_the_numbers() {
     let r = reports();
     let dir = out_dir("report");
-    let (path, plots) =
-        report::write_report(&studies(r), &facts(r), &dir, Format::Svg).unwrap();
+    let (path, plots) = report::write_report(&studies(r), &facts(r), &dir, Format::Svg).unwrap();
     let md = std::fs::read_to_string(&path).unwrap();
     // every plot is embedded and exists
     assert_eq!(plots.len(), 4 + 4 + 2 + 2);
     for p in &plots {
         assert!(dir.join(&p.file).is_file(), "{}", p.file);
-        assert!(md.contains(&format!("![{}]({})", p.caption, p.file)), "{}", p.file);
+        assert!(
+            md.contains(&format!("![{}]({})", p.caption, p.file)),
+            "{}",
+            p.file
+        );
     }
     assert!(md.contains("`c-test`"));
     assert!(md.contains(&format!("{:.4}", r.gamma_min)));
@@ -368,12 +436,18 @@ fn report_statements_agree_with_the_numbers() {
                 };
                 let lines = line_with(
                     &md,
-                    &[&format!("at {horizon} s `{d}` predicts "), &format!("than `{b}`")],
+                    &[
+                        &format!("at {horizon} s `{d}` predicts "),
+                        &format!("than `{b}`"),
+                    ],
                 );
                 assert_eq!(lines.len(), 1, "{d} vs {b} at {horizon}: {lines:?}");
                 let l = lines[0];
                 assert!(l.contains(&format!("predicts {word} than")), "{l}");
-                assert!(l.contains(&format!("{:.2} mm vs {:.2} mm", v * 1e3, bv * 1e3)), "{l}");
+                assert!(
+                    l.contains(&format!("{:.2} mm vs {:.2} mm", v * 1e3, bv * 1e3)),
+                    "{l}"
+                );
                 println!("{}", l.trim());
                 checked += 1;
             }
@@ -383,11 +457,19 @@ fn report_statements_agree_with_the_numbers() {
 
     // (b) every QP figure against the clipped law
     let agg = &r.aggressive;
-    let base = agg.runs.iter().find(|x| x.solver == "unconstrained_ls").unwrap();
+    let base = agg
+        .runs
+        .iter()
+        .find(|x| x.solver == "unconstrained_ls")
+        .unwrap();
     let qp = agg.runs.iter().find(|x| x.solver == "clarabel_qp").unwrap();
     let mut figs = Vec::new();
     for i in 0..2 {
-        figs.push((format!("output {i} RMSE (m)"), qp.outputs[i].rmse, base.outputs[i].rmse));
+        figs.push((
+            format!("output {i} RMSE (m)"),
+            qp.outputs[i].rmse,
+            base.outputs[i].rmse,
+        ));
         figs.push((
             format!("output {i} max error (m)"),
             qp.outputs[i].max_error,
@@ -398,14 +480,25 @@ fn report_statements_agree_with_the_numbers() {
             qp.inputs[i].saturated_fraction,
             base.inputs[i].saturated_fraction,
         ));
-        figs.push((format!("input {i} effort Σu²Ts"), qp.inputs[i].effort, base.inputs[i].effort));
+        figs.push((
+            format!("input {i} effort Σu²Ts"),
+            qp.inputs[i].effort,
+            base.inputs[i].effort,
+        ));
     }
     for (metric, a, b) in figs {
         let lines = line_with(&md, &[&format!("- {metric}: `clarabel_qp`")]);
         assert_eq!(lines.len(), 1, "{metric}: {lines:?}");
         let v = Verdict::lower_is_better(a, b);
-        assert_eq!(v == Verdict::Better, a < b && (a - b).abs() > 0.01 * a.max(b));
-        assert!(lines[0].contains(&format!("clipped — {} (", v.word())), "{}", lines[0]);
+        assert_eq!(
+            v == Verdict::Better,
+            a < b && (a - b).abs() > 0.01 * a.max(b)
+        );
+        assert!(
+            lines[0].contains(&format!("clipped — {} (", v.word())),
+            "{}",
+            lines[0]
+        );
         println!("{}", lines[0].trim());
     }
     assert!(md.contains("The bounds bind: the unconstrained law commands inputs outside them"));
@@ -413,13 +506,25 @@ fn report_statements_agree_with_the_numbers() {
     // (c) the ρ sweep: the trend word and the numbers
     let l = &r.ltr.points;
     let (hi, lo) = (&l[0], &l[l.len() - 1]);
-    let trend = if lo.ltr_error < hi.ltr_error { "falls" } else { "rises" };
+    let trend = if lo.ltr_error < hi.ltr_error {
+        "falls"
+    } else {
+        "rises"
+    };
     let s = line_with(&md, &["From ρ = 1e-1 to ρ = 1e-6, e_LTR "]);
     assert_eq!(s.len(), 1, "{s:?}");
     assert!(s[0].contains(&format!("e_LTR {trend} from")), "{}", s[0]);
     println!("{}", s[0]);
-    let ltrend = if lo.loop_error < hi.loop_error { "falls" } else { "rises" };
-    assert!(s[0].contains(&format!("the loop error {ltrend} from")), "{}", s[0]);
+    let ltrend = if lo.loop_error < hi.loop_error {
+        "falls"
+    } else {
+        "rises"
+    };
+    assert!(
+        s[0].contains(&format!("the loop error {ltrend} from")),
+        "{}",
+        s[0]
+    );
     let (prev, last) = (&l[l.len() - 2], &l[l.len() - 1]);
     let change = (last.ltr_error - prev.ltr_error) / prev.ltr_error;
     assert_eq!(
@@ -439,7 +544,10 @@ fn report_statements_agree_with_the_numbers() {
         .zip(&kn.position_rmse)
         .map(|(v, b)| format!(" {:.3} |", v / b))
         .collect();
-    assert!(md.contains(&format!("| `input_disturbance` |{ratios}")), "{ratios}");
+    assert!(
+        md.contains(&format!("| `input_disturbance` |{ratios}")),
+        "{ratios}"
+    );
     // the quadrotor: 4 measured outputs, 2 inputs
     let f = report::ltr_finding(&r.ltr).unwrap();
     assert_eq!(f.outputs, 4);
@@ -450,10 +558,18 @@ fn report_statements_agree_with_the_numbers() {
     // (d) the timing verdict per run
     for (case, rep) in [("normal", &r.normal), ("aggressive", &r.aggressive)] {
         for run in &rep.runs {
-            let lines = line_with(&md, &[&format!("- `{}` ({case} reference): p50", run.solver)]);
+            let lines = line_with(
+                &md,
+                &[&format!("- `{}` ({case} reference): p50", run.solver)],
+            );
             assert_eq!(lines.len(), 1, "{lines:?}");
             let within = run.solve_time.p99 <= PAPER_STEP_BUDGET_US;
-            assert_eq!(lines[0].contains("within the paper's 5 ms"), within, "{}", lines[0]);
+            assert_eq!(
+                lines[0].contains("within the paper's 5 ms"),
+                within,
+                "{}",
+                lines[0]
+            );
             println!("{}", lines[0]);
         }
     }
@@ -463,10 +579,22 @@ fn report_statements_agree_with_the_numbers() {
 fn the_words_follow_the_numbers_when_the_numbers_change() {
     // Make the nominal Kalman filter 100× better, then 100× worse: every comparison against it
     // must flip with it (nothing in the text is decided in advance).
+    assert_eq!(Verdict::lower_is_better(0.5, 1.0), Verdict::Better);
+    assert_eq!(Verdict::lower_is_better(2.0, 1.0), Verdict::Worse);
+    assert_eq!(Verdict::lower_is_better(1.005, 1.0), Verdict::Same);
+    assert_eq!(Verdict::lower_is_better(0.0, 0.0), Verdict::Same);
+    assert_eq!(
+        Verdict::lower_is_better(f64::NAN, 1.0),
+        Verdict::Incomparable
+    );
     let r = reports();
     for (scale, word) in [(0.01, "worse"), (100.0, "better")] {
         let mut pr = r.prediction.clone();
-        for d in pr.designs.iter_mut().filter(|d| d.design == "kalman_nominal") {
+        for d in pr
+            .designs
+            .iter_mut()
+            .filter(|d| d.design == "kalman_nominal")
+        {
             for v in &mut d.position_rmse {
                 *v *= scale;
             }
@@ -481,7 +609,9 @@ fn the_words_follow_the_numbers_when_the_numbers_change() {
         for l in lines {
             assert!(l.contains(&format!("predicts {word} than")), "{l}");
         }
-        assert!(md.contains(&format!("`inverse` predicts {word} than `kalman_nominal` at every horizon")));
+        assert!(md.contains(&format!(
+            "`inverse` predicts {word} than `kalman_nominal` at every horizon"
+        )));
         // the sections without data say so
         assert!(md.contains("No tracking study of the aggressive reference was given."));
         assert!(md.contains("No ltr study was given."));
@@ -495,20 +625,29 @@ fn summary_table_lists_every_run_design_and_rho() {
     print!("{t}");
     let lines: Vec<&str> = t.lines().collect();
     // header, rule, 2×2 tracking runs, designs, ρ points
-    assert_eq!(lines.len(), 2 + 4 + r.prediction.designs.len() + r.ltr.points.len());
+    assert_eq!(
+        lines.len(),
+        2 + 4 + r.prediction.designs.len() + r.ltr.points.len()
+    );
     for run in &r.aggressive.runs {
         let row = lines
             .iter()
             .find(|l| l.starts_with("tracking (aggressive)") && l.contains(&run.solver))
             .unwrap();
-        assert!(row.contains(&format!("{:.4}/{:.4}", run.outputs[0].rmse, run.outputs[1].rmse)));
+        assert!(row.contains(&format!(
+            "{:.4}/{:.4}",
+            run.outputs[0].rmse, run.outputs[1].rmse
+        )));
     }
     for d in &r.prediction.designs {
         let row = lines
             .iter()
             .find(|l| l.starts_with("prediction") && l.contains(&format!(" {} ", d.design)))
             .unwrap();
-        assert!(row.contains(&format!("0.6 s: {:.2} mm", d.position_rmse[0] * 1e3)), "{row}");
+        assert!(
+            row.contains(&format!("0.6 s: {:.2} mm", d.position_rmse[0] * 1e3)),
+            "{row}"
+        );
     }
     // aligned: every row's second column starts at the same character
     let col = lines[0].find("solver").unwrap();
@@ -529,8 +668,14 @@ fn plot_command_reads_study_files_and_writes_the_report() {
         p
     };
     let files = vec![
-        write("tracking_normal.json", StudyFile::Tracking(r.normal.clone())),
-        write("tracking_aggressive.json", StudyFile::Tracking(r.aggressive.clone())),
+        write(
+            "tracking_normal.json",
+            StudyFile::Tracking(r.normal.clone()),
+        ),
+        write(
+            "tracking_aggressive.json",
+            StudyFile::Tracking(r.aggressive.clone()),
+        ),
         write("ltr.json", StudyFile::Ltr(r.ltr.clone())),
     ];
     let out = dir.join("out");
@@ -573,13 +718,19 @@ fn unplottable_reports_name_the_field() {
     t.runs.clear();
     let dir = out_dir("bad");
     let e = plot::tracking_xy(&t, "", &dir.join("x.svg"), Format::Svg).unwrap_err();
-    assert!(matches!(e, PlotError::Invalid { ref field, .. } if field == "runs"), "{e}");
+    assert!(
+        matches!(e, PlotError::Invalid { ref field, .. } if field == "runs"),
+        "{e}"
+    );
     let mut p = r.prediction.clone();
     for d in &mut p.designs {
         d.skipped = Some("test".into());
     }
     let e = plot::prediction_rmse(&p, &dir.join("x.svg"), Format::Svg).unwrap_err();
-    assert!(matches!(e, PlotError::Invalid { ref field, .. } if field == "designs"), "{e}");
+    assert!(
+        matches!(e, PlotError::Invalid { ref field, .. } if field == "designs"),
+        "{e}"
+    );
     let mut l = r.ltr.clone();
     l.points[1].sweep.sigma_l_afl.pop();
     let e = plot::ltr_loops(&l, &dir.join("x.svg"), Format::Svg).unwrap_err();
