@@ -1,6 +1,7 @@
 //! Typed async client of the ltrmpc service, and the TOML/JSON request files of the command line.
 
 pub mod file;
+pub mod study;
 
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_proto::v1::ltr_mpc_client::LtrMpcClient;
@@ -28,6 +29,9 @@ pub enum ClientError {
     /// The token cannot be sent as metadata.
     #[error("the token contains characters not allowed in gRPC metadata")]
     Token,
+    /// A `Study` stream ended without its report.
+    #[error("the study stream ended without a report")]
+    NoReport,
 }
 
 /// Adds `authorization: Bearer <token>` to every call when a token is set.
@@ -126,6 +130,31 @@ impl Client {
         };
         self.inner.close_session(req).await?;
         Ok(())
+    }
+
+    /// `Study`: the stream of progress updates, then one report (or an error status).
+    pub async fn study(
+        &mut self,
+        req: pb::StudyRequest,
+    ) -> Result<tonic::Streaming<pb::StudyUpdate>, ClientError> {
+        Ok(self.inner.study(req).await?.into_inner())
+    }
+
+    /// Run a study to its end, calling `on_progress` on every progress update; the report.
+    pub async fn study_report(
+        &mut self,
+        req: pb::StudyRequest,
+        mut on_progress: impl FnMut(&pb::StudyProgress),
+    ) -> Result<pb::StudyReport, ClientError> {
+        let mut stream = self.study(req).await?;
+        while let Some(update) = stream.message().await? {
+            match update.update {
+                Some(pb::study_update::Update::Progress(p)) => on_progress(&p),
+                Some(pb::study_update::Update::Report(r)) => return Ok(r),
+                None => {}
+            }
+        }
+        Err(ClientError::NoReport)
     }
 
     /// Open the bidirectional `Control` stream: send requests on the returned sender, read

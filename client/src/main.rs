@@ -58,6 +58,11 @@ enum Command {
         #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
         reference: Vec<f64>,
     },
+    /// Run a study on the server and write its report (JSON) to a file.
+    Study {
+        #[command(subcommand)]
+        command: ltrmpc_client::study::StudyCommand,
+    },
 }
 
 #[derive(Subcommand)]
@@ -194,6 +199,12 @@ async fn run(cli: Cli) -> Result<(), String> {
                     info.solve_time_us
                 );
             }
+        }
+        Command::Study { command } => {
+            let mut client = connect().await?;
+            ltrmpc_client::study::run(&mut client, command)
+                .await
+                .map_err(|e| e.to_string())?;
         }
     }
     Ok(())

@@ -34,6 +34,18 @@ struct Args {
     /// Largest request message, bytes.
     #[arg(long, default_value_t = 4 << 20)]
     max_message_bytes: usize,
+    /// Most samples of one simulated study run.
+    #[arg(long, default_value_t = 100_000)]
+    max_study_samples: usize,
+    /// Largest study report (JSON), bytes.
+    #[arg(long, default_value_t = 48 << 20)]
+    max_report_bytes: usize,
+    /// Most studies running at once.
+    #[arg(long, default_value_t = 2)]
+    max_studies: usize,
+    /// Stop a study running longer than this many seconds.
+    #[arg(long, default_value_t = 300)]
+    study_timeout_secs: u64,
 }
 
 /// Register SIGTERM and SIGINT handlers now (before the address is printed, so a signal sent
@@ -65,6 +77,8 @@ async fn main() -> ExitCode {
         max_states: args.max_states,
         max_horizon: args.max_horizon,
         max_message_bytes: args.max_message_bytes,
+        max_study_samples: args.max_study_samples,
+        max_report_bytes: args.max_report_bytes,
         ..Limits::default()
     };
     let config = ServerConfig {
@@ -73,6 +87,8 @@ async fn main() -> ExitCode {
         limits,
         session_idle: Duration::from_secs(args.session_idle_secs.max(1)),
         max_sessions: args.max_sessions,
+        study_timeout: Duration::from_secs(args.study_timeout_secs.max(1)),
+        max_studies: args.max_studies,
     };
     let shutdown = match shutdown_signal() {
         Ok(f) => f,

@@ -4,6 +4,7 @@
 pub mod convert;
 pub mod limits;
 pub mod sessions;
+pub mod study;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -38,6 +39,10 @@ pub struct ServerConfig {
     pub session_idle: Duration,
     /// Most sessions open at once.
     pub max_sessions: usize,
+    /// A study running longer is stopped (`DEADLINE_EXCEEDED`).
+    pub study_timeout: Duration,
+    /// Most studies running at once (`RESOURCE_EXHAUSTED` beyond).
+    pub max_studies: usize,
 }
 
 impl Default for ServerConfig {
@@ -48,6 +53,8 @@ impl Default for ServerConfig {
             limits: Limits::default(),
             session_idle: Duration::from_secs(300),
             max_sessions: 1024,
+            study_timeout: Duration::from_secs(300),
+            max_studies: 2,
         }
     }
 }
@@ -76,6 +83,7 @@ pub struct LtrMpcService {
     store: Arc<Store>,
     cache: Arc<ControllerCache>,
     sessions: Arc<Sessions>,
+    studies: Arc<study::Studies>,
 }
 
 fn store_status(e: StoreError) -> Status {
@@ -172,11 +180,17 @@ impl LtrMpcService {
     pub fn new(config: ServerConfig) -> Result<Self, ServeError> {
         let store = Arc::new(Store::open(&config.data_dir)?);
         Ok(Self {
-            config,
             store,
             cache: Arc::new(ControllerCache::default()),
             sessions: Arc::new(Sessions::default()),
+            studies: Arc::new(study::Studies::new(config.max_studies)),
+            config,
         })
+    }
+
+    /// Studies running now (their threads have not returned).
+    pub fn running_studies(&self) -> usize {
+        self.studies.running()
     }
 
     /// The session table (for the expiry task).
@@ -380,9 +394,23 @@ impl LtrMpc for LtrMpcService {
 
     async fn study(
         &self,
-        _request: Request<pb::StudyRequest>,
+        request: Request<pb::StudyRequest>,
     ) -> Result<Response<Self::StudyStream>, Status> {
-        Err(Status::unimplemented("Study lands with the studies issue"))
+        let req = request.into_inner();
+        if req.controller_id.is_empty() {
+            return Err(convert::invalid("controller_id", "required"));
+        }
+        let prep = self.prepared(&req.controller_id).await?;
+        let limits = &self.config.limits;
+        let job = study::study_request(&req, &prep.controller, limits)?;
+        let slot = self.studies.try_start()?;
+        let updates = study::spawn(
+            job,
+            slot,
+            self.config.study_timeout,
+            limits.max_report_bytes,
+        );
+        Ok(Response::new(Box::pin(updates)))
     }
 }
 
@@ -509,7 +537,11 @@ where
     });
     let svc = LtrMpcServer::new(service)
         .max_decoding_message_size(max_msg)
-        .max_encoding_message_size(max_msg.max(16 << 20));
+        .max_encoding_message_size(
+            max_msg
+                .max(16 << 20)
+                .max(config.limits.max_report_bytes.saturating_add(1 << 20)),
+        );
     let result = tonic::transport::Server::builder()
         .add_service(health_service)
         .add_service(tonic::service::interceptor::InterceptedService::new(
