@@ -173,9 +173,7 @@ impl StudyCommand {
             }
             StudyCommand::Ltr { out, .. } => out.clone(),
         };
-        out.unwrap_or_else(|| {
-            Path::new("ltrmpc-out").join(format!("{}.json", self.kind()))
-        })
+        out.unwrap_or_else(|| Path::new("ltrmpc-out").join(format!("{}.json", self.kind())))
     }
 
     /// The `StudyRequest` of these flags.

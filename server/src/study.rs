@@ -99,6 +99,10 @@ impl From<SimError> for StudyError {
 /// The progress callback: `(fraction in [0, 1], stage) -> keep going`.
 pub type Progress<'a> = &'a dyn Fn(f64, &str) -> bool;
 
+/// Most samples of a simulated loop between two progress calls, so that a cancelled study stops
+/// within this many steps however long it is.
+const PROGRESS_EVERY_MAX: usize = 10;
+
 fn report(progress: Progress<'_>, fraction: f64, stage: &str) -> Result<(), StudyError> {
     if progress(fraction.clamp(0.0, 1.0), stage) {
         Ok(())
@@ -206,7 +210,7 @@ fn run_loop(
         active_bounds: Vec::with_capacity(steps),
     };
     let mut r = Vec::with_capacity(horizon * reference.dim());
-    let every = (steps / 100).max(1);
+    let every = (steps / 100).clamp(1, PROGRESS_EVERY_MAX);
     for k in 0..steps {
         if k % every == 0 {
             progress(k as f64 / steps as f64)?;
@@ -1034,7 +1038,7 @@ pub fn prediction(
     let mut u_app = Vec::with_capacity(steps);
     let mut sat = 0usize;
     let mut r = Vec::new();
-    let every = (steps / 50).max(1);
+    let every = (steps / 50).clamp(1, PROGRESS_EVERY_MAX);
     for k in 0..steps {
         if k % every == 0 {
             report(

@@ -73,7 +73,10 @@ fn status(e: ClientError) -> tonic::Status {
 }
 
 /// Every progress fraction, and the one report (asserting it is the last message).
-async fn collect(client: &mut Client, req: pb::StudyRequest) -> (Vec<pb::StudyProgress>, pb::StudyReport) {
+async fn collect(
+    client: &mut Client,
+    req: pb::StudyRequest,
+) -> (Vec<pb::StudyProgress>, pb::StudyReport) {
     let mut stream = client.study(req).await.expect("study accepted");
     let mut progress = Vec::new();
     let mut report = None;
@@ -91,7 +94,12 @@ async fn collect(client: &mut Client, req: pb::StudyRequest) -> (Vec<pb::StudyPr
     }
     let report = report.expect("one report");
     for w in progress.windows(2) {
-        assert!(w[0].fraction <= w[1].fraction, "{} then {}", w[0].fraction, w[1].fraction);
+        assert!(
+            w[0].fraction <= w[1].fraction,
+            "{} then {}",
+            w[0].fraction,
+            w[1].fraction
+        );
     }
     assert!(progress.iter().all(|p| (0.0..=1.0).contains(&p.fraction)));
     (progress, report)
@@ -137,7 +145,10 @@ async fn tracking_study_streams_progress_then_one_report() {
     }
     // the headline numbers are those of the JSON
     assert_eq!(report.tracking_runs.len(), 2);
-    assert_eq!(report.tracking_runs[1].solver, pb::Solver::ClarabelQp as i32);
+    assert_eq!(
+        report.tracking_runs[1].solver,
+        pb::Solver::ClarabelQp as i32
+    );
     for (s, run) in report.tracking_runs.iter().zip(&rep.runs) {
         let rmse: Vec<f64> = run.outputs.iter().map(|o| o.rmse).collect();
         assert_eq!(s.rmse, rmse);
@@ -261,11 +272,7 @@ async fn bad_parameters_name_the_field() {
             Code::InvalidArgument,
             "tracking.reference.waypoints.points[2][0]: must be finite",
         ),
-        (
-            ltr(&id, vec![]),
-            Code::InvalidArgument,
-            "ltr.rho: required",
-        ),
+        (ltr(&id, vec![]), Code::InvalidArgument, "ltr.rho: required"),
         (
             ltr(&id, vec![1e-3, -1e-3]),
             Code::InvalidArgument,
@@ -291,7 +298,10 @@ async fn bad_parameters_name_the_field() {
             "kind: required",
         ),
         (
-            tracking("0123456789abcdef0123456789abcdef", pb::TrackingStudy::default()),
+            tracking(
+                "0123456789abcdef0123456789abcdef",
+                pb::TrackingStudy::default(),
+            ),
             Code::NotFound,
             "controller_id 0123456789abcdef0123456789abcdef",
         ),
@@ -311,7 +321,11 @@ async fn bad_parameters_name_the_field() {
         spec.formulation = pb::Formulation::Regulator as i32;
         spec.horizon = 10;
     }
-    let reg_id = client.tune(reg).await.expect("regulator tunes").controller_id;
+    let reg_id = client
+        .tune(reg)
+        .await
+        .expect("regulator tunes")
+        .controller_id;
     let e = status(
         client
             .study(tracking(&reg_id, pb::TrackingStudy::default()))
@@ -374,6 +388,11 @@ async fn dropping_the_stream_stops_the_study_and_frees_its_slot() {
         "long study: {fraction:.3} done after {:.2} s (whole ≈ {whole:.1} s); slot freed {freed:.3} s \
          after the drop",
         at.as_secs_f64()
+    );
+    // the loop checks for cancellation at least every 10 samples
+    assert!(
+        freed < 1.0,
+        "the slot was freed {freed:.3} s after the drop"
     );
     assert!(
         whole > 10.0 * (at.as_secs_f64() + freed),
@@ -444,11 +463,15 @@ async fn study_needs_the_token() {
     let mut anon = Client::connect(&srv.url(), None).await.expect("connect");
     let e = status(anon.study(req.clone()).await.expect_err("no token"));
     assert_eq!(e.code(), Code::Unauthenticated);
-    let mut wrong = Client::connect(&srv.url(), Some("nope")).await.expect("connect");
+    let mut wrong = Client::connect(&srv.url(), Some("nope"))
+        .await
+        .expect("connect");
     let e = status(wrong.study(req.clone()).await.expect_err("wrong token"));
     assert_eq!(e.code(), Code::Unauthenticated);
     // with the token the same request reaches the handler
-    let mut ok = Client::connect(&srv.url(), Some("s3cret")).await.expect("connect");
+    let mut ok = Client::connect(&srv.url(), Some("s3cret"))
+        .await
+        .expect("connect");
     let e = status(ok.study(req).await.expect_err("unknown controller"));
     assert_eq!(e.code(), Code::NotFound);
     srv.stop().await;

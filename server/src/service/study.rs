@@ -31,7 +31,7 @@ use crate::study::{
     self, LtrParams, LtrReport, ObserverDesign, PredictionParams, PredictionReport, StudyError,
     TrackingParams, TrackingReport,
 };
-use crate::tuning::{Formulation, GainTable, ObserverSpec, Plant, TunedController, TuningSpec};
+use crate::tuning::{Formulation, GainTable, ObserverSpec, Plant, TunedController};
 
 /// Bytes a JSON number may take at most (with its separator), for the report size estimate.
 const BYTES_PER_VALUE: usize = 24;
@@ -56,21 +56,17 @@ pub enum StudyJob {
         /// The parameters.
         params: TrackingParams,
     },
-    /// The `prediction` study on a stored plant and spec.
+    /// The `prediction` study on the controller's (stored) plant and spec.
     Prediction {
-        /// The stored plant.
-        plant: Plant,
-        /// The stored spec.
-        spec: TuningSpec,
+        /// The controller.
+        ctrl: Arc<TunedController>,
         /// The parameters.
         params: PredictionParams,
     },
-    /// The `ltr` study on a stored plant and spec.
+    /// The `ltr` study on the controller's (stored) plant and spec.
     Ltr {
-        /// The stored plant.
-        plant: Plant,
-        /// The stored spec.
-        spec: TuningSpec,
+        /// The controller.
+        ctrl: Arc<TunedController>,
         /// The parameters.
         params: LtrParams,
     },
@@ -100,20 +96,13 @@ impl StudyJob {
                 let rep = study::tracking(Arc::clone(ctrl), params, progress).map_err(fail)?;
                 (to_json(&rep)?, tracking_summary(&rep, &params.solvers))
             }
-            StudyJob::Prediction {
-                plant,
-                spec,
-                params,
-            } => {
-                let rep = study::prediction(plant, spec, params, progress).map_err(fail)?;
+            StudyJob::Prediction { ctrl, params } => {
+                let rep =
+                    study::prediction(&ctrl.plant, &ctrl.spec, params, progress).map_err(fail)?;
                 (to_json(&rep)?, prediction_summary(&rep))
             }
-            StudyJob::Ltr {
-                plant,
-                spec,
-                params,
-            } => {
-                let rep = study::ltr(plant, spec, params, progress).map_err(fail)?;
+            StudyJob::Ltr { ctrl, params } => {
+                let rep = study::ltr(&ctrl.plant, &ctrl.spec, params, progress).map_err(fail)?;
                 (to_json(&rep)?, ltr_summary(&rep))
             }
         };
@@ -215,7 +204,11 @@ fn ltr_summary(rep: &LtrReport) -> pb::StudyReport {
     let warnings = rep
         .points
         .iter()
-        .flat_map(|p| p.warnings.iter().map(move |w| format!("ρ = {:e}: {w}", p.rho)))
+        .flat_map(|p| {
+            p.warnings
+                .iter()
+                .map(move |w| format!("ρ = {:e}: {w}", p.rho))
+        })
         .collect();
     let ltr_points = rep
         .points
@@ -554,7 +547,9 @@ fn true_plant(
         if let Some((f, _)) = present.iter().find(|(_, p)| *p) {
             return Err(invalid(
                 &format!("{field}.{f}"),
-                format!("must be absent when {field}.nominal is set (the controller's plant is used)"),
+                format!(
+                    "must be absent when {field}.nominal is set (the controller's plant is used)"
+                ),
             ));
         }
         let (n, m, l) = (plant.n(), plant.m(), plant.l());
@@ -580,9 +575,8 @@ fn true_plant(
     } else {
         let req = |name: &str, m: &Option<pb::Matrix>| -> Result<Mat, Status> {
             let f = format!("{field}.{name}");
-            matrix(&f, m.as_ref(), limits)?.ok_or_else(|| {
-                invalid(&f, format!("required (or set {field}.nominal)"))
-            })
+            matrix(&f, m.as_ref(), limits)?
+                .ok_or_else(|| invalid(&f, format!("required (or set {field}.nominal)")))
         };
         let a = req("a", &t.a)?;
         let b = req("b", &t.b)?;
@@ -750,7 +744,7 @@ fn tracking(
 
 fn prediction(
     q: &pb::PredictionStudy,
-    ctrl: &TunedController,
+    ctrl: &Arc<TunedController>,
     limits: &Limits,
 ) -> Result<StudyJob, Status> {
     let ts = ctrl.spec.sample_time;
@@ -768,7 +762,9 @@ fn prediction(
     if let ObserverSpec::Kalman { disturbance, .. } = &ctrl.spec.observer {
         // A Kalman controller has no ω_B for the loop-shaping designs: compare the Kalman
         // baselines, driven by its own design.
-        params.designs.retain(|d| matches!(d, ObserverDesign::Kalman(_)));
+        params
+            .designs
+            .retain(|d| matches!(d, ObserverDesign::Kalman(_)));
         params.driver = ObserverDesign::Kalman(*disturbance);
     }
     count_limit(
@@ -825,7 +821,8 @@ fn prediction(
         params.warmup = finite_non_negative("prediction.warmup", w)?;
     }
     if let Some(tau) = q.kalman_disturbance_time {
-        params.kalman_disturbance_time = finite_positive("prediction.kalman_disturbance_time", tau)?;
+        params.kalman_disturbance_time =
+            finite_positive("prediction.kalman_disturbance_time", tau)?;
     }
     if let Some(s) = q.schedule_input_gain {
         params.schedule_input_gain = s;
@@ -866,13 +863,12 @@ fn prediction(
         "shorten the study, or ask for fewer traces or designs",
     )?;
     Ok(StudyJob::Prediction {
-        plant: ctrl.plant.clone(),
-        spec: ctrl.spec.clone(),
+        ctrl: Arc::clone(ctrl),
         params,
     })
 }
 
-fn ltr(q: &pb::LtrStudy, ctrl: &TunedController, limits: &Limits) -> Result<StudyJob, Status> {
+fn ltr(q: &pb::LtrStudy, ctrl: &Arc<TunedController>, limits: &Limits) -> Result<StudyJob, Status> {
     if q.rho.is_empty() {
         return Err(invalid("ltr.rho", "required: name at least one ρ"));
     }
@@ -897,8 +893,7 @@ fn ltr(q: &pb::LtrStudy, ctrl: &TunedController, limits: &Limits) -> Result<Stud
         }
     };
     Ok(StudyJob::Ltr {
-        plant: ctrl.plant.clone(),
-        spec: ctrl.spec.clone(),
+        ctrl: Arc::clone(ctrl),
         params: LtrParams {
             rhos: q.rho.clone(),
             formulation,
@@ -1280,7 +1275,11 @@ mod tests {
         for (t, prefix) in cases {
             let e = err(&tracking_req(t), &c);
             assert_eq!(e.code(), tonic::Code::InvalidArgument, "{}", e.message());
-            assert!(e.message().starts_with(prefix), "{} vs {prefix}", e.message());
+            assert!(
+                e.message().starts_with(prefix),
+                "{} vs {prefix}",
+                e.message()
+            );
         }
     }
 
