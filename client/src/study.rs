@@ -75,7 +75,7 @@ pub struct PlantArgs {
     #[arg(long)]
     pub nominal: bool,
     /// Simulated duration, s (default: the reference's).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Output file (default: ./ltrmpc-out/<kind>.json).
     #[arg(long)]
@@ -115,7 +115,7 @@ pub enum StudyCommand {
         #[arg(long)]
         hold: bool,
         /// Settling band as a fraction of each move (default 0.02).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         settling_band: Option<f64>,
     },
     /// Open-loop output prediction per observer design (the paper's Fig. 3).
@@ -130,10 +130,10 @@ pub enum StudyCommand {
         #[arg(long)]
         driver: Option<String>,
         /// Prediction horizons, s, comma-separated (default: 0.6,1.5,3).
-        #[arg(long, value_delimiter = ',')]
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
         horizons: Vec<f64>,
         /// Instants before this time are not scored, s (default 5).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         warmup: Option<f64>,
         /// Example traces per design (default 4).
         #[arg(long)]
@@ -144,7 +144,12 @@ pub enum StudyCommand {
         /// The stored controller.
         controller_id: String,
         /// The input weights ρ, comma-separated.
-        #[arg(long, value_delimiter = ',', required = true)]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            required = true,
+            allow_negative_numbers = true
+        )]
         rho: Vec<f64>,
         /// The MPC form (default: the controller's).
         #[arg(long)]

@@ -33,8 +33,9 @@ use crate::study::{
 };
 use crate::tuning::{Formulation, GainTable, ObserverSpec, Plant, TunedController};
 
-/// Bytes a JSON number may take at most (with its separator), for the report size estimate.
-const BYTES_PER_VALUE: usize = 24;
+/// Bytes a JSON number may take at most (`-2.2250738585072014e-308` and its separator), for the
+/// report size estimate.
+const BYTES_PER_VALUE: usize = 25;
 
 /// Progress updates buffered for a slow client before further ones are dropped.
 const PROGRESS_BUFFER: usize = 16;
@@ -1351,6 +1352,46 @@ mod tests {
             },
         );
         assert_eq!(s.message(), "ltr.rho[2]: r");
+    }
+
+    #[test]
+    fn prediction_on_a_kalman_controller_defaults_to_the_kalman_designs() {
+        let mut spec = quadrotor::spec(WeightPreset::InputDisturbance);
+        spec.observer = ObserverSpec::Kalman {
+            process_noise: None,
+            measurement_noise: None,
+            disturbance: crate::tuning::DisturbanceModel::InputIntegrators,
+        };
+        let c = Arc::new(tuning::tune_without_sweep(&quadrotor::plant(), &spec).expect("tunes"));
+        let pred = |designs: Vec<String>| pb::StudyRequest {
+            controller_id: "x".into(),
+            kind: Some(pb::study_request::Kind::Prediction(pb::PredictionStudy {
+                designs,
+                ..Default::default()
+            })),
+        };
+        let StudyJob::Prediction { params, .. } =
+            study_request(&pred(vec![]), &c, &Limits::default()).expect("valid")
+        else {
+            panic!("prediction job")
+        };
+        let names: Vec<&str> = params.designs.iter().map(|d| d.name()).collect();
+        assert_eq!(
+            names,
+            [
+                "kalman_nominal",
+                "kalman_output_integrators",
+                "kalman_input_integrators"
+            ]
+        );
+        assert_eq!(params.driver.name(), "kalman_input_integrators");
+        let e = err(&pred(vec!["kalman_nominal".into(), "static".into()]), &c);
+        assert_eq!(e.code(), tonic::Code::FailedPrecondition);
+        assert!(
+            e.message().starts_with("prediction.designs[1]:"),
+            "{}",
+            e.message()
+        );
     }
 
     #[test]
