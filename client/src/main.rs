@@ -60,6 +60,11 @@ enum Command {
     },
     /// Plots and report.md of study report JSON files (no server needed).
     Plot(ltrmpc_client::plot_cmd::PlotArgs),
+    /// Run a study on the server and write its report (JSON) to a file.
+    Study {
+        #[command(subcommand)]
+        command: ltrmpc_client::study::StudyCommand,
+    },
 }
 
 #[derive(Subcommand)]
@@ -201,6 +206,12 @@ async fn run(cli: Cli) -> Result<(), String> {
                     info.solve_time_us
                 );
             }
+        }
+        Command::Study { command } => {
+            let mut client = connect().await?;
+            ltrmpc_client::study::run(&mut client, command)
+                .await
+                .map_err(|e| e.to_string())?;
         }
     }
     Ok(())
