@@ -1,5 +1,6 @@
 //! Typed async client of the ltrmpc service, and the TOML/JSON request files of the command line.
 
+pub mod demo;
 pub mod file;
 pub mod plot;
 pub mod plot_cmd;

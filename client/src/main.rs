@@ -7,6 +7,9 @@ use ltrmpc_client::file::TuneFile;
 use ltrmpc_client::Client;
 use ltrmpc_proto::v1 as pb;
 
+/// The server the commands talk to without `--server`.
+const DEFAULT_SERVER: &str = "http://127.0.0.1:50051";
+
 #[derive(Parser)]
 #[command(
     name = "ltrmpc",
@@ -14,9 +17,9 @@ use ltrmpc_proto::v1 as pb;
     about = "Tune and run output-feedback MPC by the frequency-domain method"
 )]
 struct Cli {
-    /// Server URL.
-    #[arg(long, global = true, default_value = "http://127.0.0.1:50051")]
-    server: String,
+    /// Server URL (default http://127.0.0.1:50051; `demo` starts its own server without it).
+    #[arg(long, global = true)]
+    server: Option<String>,
     /// Bearer token (default: $LTRMPC_TOKEN).
     #[arg(long, global = true, env = "LTRMPC_TOKEN", hide_env_values = true)]
     token: Option<String>,
@@ -57,6 +60,22 @@ enum Command {
         /// Reference (p values held, or N·p preview), comma-separated.
         #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
         reference: Vec<f64>,
+    },
+    /// The whole reproduction (tune the quadrotor, the three studies, normal and aggressive
+    /// references) through a server started in process (or --server), with the report and plots.
+    Demo {
+        /// Output directory.
+        #[arg(long, default_value = "ltrmpc-out")]
+        out: std::path::PathBuf,
+        /// Plot format: svg or png.
+        #[arg(long, default_value = "svg")]
+        format: ltrmpc_client::plot::Format,
+        /// Shorten the simulated runs to this many seconds (default: the whole references).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// No progress bars.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Plots and report.md of study report JSON files (no server needed).
     Plot(ltrmpc_client::plot_cmd::PlotArgs),
@@ -129,11 +148,39 @@ fn print_tune(resp: &pb::TuneResponse, full: bool) {
 
 async fn run(cli: Cli) -> Result<(), String> {
     let connect = || async {
-        Client::connect(&cli.server, cli.token.as_deref())
-            .await
-            .map_err(|e| e.to_string())
+        Client::connect(
+            cli.server.as_deref().unwrap_or(DEFAULT_SERVER),
+            cli.token.as_deref(),
+        )
+        .await
+        .map_err(|e| e.to_string())
     };
     match &cli.command {
+        Command::Demo {
+            out,
+            format,
+            duration,
+            quiet,
+        } => {
+            let opts = ltrmpc_client::demo::DemoOptions {
+                server: cli.server.clone(),
+                token: cli.token.clone(),
+                out: out.clone(),
+                format: *format,
+                duration: *duration,
+                progress: !quiet,
+            };
+            let outcome = ltrmpc_client::demo::run(&opts)
+                .await
+                .map_err(|e| e.to_string())?;
+            print!("{}", outcome.summary);
+            println!(
+                "wrote {} and {} files in {:.1} s",
+                outcome.report.display(),
+                outcome.files.len(),
+                outcome.elapsed.as_secs_f64()
+            );
+        }
         Command::Plot(args) => {
             let (path, table) = ltrmpc_client::plot_cmd::run(args).map_err(|e| e.to_string())?;
             print!("{table}");

@@ -1,0 +1,58 @@
+//! `ltrmpc demo` end to end through an in-process server (shortened runs): every study file,
+//! every plot and the report are written, and the report carries the demo's own section.
+
+use ltrmpc_client::demo::{self, DemoOptions};
+use ltrmpc_client::plot::Format;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn demo_writes_the_studies_the_plots_and_the_report() {
+    let out = std::env::temp_dir().join(format!("ltrmpc-demo-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let opts = DemoOptions {
+        out: out.clone(),
+        format: Format::Svg,
+        duration: Some(12.0),
+        progress: false,
+        ..DemoOptions::default()
+    };
+    let outcome = demo::run(&opts).await.expect("the demo runs");
+    for name in [
+        "tracking_normal.json",
+        "tracking_aggressive.json",
+        "prediction.json",
+        "ltr.json",
+        "report.md",
+        "tracking_aggressive_inputs.svg",
+        "tracking_normal_xy.svg",
+        "prediction_rmse.svg",
+        "ltr_loops.svg",
+    ] {
+        let p = out.join(name);
+        let len = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 100, "{} missing or empty", p.display());
+    }
+    for f in &outcome.files {
+        assert!(f.exists(), "{} listed but not written", f.display());
+    }
+    let md = std::fs::read_to_string(&outcome.report).expect("report");
+    assert!(md.contains("## How this run was made"), "demo section");
+    assert!(md.contains("SOLVER_CLARABEL_QP round trip"), "round trips");
+    // every plot the report embeds exists
+    for line in md.lines().filter(|l| l.starts_with("![")) {
+        let file = line
+            .rsplit_once('(')
+            .and_then(|(_, f)| f.strip_suffix(')'))
+            .expect("image link");
+        assert!(out.join(file).exists(), "{file} embedded but missing");
+    }
+    // the aggressive study file parses back into the domain report with two runs
+    let doc: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("tracking_aggressive.json")).expect("read"),
+    )
+    .expect("json");
+    let rep: ltrmpc::study::TrackingReport =
+        serde_json::from_value(doc["report"].clone()).expect("tracking report");
+    assert_eq!(rep.runs.len(), 2);
+    assert!(outcome.summary.contains("prediction"));
+    let _ = std::fs::remove_dir_all(&out);
+}
