@@ -1,6 +1,7 @@
 //! Typed async client of the ltrmpc service, and the TOML/JSON request files of the command line.
 
 pub mod file;
+pub mod load;
 
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_proto::v1::ltr_mpc_client::LtrMpcClient;
@@ -28,6 +29,34 @@ pub enum ClientError {
     /// The token cannot be sent as metadata.
     #[error("the token contains characters not allowed in gRPC metadata")]
     Token,
+    /// The TLS settings are unusable (unreadable CA file, bad PEM).
+    #[error("TLS: {0}")]
+    Tls(String),
+}
+
+/// TLS of the client: the CA certificate (PEM) that signed the server's certificate, and the name
+/// to check the certificate against (default: the URL's host). Without a CA the system's roots are
+/// used.
+#[derive(Clone, Debug, Default)]
+pub struct ClientTls {
+    /// PEM of the CA certificate(s) to trust.
+    pub ca_pem: Option<Vec<u8>>,
+    /// Server name in the certificate, when it differs from the URL's host.
+    pub domain: Option<String>,
+}
+
+impl ClientTls {
+    /// Trust the CA certificate(s) in the PEM file `path`.
+    pub fn from_ca_file(path: &str) -> Result<Self, ClientError> {
+        let pem = std::fs::read(path).map_err(|e| ClientError::Tls(format!("{path}: {e}")))?;
+        if !String::from_utf8_lossy(&pem).contains("-----BEGIN CERTIFICATE-----") {
+            return Err(ClientError::Tls(format!("{path}: no PEM certificate")));
+        }
+        Ok(Self {
+            ca_pem: Some(pem),
+            domain: None,
+        })
+    }
 }
 
 /// Adds `authorization: Bearer <token>` to every call when a token is set.
@@ -54,10 +83,39 @@ pub struct Client {
 }
 
 impl Client {
-    /// Connect to `url` (e.g. `http://127.0.0.1:50051`) with an optional bearer token.
+    /// Connect to `url` (e.g. `http://127.0.0.1:50051`) with an optional bearer token; an
+    /// `https://` URL uses TLS with the system's roots.
     pub async fn connect(url: &str, token: Option<&str>) -> Result<Self, ClientError> {
-        let endpoint = Endpoint::from_shared(url.to_string())
+        Self::connect_with(url, token, None).await
+    }
+
+    /// As [`Client::connect`], with TLS settings (which need an `https://` URL).
+    pub async fn connect_with(
+        url: &str,
+        token: Option<&str>,
+        tls: Option<&ClientTls>,
+    ) -> Result<Self, ClientError> {
+        let mut endpoint = Endpoint::from_shared(url.to_string())
             .map_err(|_| ClientError::Url(url.to_string()))?;
+        let https = url.starts_with("https://");
+        if tls.is_some() && !https {
+            return Err(ClientError::Tls(format!(
+                "TLS settings need an https:// server URL, got {url}"
+            )));
+        }
+        if https {
+            let mut cfg = tonic::transport::ClientTlsConfig::new();
+            match tls.and_then(|t| t.ca_pem.as_ref()) {
+                Some(pem) => cfg = cfg.ca_certificate(tonic::transport::Certificate::from_pem(pem)),
+                None => cfg = cfg.with_native_roots(),
+            }
+            if let Some(d) = tls.and_then(|t| t.domain.as_ref()) {
+                cfg = cfg.domain_name(d.clone());
+            }
+            endpoint = endpoint
+                .tls_config(cfg)
+                .map_err(|e| ClientError::Tls(e.to_string()))?;
+        }
         let channel = endpoint
             .tcp_nodelay(true)
             .connect()

@@ -20,6 +20,9 @@ struct Cli {
     /// Bearer token (default: $LTRMPC_TOKEN).
     #[arg(long, global = true, env = "LTRMPC_TOKEN", hide_env_values = true)]
     token: Option<String>,
+    /// PEM file of the CA that signed the server's TLS certificate (with an https:// --server).
+    #[arg(long, global = true)]
+    tls_ca: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -58,6 +61,65 @@ enum Command {
         #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
         reference: Vec<f64>,
     },
+    /// Load test: K concurrent Control streams × S steps; reports throughput, latency, losses.
+    Load(LoadArgs),
+}
+
+#[derive(clap::Args)]
+struct LoadArgs {
+    /// Concurrent sessions K.
+    #[arg(long, default_value_t = 64)]
+    sessions: usize,
+    /// Steps S per session.
+    #[arg(long, default_value_t = 5000)]
+    steps: u64,
+    /// Controller to run (default: tune the built-in quadrotor example).
+    #[arg(long)]
+    controller: Option<String>,
+    /// Solver: ls, clarabel or osqp.
+    #[arg(long, default_value = "ls")]
+    solver: String,
+    /// Steps in flight per stream (1 = lock-step, as a control loop).
+    #[arg(long, default_value_t = 1)]
+    window: usize,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 600)]
+    timeout_secs: u64,
+}
+
+async fn load(client: Client, args: &LoadArgs) -> Result<(), String> {
+    use ltrmpc_client::load;
+    let solver = match args.solver.as_str() {
+        "ls" => pb::Solver::UnconstrainedLs,
+        "clarabel" => pb::Solver::ClarabelQp,
+        "osqp" => pb::Solver::OsqpQp,
+        other => return Err(format!("--solver: unknown {other:?} (ls, clarabel, osqp)")),
+    };
+    let id = match &args.controller {
+        Some(id) => id.clone(),
+        None => {
+            let file: TuneFile =
+                toml::from_str(load::QUADROTOR_EXAMPLE).map_err(|e| e.to_string())?;
+            let mut c = client.clone();
+            c.tune(file.to_request()?)
+                .await
+                .map_err(|e| e.to_string())?
+                .controller_id
+        }
+    };
+    let cfg = load::LoadConfig {
+        solver,
+        window: args.window,
+        timeout: std::time::Duration::from_secs(args.timeout_secs),
+        ..load::LoadConfig::new(id, args.sessions, args.steps)
+    };
+    let report = load::run(&client, &cfg).await.map_err(|e| e.to_string())?;
+    println!("{report}");
+    if report.is_clean() {
+        Ok(())
+    } else {
+        Err("steps were lost, duplicated, reordered or failed".into())
+    }
 }
 
 #[derive(Subcommand)]
@@ -121,12 +183,17 @@ fn print_tune(resp: &pb::TuneResponse, full: bool) {
 }
 
 async fn run(cli: Cli) -> Result<(), String> {
+    let tls = match &cli.tls_ca {
+        Some(path) => Some(ltrmpc_client::ClientTls::from_ca_file(path).map_err(|e| e.to_string())?),
+        None => None,
+    };
     let connect = || async {
-        Client::connect(&cli.server, cli.token.as_deref())
+        Client::connect_with(&cli.server, cli.token.as_deref(), tls.as_ref())
             .await
             .map_err(|e| e.to_string())
     };
     match &cli.command {
+        Command::Load(args) => load(connect().await?, args).await?,
         Command::Tune { file, full } => {
             let req = TuneFile::read(file)
                 .map_err(|e| e.to_string())?

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use clap::Parser;
 use std::time::Duration;
 
-use ltrmpc::service::{bind, serve_service, Limits, LtrMpcService, ServerConfig};
+use ltrmpc::service::{bind, serve_service, Limits, LtrMpcService, ServerConfig, TlsConfig};
 
 /// Tune output-feedback MPC by the frequency-domain method and run it step by step, over gRPC.
 #[derive(Parser, Debug)]
@@ -34,6 +34,27 @@ struct Args {
     /// Largest request message, bytes.
     #[arg(long, default_value_t = 4 << 20)]
     max_message_bytes: usize,
+    /// Largest number of decision variables N·m of a tuned controller.
+    #[arg(long, default_value_t = 1024)]
+    max_decision_variables: usize,
+    /// Largest N·m of a controller run by a QP solver (Clarabel, OSQP).
+    #[arg(long, default_value_t = 256)]
+    max_qp_decision_variables: usize,
+    /// Memory budget of all open sessions together (estimated), MiB.
+    #[arg(long, default_value_t = 4096)]
+    max_session_mib: u64,
+    /// Most tunings running at once (default: the number of CPUs).
+    #[arg(long)]
+    tune_concurrency: Option<usize>,
+    /// A tuning not finished after this many seconds answers DEADLINE_EXCEEDED.
+    #[arg(long, default_value_t = 60)]
+    tune_timeout_secs: u64,
+    /// Serve TLS with this PEM certificate chain (needs --tls-key).
+    #[arg(long, requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
 }
 
 /// Register SIGTERM and SIGINT handlers now (before the address is printed, so a signal sent
@@ -65,14 +86,31 @@ async fn main() -> ExitCode {
         max_states: args.max_states,
         max_horizon: args.max_horizon,
         max_message_bytes: args.max_message_bytes,
+        max_decision_variables: args.max_decision_variables,
+        max_qp_decision_variables: args.max_qp_decision_variables,
+        max_session_bytes: args.max_session_mib.saturating_mul(1 << 20),
         ..Limits::default()
     };
+    let tls = match (&args.tls_cert, &args.tls_key) {
+        (Some(cert), Some(key)) => match TlsConfig::from_files(cert, key) {
+            Ok(t) => Some(t),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
+        },
+        _ => None,
+    };
+    let defaults = ServerConfig::default();
     let config = ServerConfig {
         data_dir: args.data_dir,
         token: std::env::var("LTRMPC_TOKEN").ok().filter(|t| !t.is_empty()),
         limits,
         session_idle: Duration::from_secs(args.session_idle_secs.max(1)),
         max_sessions: args.max_sessions,
+        tls,
+        tune_concurrency: args.tune_concurrency.unwrap_or(defaults.tune_concurrency),
+        tune_timeout: Duration::from_secs(args.tune_timeout_secs.max(1)),
     };
     let shutdown = match shutdown_signal() {
         Ok(f) => f,

@@ -281,6 +281,16 @@ pub fn tune_request(req: &pb::TuneRequest, limits: &Limits) -> Result<(Plant, Tu
             ),
         ));
     }
+    let decisions = (spec_pb.horizon as usize).saturating_mul(m);
+    if decisions > limits.max_decision_variables {
+        return Err(invalid(
+            "spec.horizon",
+            format!(
+                "N·m = {} × {m} = {decisions} decision variables exceed the limit of {}",
+                spec_pb.horizon, limits.max_decision_variables
+            ),
+        ));
+    }
     let observer_pb = spec_pb
         .observer
         .as_ref()

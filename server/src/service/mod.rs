@@ -23,7 +23,78 @@ pub use limits::Limits;
 use crate::session::{Prepared, Session, SessionError, SolveStatus, SolverKind, StepOutput};
 use crate::store::{controller_id, Store, StoreError};
 use crate::tuning;
-use sessions::{ControllerCache, Sessions};
+use sessions::{ControllerCache, Full, Sessions};
+
+/// TLS of the server: a PEM certificate chain and its PEM private key.
+#[derive(Clone)]
+pub struct TlsConfig {
+    /// The certificate chain, PEM.
+    pub cert_pem: Vec<u8>,
+    /// The private key, PEM.
+    pub key_pem: Vec<u8>,
+}
+
+impl std::fmt::Debug for TlsConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TlsConfig")
+            .field("cert_pem", &format_args!("{} bytes", self.cert_pem.len()))
+            .finish_non_exhaustive()
+    }
+}
+
+impl TlsConfig {
+    /// Read the certificate and key files (PEM); the error names the file that failed.
+    pub fn from_files(cert: &std::path::Path, key: &std::path::Path) -> Result<Self, ServeError> {
+        let read = |p: &std::path::Path, what: &'static str| {
+            std::fs::read(p).map_err(|source| ServeError::Tls {
+                what,
+                path: p.display().to_string(),
+                reason: source.to_string(),
+            })
+        };
+        let cert_pem = read(cert, "certificate")?;
+        let key_pem = read(key, "private key")?;
+        let is_pem = |b: &[u8]| String::from_utf8_lossy(b).contains("-----BEGIN ");
+        if !is_pem(&cert_pem) {
+            return Err(ServeError::Tls {
+                what: "certificate",
+                path: cert.display().to_string(),
+                reason: "not a PEM file".into(),
+            });
+        }
+        if !is_pem(&key_pem) {
+            return Err(ServeError::Tls {
+                what: "private key",
+                path: key.display().to_string(),
+                reason: "not a PEM file".into(),
+            });
+        }
+        let tls = Self { cert_pem, key_pem };
+        tls.server_config().map_err(|reason| ServeError::Tls {
+            what: "certificate and key",
+            path: format!("{} and {}", cert.display(), key.display()),
+            reason,
+        })?;
+        Ok(tls)
+    }
+
+    /// The tonic server configuration (parses the PEM data).
+    fn server_config(&self) -> Result<tonic::transport::ServerTlsConfig, String> {
+        let identity = tonic::transport::Identity::from_pem(&self.cert_pem, &self.key_pem);
+        let cfg = tonic::transport::ServerTlsConfig::new().identity(identity);
+        // Building the acceptor parses the certificate and key: do it once to report errors early.
+        tonic::transport::Server::builder()
+            .tls_config(cfg.clone())
+            .map_err(|e| {
+                use std::error::Error;
+                match e.source() {
+                    Some(src) => format!("{e}: {src}"),
+                    None => e.to_string(),
+                }
+            })?;
+        Ok(cfg)
+    }
+}
 
 /// Server configuration (command-line flags of `ltrmpc-server`).
 #[derive(Clone, Debug)]
@@ -38,6 +109,12 @@ pub struct ServerConfig {
     pub session_idle: Duration,
     /// Most sessions open at once.
     pub max_sessions: usize,
+    /// Serve TLS with this certificate and key (plaintext when absent).
+    pub tls: Option<TlsConfig>,
+    /// Most tunings (`Tune`, or re-tuning a stored controller) running at once; more wait.
+    pub tune_concurrency: usize,
+    /// A tuning not finished (waiting included) after this long answers `DEADLINE_EXCEEDED`.
+    pub tune_timeout: Duration,
 }
 
 impl Default for ServerConfig {
@@ -48,6 +125,9 @@ impl Default for ServerConfig {
             limits: Limits::default(),
             session_idle: Duration::from_secs(300),
             max_sessions: 1024,
+            tls: None,
+            tune_concurrency: std::thread::available_parallelism().map_or(2, |n| n.get()),
+            tune_timeout: Duration::from_secs(60),
         }
     }
 }
@@ -67,6 +147,16 @@ pub enum ServeError {
     /// The store could not be opened.
     #[error("{0}")]
     Store(#[from] StoreError),
+    /// A TLS file could not be read or used.
+    #[error("TLS {what} {path}: {reason}")]
+    Tls {
+        /// Which file: certificate or private key.
+        what: &'static str,
+        /// Its path.
+        path: String,
+        /// Why.
+        reason: String,
+    },
 }
 
 /// The `ltrmpc.v1.LtrMpc` service.
@@ -76,6 +166,7 @@ pub struct LtrMpcService {
     store: Arc<Store>,
     cache: Arc<ControllerCache>,
     sessions: Arc<Sessions>,
+    tune_permits: Arc<tokio::sync::Semaphore>,
 }
 
 fn store_status(e: StoreError) -> Status {
@@ -171,17 +262,58 @@ impl LtrMpcService {
     /// A service with the given configuration, opening the store under `data_dir`.
     pub fn new(config: ServerConfig) -> Result<Self, ServeError> {
         let store = Arc::new(Store::open(&config.data_dir)?);
+        let permits = config.tune_concurrency.max(1);
         Ok(Self {
             config,
             store,
             cache: Arc::new(ControllerCache::default()),
             sessions: Arc::new(Sessions::default()),
+            tune_permits: Arc::new(tokio::sync::Semaphore::new(permits)),
         })
     }
 
     /// The session table (for the expiry task).
     pub fn sessions(&self) -> Arc<Sessions> {
         Arc::clone(&self.sessions)
+    }
+
+    /// Run a tuning `f` on the blocking pool, at most `tune_concurrency` at once, answering
+    /// `DEADLINE_EXCEEDED` after `tune_timeout` (the work itself, bounded by the size limits, runs to
+    /// its end and keeps its permit until then, so the memory of tunings in flight stays bounded).
+    async fn tuning_work<T, F>(&self, f: F) -> Result<T, Status>
+    where
+        T: Send + 'static,
+        F: FnOnce() -> Result<T, Status> + Send + 'static,
+    {
+        let timeout = self.config.tune_timeout;
+        let permits = Arc::clone(&self.tune_permits);
+        let work = async move {
+            let permit = permits
+                .acquire_owned()
+                .await
+                .map_err(|_| Status::unavailable("the server is shutting down"))?;
+            blocking(move || {
+                let r = f();
+                drop(permit);
+                r
+            })
+            .await
+        };
+        match tokio::time::timeout(timeout, work).await {
+            Ok(r) => r,
+            Err(_) => Err(Status::deadline_exceeded(format!(
+                "tuning did not finish within {:.1} s (the server's tune timeout)",
+                timeout.as_secs_f64()
+            ))),
+        }
+    }
+
+    /// The step context of this service.
+    fn step_context(&self) -> StepContext {
+        StepContext {
+            sessions: Arc::clone(&self.sessions),
+            limits: self.config.limits.clone(),
+        }
     }
 
     fn owner<T>(&self, req: &Request<T>) -> Option<String> {
@@ -205,11 +337,12 @@ impl LtrMpcService {
                 "controller_id {id}: no such controller"
             )));
         };
-        let prep = blocking(move || {
-            let ctrl = tuning::tune(&record.plant, &record.spec).map_err(tuning_status)?;
-            Prepared::new(Arc::new(ctrl)).map_err(session_status)
-        })
-        .await?;
+        let prep = self
+            .tuning_work(move || {
+                let ctrl = tuning::tune(&record.plant, &record.spec).map_err(tuning_status)?;
+                Prepared::new(Arc::new(ctrl)).map_err(session_status)
+            })
+            .await?;
         let prep = Arc::new(prep);
         self.cache.insert(id.to_string(), Arc::clone(&prep));
         Ok(prep)
@@ -220,10 +353,7 @@ impl LtrMpcService {
         req: &pb::StepRequest,
         token: Option<&str>,
     ) -> Result<pb::StepResponse, Status> {
-        StepContext {
-            sessions: Arc::clone(&self.sessions),
-        }
-        .step(req, token)
+        self.step_context().step(req, token)
     }
 }
 
@@ -244,13 +374,14 @@ impl LtrMpc for LtrMpcService {
         }
         let store = Arc::clone(&self.store);
         let id2 = id.clone();
-        let prep: Prepared = blocking(move || {
-            let ctrl = tuning::tune(&plant, &spec).map_err(tuning_status)?;
-            let prep = Prepared::new(Arc::new(ctrl)).map_err(session_status)?;
-            store.put(&id2, &plant, &spec).map_err(store_status)?;
-            Ok(prep)
-        })
-        .await?;
+        let prep: Prepared = self
+            .tuning_work(move || {
+                let ctrl = tuning::tune(&plant, &spec).map_err(tuning_status)?;
+                let prep = Prepared::new(Arc::new(ctrl)).map_err(session_status)?;
+                store.put(&id2, &plant, &spec).map_err(store_status)?;
+                Ok(prep)
+            })
+            .await?;
         let resp = convert::tune_response(&id, &prep.controller);
         self.cache.insert(id.clone(), Arc::new(prep));
         tracing::info!(controller_id = %id, "tuned");
@@ -280,16 +411,26 @@ impl LtrMpc for LtrMpcService {
         }
         let solver = solver_from(req.solver, "solver")?.unwrap_or(SolverKind::UnconstrainedLs);
         let prep = self.prepared(&req.controller_id).await?;
+        let limits = &self.config.limits;
+        check_qp_size(&prep.controller, solver, limits)?;
+        let bytes = solver_bytes(&prep.controller, solver);
         let session = Session::open(prep, solver, &req.initial_state, &req.previous_input)
             .map_err(session_status)?;
         let id = self
             .sessions
-            .insert(session, owner, self.config.max_sessions)
-            .ok_or_else(|| {
-                Status::resource_exhausted(format!(
+            .insert(
+                session,
+                owner,
+                self.config.max_sessions,
+                bytes,
+                limits.max_session_bytes,
+            )
+            .map_err(|full| match full {
+                Full::Sessions => Status::resource_exhausted(format!(
                     "{} sessions are open (the limit); close one first",
                     self.config.max_sessions
-                ))
+                )),
+                Full::Memory => memory_exhausted(bytes, limits),
             })?;
         Ok(Response::new(pb::OpenSessionResponse { session_id: id }))
     }
@@ -313,9 +454,7 @@ impl LtrMpc for LtrMpcService {
         let mut inbound = request.into_inner();
         let (tx, rx) = tokio::sync::mpsc::channel::<Result<pb::StepResponse, Status>>(64);
         let sessions = Arc::clone(&self.sessions);
-        let this = StepContext {
-            sessions: Arc::clone(&self.sessions),
-        };
+        let this = self.step_context();
         tokio::spawn(async move {
             let mut bound: Option<String> = None;
             let mut entry: Option<Arc<sessions::Entry>> = None;
@@ -386,9 +525,51 @@ impl LtrMpc for LtrMpcService {
     }
 }
 
+/// A QP solver on a controller larger than `max_qp_decision_variables` is refused.
+fn check_qp_size(
+    ctrl: &tuning::TunedController,
+    solver: SolverKind,
+    limits: &Limits,
+) -> Result<(), Status> {
+    let n = ctrl.spec.horizon.saturating_mul(ctrl.plant.b.ncols());
+    if solver != SolverKind::UnconstrainedLs && n > limits.max_qp_decision_variables {
+        return Err(convert::invalid(
+            "solver",
+            format!(
+                "this controller has N·m = {n} decision variables, over the limit of {} for a QP \
+                 solver; use SOLVER_UNCONSTRAINED_LS",
+                limits.max_qp_decision_variables
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Estimated memory of `solver` in one session of `ctrl` (see [`limits::session_bytes`]).
+fn solver_bytes(ctrl: &tuning::TunedController, solver: SolverKind) -> u64 {
+    let plant = &ctrl.plant;
+    limits::session_bytes(
+        ctrl.observer.a_nk.nrows() + ctrl.observer.a_dk.nrows(),
+        plant.b.ncols(),
+        plant.c_control.nrows().max(plant.c_meas.nrows()),
+        ctrl.spec.horizon,
+        solver != SolverKind::UnconstrainedLs,
+    )
+}
+
+fn memory_exhausted(bytes: u64, limits: &Limits) -> Status {
+    Status::resource_exhausted(format!(
+        "open sessions use the session memory budget of {} MiB (this one needs about {:.1} MiB); \
+         close one first",
+        limits.max_session_bytes >> 20,
+        bytes as f64 / (1u64 << 20) as f64
+    ))
+}
+
 /// What a streaming task needs to run steps.
 struct StepContext {
     sessions: Arc<Sessions>,
+    limits: Limits,
 }
 
 impl StepContext {
@@ -415,6 +596,17 @@ impl StepContext {
         let solver = solver_from(req.solver, "solver")?;
         guarded(|| {
             let mut s = entry.session.lock().unwrap_or_else(|p| p.into_inner());
+            let kind = solver.unwrap_or(s.solver());
+            if !entry.is_charged(kind) {
+                check_qp_size(s.controller(), kind, &self.limits)?;
+                let bytes = solver_bytes(s.controller(), kind);
+                if !self
+                    .sessions
+                    .charge(entry, kind, bytes, self.limits.max_session_bytes)
+                {
+                    return Err(memory_exhausted(bytes, &self.limits));
+                }
+            }
             let out = s
                 .step(req.sequence, &req.y_measured, &req.reference, solver)
                 .map_err(session_status)?;
@@ -510,7 +702,19 @@ where
     let svc = LtrMpcServer::new(service)
         .max_decoding_message_size(max_msg)
         .max_encoding_message_size(max_msg.max(16 << 20));
-    let result = tonic::transport::Server::builder()
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = &config.tls {
+        let err = |reason: String| ServeError::Tls {
+            what: "certificate and key",
+            path: "(configured)".into(),
+            reason,
+        };
+        let cfg = tls.server_config().map_err(err)?;
+        builder = builder
+            .tls_config(cfg)
+            .map_err(|e| err(e.to_string()))?;
+    }
+    let result = builder
         .add_service(health_service)
         .add_service(tonic::service::interceptor::InterceptedService::new(
             reflection,

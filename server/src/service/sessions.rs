@@ -1,11 +1,12 @@
-//! The session table: ids (128-bit random), ownership by token, idle expiry, and the controller
-//! cache shared by sessions. The table lock is never held across a step.
+//! The session table: ids (128-bit random), ownership by token, idle expiry, the memory budget of
+//! all open sessions, and the controller cache shared by sessions. The table lock is never held
+//! across a step.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use crate::session::{Prepared, Session};
+use crate::session::{Prepared, Session, SolverKind};
 
 /// A session and the token that opened it.
 #[derive(Debug)]
@@ -16,12 +17,44 @@ pub struct Entry {
     pub owner: Option<String>,
     /// Last use, for expiry.
     pub touched: Mutex<Instant>,
+    /// Solvers whose memory is charged to the budget (bit per [`SolverKind`]), and the bytes.
+    charged: Mutex<(u8, u64)>,
+}
+
+fn solver_bit(kind: SolverKind) -> u8 {
+    match kind {
+        SolverKind::UnconstrainedLs => 1,
+        SolverKind::ClarabelQp => 2,
+        SolverKind::OsqpQp => 4,
+    }
+}
+
+impl Entry {
+    /// True when the memory of `kind`'s solver is already charged for this session.
+    pub fn is_charged(&self, kind: SolverKind) -> bool {
+        self.charged.lock().unwrap_or_else(|p| p.into_inner()).0 & solver_bit(kind) != 0
+    }
+}
+
+/// Why a session could not be opened or grow.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Full {
+    /// `max` sessions are open.
+    Sessions,
+    /// The memory budget would be exceeded.
+    Memory,
+}
+
+#[derive(Debug, Default)]
+struct Table {
+    map: HashMap<String, Arc<Entry>>,
+    bytes: u64,
 }
 
 /// All open sessions.
 #[derive(Debug, Default)]
 pub struct Sessions {
-    map: Mutex<HashMap<String, Arc<Entry>>>,
+    table: Mutex<Table>,
 }
 
 /// A fresh unguessable id: 128 random bits in hex.
@@ -39,15 +72,20 @@ pub fn random_id() -> String {
 }
 
 impl Sessions {
-    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<String, Arc<Entry>>> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Table> {
         // A panic while holding this lock cannot leave the map inconsistent (single inserts and
         // removes), so a poisoned lock is still usable.
-        self.map.lock().unwrap_or_else(|p| p.into_inner())
+        self.table.lock().unwrap_or_else(|p| p.into_inner())
     }
 
     /// Number of open sessions.
     pub fn len(&self) -> usize {
-        self.lock().len()
+        self.lock().map.len()
+    }
+
+    /// Estimated memory charged by all open sessions, bytes.
+    pub fn bytes(&self) -> u64 {
+        self.lock().bytes
     }
 
     /// True when no session is open.
@@ -55,28 +93,63 @@ impl Sessions {
         self.len() == 0
     }
 
-    /// Insert a session; `None` when `max` sessions are already open.
-    pub fn insert(&self, session: Session, owner: Option<String>, max: usize) -> Option<String> {
-        let mut map = self.lock();
-        if map.len() >= max {
-            return None;
+    /// Insert a session charged `bytes` (the memory of its default solver); refused when `max`
+    /// sessions are open or the charged total would exceed `max_bytes`.
+    pub fn insert(
+        &self,
+        session: Session,
+        owner: Option<String>,
+        max: usize,
+        bytes: u64,
+        max_bytes: u64,
+    ) -> Result<String, Full> {
+        let mut table = self.lock();
+        if table.map.len() >= max {
+            return Err(Full::Sessions);
         }
+        let total = table.bytes.saturating_add(bytes);
+        if total > max_bytes {
+            return Err(Full::Memory);
+        }
+        let bit = solver_bit(session.solver());
         let id = random_id();
-        map.insert(
+        table.map.insert(
             id.clone(),
             Arc::new(Entry {
                 session: Mutex::new(session),
                 owner,
                 touched: Mutex::new(Instant::now()),
+                charged: Mutex::new((bit, bytes)),
             }),
         );
-        Some(id)
+        table.bytes = total;
+        Ok(id)
+    }
+
+    /// Charge `bytes` more to `entry` for the solver `kind` (first use in the session); false when
+    /// the budget `max_bytes` would be exceeded. A session no longer in the table is not charged.
+    pub fn charge(&self, entry: &Entry, kind: SolverKind, bytes: u64, max_bytes: u64) -> bool {
+        let mut table = self.lock();
+        let mut charged = entry.charged.lock().unwrap_or_else(|p| p.into_inner());
+        if charged.0 & solver_bit(kind) != 0 {
+            return true;
+        }
+        let total = table.bytes.saturating_add(bytes);
+        if total > max_bytes {
+            return false;
+        }
+        if table.map.values().any(|e| std::ptr::eq(Arc::as_ptr(e), entry)) {
+            table.bytes = total;
+            charged.1 = charged.1.saturating_add(bytes);
+        }
+        charged.0 |= solver_bit(kind);
+        true
     }
 
     /// The session `id` if it exists and belongs to `token`.
     pub fn get(&self, id: &str, token: Option<&str>) -> Option<Arc<Entry>> {
-        let map = self.lock();
-        let entry = map.get(id)?;
+        let table = self.lock();
+        let entry = table.map.get(id)?;
         if entry.owner.as_deref() != token {
             return None;
         }
@@ -85,10 +158,13 @@ impl Sessions {
 
     /// Remove the session `id` if it belongs to `token`; true when removed.
     pub fn remove(&self, id: &str, token: Option<&str>) -> bool {
-        let mut map = self.lock();
-        match map.get(id) {
+        let mut table = self.lock();
+        match table.map.get(id) {
             Some(e) if e.owner.as_deref() == token => {
-                map.remove(id);
+                if let Some(e) = table.map.remove(id) {
+                    let bytes = e.charged.lock().unwrap_or_else(|p| p.into_inner()).1;
+                    table.bytes = table.bytes.saturating_sub(bytes);
+                }
                 true
             }
             _ => false,
@@ -98,13 +174,19 @@ impl Sessions {
     /// Drop sessions idle for longer than `idle`; returns how many.
     pub fn expire(&self, idle: Duration) -> usize {
         let now = Instant::now();
-        let mut map = self.lock();
-        let before = map.len();
-        map.retain(|_, e| {
+        let mut table = self.lock();
+        let before = table.map.len();
+        let mut freed = 0u64;
+        table.map.retain(|_, e| {
             let t = *e.touched.lock().unwrap_or_else(|p| p.into_inner());
-            now.duration_since(t) <= idle
+            let keep = now.duration_since(t) <= idle;
+            if !keep {
+                freed += e.charged.lock().unwrap_or_else(|p| p.into_inner()).1;
+            }
+            keep
         });
-        before - map.len()
+        table.bytes = table.bytes.saturating_sub(freed);
+        before - table.map.len()
     }
 }
 
