@@ -192,6 +192,12 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), TuningError> {
                 ("measurement_noise", measurement_noise),
             ] {
                 if let Some(q) = mat {
+                    if q.nrows() != q.ncols() {
+                        return Err(invalid(
+                            &format!("{f}.{name}"),
+                            format!("must be square, got {}x{}", q.nrows(), q.ncols()),
+                        ));
+                    }
                     finite(&format!("{f}.{name}"), q)?;
                     let asym = (q - q.transpose()).amax();
                     if asym > 1e-9 * q.amax().max(1.0) {
