@@ -101,7 +101,8 @@ impl TlsConfig {
 pub struct ServerConfig {
     /// Directory of the embedded controller store.
     pub data_dir: PathBuf,
-    /// Bearer token every RPC but health must carry, if set.
+    /// Bearer token every RPC but health must carry, if set. Several tokens may be given separated
+    /// by commas: each is its own tenant (a session belongs to the token that opened it).
     pub token: Option<String>,
     /// Request size limits.
     pub limits: Limits,
@@ -317,7 +318,12 @@ impl LtrMpcService {
     }
 
     fn owner<T>(&self, req: &Request<T>) -> Option<String> {
-        if self.config.token.is_some() {
+        let authenticated = self
+            .config
+            .token
+            .as_deref()
+            .is_some_and(|t| t.split(',').any(|t| !t.trim().is_empty()));
+        if authenticated {
             token_of(req)
         } else {
             None
@@ -616,26 +622,64 @@ impl StepContext {
     }
 }
 
-/// Bearer-token check for every RPC but health (constant-time comparison).
+/// Bearer-token check for every RPC but health. The SHA-256 digests of the given and of every
+/// accepted token are compared in constant time (the digests have one length, so neither the
+/// length of a token nor which one matched shows in the timing).
 #[derive(Clone)]
 pub struct Auth {
-    token: Option<Arc<[u8]>>,
+    /// Digests of the accepted tokens; `None`: no authentication.
+    digests: Option<Arc<[[u8; 32]]>>,
+}
+
+impl Auth {
+    /// Accept the comma-separated tokens of `token` (empty entries ignored); `None` or no token:
+    /// every call passes.
+    pub fn new(token: Option<&str>) -> Self {
+        let digests: Vec<[u8; 32]> = token
+            .map(|t| {
+                t.split(',')
+                    .map(str::trim)
+                    .filter(|t| !t.is_empty())
+                    .map(|t| Self::digest(t.as_bytes()))
+                    .collect()
+            })
+            .unwrap_or_default();
+        Self {
+            digests: (!digests.is_empty()).then(|| Arc::from(digests)),
+        }
+    }
+
+    fn digest(b: &[u8]) -> [u8; 32] {
+        <sha2::Sha256 as sha2::Digest>::digest(b).into()
+    }
+
+    /// True when `given` is one of the accepted tokens (always true without authentication).
+    pub fn accepts(&self, given: Option<&str>) -> bool {
+        use subtle::ConstantTimeEq;
+        let Some(digests) = &self.digests else {
+            return true;
+        };
+        let Some(given) = given else { return false };
+        let d = Self::digest(given.as_bytes());
+        let mut ok = subtle::Choice::from(0u8);
+        for e in digests.iter() {
+            ok |= d.ct_eq(e);
+        }
+        bool::from(ok)
+    }
 }
 
 impl tonic::service::Interceptor for Auth {
     fn call(&mut self, req: Request<()>) -> Result<Request<()>, Status> {
-        let Some(expected) = &self.token else {
+        if self.digests.is_none() {
             return Ok(req);
-        };
+        }
         let given = req
             .metadata()
             .get("authorization")
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "))
-            .map(|t| t.as_bytes().to_vec())
-            .unwrap_or_default();
-        use subtle::ConstantTimeEq;
-        if bool::from(given.as_slice().ct_eq(expected)) {
+            .and_then(|v| v.strip_prefix("Bearer "));
+        if self.accepts(given) {
             Ok(req)
         } else {
             Err(Status::unauthenticated("missing or wrong bearer token"))
@@ -682,9 +726,7 @@ where
         .register_encoded_file_descriptor_set(ltrmpc_proto::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()?;
-    let auth = Auth {
-        token: config.token.as_ref().map(|t| Arc::from(t.as_bytes())),
-    };
+    let auth = Auth::new(config.token.as_deref());
     let max_msg = config.limits.max_message_bytes;
     let idle = config.session_idle;
     let sessions = service.sessions();
