@@ -12,6 +12,13 @@ use crate::{Client, ClientError};
 /// The paper's quadrotor (`examples/quadrotor.toml`), the controller tuned when none is given.
 pub const QUADROTOR_EXAMPLE: &str = include_str!("../../examples/quadrotor.toml");
 
+/// The `TuneRequest` of [`QUADROTOR_EXAMPLE`].
+pub fn quadrotor_example() -> Result<pb::TuneRequest, String> {
+    let file: crate::file::TuneFile =
+        toml::from_str(QUADROTOR_EXAMPLE).map_err(|e| format!("examples/quadrotor.toml: {e}"))?;
+    file.to_request()
+}
+
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct LoadConfig {

@@ -98,10 +98,8 @@ async fn load(client: Client, args: &LoadArgs) -> Result<(), String> {
     let id = match &args.controller {
         Some(id) => id.clone(),
         None => {
-            let file: TuneFile =
-                toml::from_str(load::QUADROTOR_EXAMPLE).map_err(|e| e.to_string())?;
             let mut c = client.clone();
-            c.tune(file.to_request()?)
+            c.tune(load::quadrotor_example()?)
                 .await
                 .map_err(|e| e.to_string())?
                 .controller_id
