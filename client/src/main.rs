@@ -76,6 +76,10 @@ struct LoadArgs {
     /// Controller to run (default: tune the built-in quadrotor example).
     #[arg(long)]
     controller: Option<String>,
+    /// Tune the example without its input-gain tables (no scheduled B(u): each step is then the
+    /// precomputed law alone, so the run measures the service rather than the numerics).
+    #[arg(long, conflicts_with = "controller")]
+    no_schedule: bool,
     /// Solver: ls, clarabel or osqp.
     #[arg(long, default_value = "ls")]
     solver: String,
@@ -98,11 +102,14 @@ async fn load(client: Client, args: &LoadArgs) -> Result<(), String> {
     let id = match &args.controller {
         Some(id) => id.clone(),
         None => {
+            let mut req = load::quadrotor_example()?;
+            if args.no_schedule {
+                if let Some(p) = req.plant.as_mut() {
+                    p.input_gain.clear();
+                }
+            }
             let mut c = client.clone();
-            c.tune(load::quadrotor_example()?)
-                .await
-                .map_err(|e| e.to_string())?
-                .controller_id
+            c.tune(req).await.map_err(|e| e.to_string())?.controller_id
         }
     };
     let cfg = load::LoadConfig {
@@ -182,7 +189,9 @@ fn print_tune(resp: &pb::TuneResponse, full: bool) {
 
 async fn run(cli: Cli) -> Result<(), String> {
     let tls = match &cli.tls_ca {
-        Some(path) => Some(ltrmpc_client::ClientTls::from_ca_file(path).map_err(|e| e.to_string())?),
+        Some(path) => {
+            Some(ltrmpc_client::ClientTls::from_ca_file(path).map_err(|e| e.to_string())?)
+        }
         None => None,
     };
     let connect = || async {

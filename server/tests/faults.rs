@@ -48,7 +48,9 @@ impl Server {
             .expect("spawn ltrmpc-server");
         let stdout = child.stdout.take().expect("stdout");
         let mut line = String::new();
-        BufReader::new(stdout).read_line(&mut line).expect("first line");
+        BufReader::new(stdout)
+            .read_line(&mut line)
+            .expect("first line");
         let addr = line
             .trim()
             .strip_prefix("listening on ")
@@ -148,7 +150,11 @@ async fn run_until_failure(
         return;
     };
     for k in 1.. {
-        if tx.send(step_req(&sid, k, inputs(s, k, tracking))).await.is_err() {
+        if tx
+            .send(step_req(&sid, k, inputs(s, k, tracking)))
+            .await
+            .is_err()
+        {
             return;
         }
         match rx.message().await {
@@ -170,7 +176,9 @@ fn max_diff(a: &[f64], b: &[f64]) -> f64 {
 async fn kill_9_under_load_then_restart_keeps_the_store_and_sessions_resume() {
     let dir = temp_dir("faults");
     let srv = Server::spawn(&dir, &[]);
-    let client = Client::connect(&srv.url(), Some(TOKEN)).await.expect("connect");
+    let client = Client::connect(&srv.url(), Some(TOKEN))
+        .await
+        .expect("connect");
     // Three controllers (two tracking, one regulator) acknowledged before the load.
     let acked: Arc<Mutex<Vec<(String, pb::TuneResponse)>>> = Arc::default();
     let mut controllers = Vec::new();
@@ -179,13 +187,12 @@ async fn kill_9_under_load_then_restart_keeps_the_store_and_sessions_resume() {
         (0.05, pb::Formulation::Tracking),
         (0.06, pb::Formulation::Regulator),
     ] {
-        let r = client
-            .clone()
-            .tune(request(ts, form))
-            .await
-            .expect("tune");
+        let r = client.clone().tune(request(ts, form)).await.expect("tune");
         controllers.push((r.controller_id.clone(), form == pb::Formulation::Tracking));
-        acked.lock().expect("acked").push((r.controller_id.clone(), r));
+        acked
+            .lock()
+            .expect("acked")
+            .push((r.controller_id.clone(), r));
     }
     // Load: six lock-step streams, and a tuner storing new controllers the whole time.
     let mut logs = Vec::new();
@@ -212,7 +219,10 @@ async fn kill_9_under_load_then_restart_keeps_the_store_and_sessions_resume() {
                 }
                 let req = request(0.06 + i as f64 * 1e-4, pb::Formulation::Tracking);
                 match c.tune(req).await {
-                    Ok(r) => acked.lock().expect("acked").push((r.controller_id.clone(), r)),
+                    Ok(r) => acked
+                        .lock()
+                        .expect("acked")
+                        .push((r.controller_id.clone(), r)),
                     Err(_) => break, // the server is gone
                 }
             }
@@ -222,7 +232,11 @@ async fn kill_9_under_load_then_restart_keeps_the_store_and_sessions_resume() {
     let start = Instant::now();
     loop {
         tokio::time::sleep(Duration::from_millis(100)).await;
-        let steps = logs.iter().map(|l| l.2.lock().expect("log").len()).min().unwrap_or(0);
+        let steps = logs
+            .iter()
+            .map(|l| l.2.lock().expect("log").len())
+            .min()
+            .unwrap_or(0);
         let tuned = acked.lock().expect("acked").len();
         if (steps >= 100 && tuned >= 8) || start.elapsed() > Duration::from_secs(30) {
             break;
@@ -245,7 +259,9 @@ async fn kill_9_under_load_then_restart_keeps_the_store_and_sessions_resume() {
         "killed after {:?}: {} controllers acknowledged, steps per session {:?}",
         start.elapsed(),
         acked.len(),
-        logs.iter().map(|l| l.2.lock().expect("log").len()).collect::<Vec<_>>()
+        logs.iter()
+            .map(|l| l.2.lock().expect("log").len())
+            .collect::<Vec<_>>()
     );
     assert!(logs.iter().all(|l| !l.2.lock().expect("log").is_empty()));
 
@@ -254,10 +270,17 @@ async fn kill_9_under_load_then_restart_keeps_the_store_and_sessions_resume() {
     let stored = {
         let mut store = Store::open(&dir).expect("the store opens after SIGKILL");
         let n = store.check_integrity().expect("integrity check passes");
-        assert!(n as usize >= acked.len(), "{n} stored < {} acknowledged", acked.len());
+        assert!(
+            n as usize >= acked.len(),
+            "{n} stored < {} acknowledged",
+            acked.len()
+        );
         let mut stored = std::collections::HashMap::new();
         for (id, _) in &acked {
-            let rec = store.get(id).expect("readable").expect("acknowledged ⇒ stored");
+            let rec = store
+                .get(id)
+                .expect("readable")
+                .expect("acknowledged ⇒ stored");
             stored.insert(id.clone(), rec);
         }
         println!("store after SIGKILL: {n} records, integrity ok");
@@ -266,11 +289,16 @@ async fn kill_9_under_load_then_restart_keeps_the_store_and_sessions_resume() {
 
     // Restart on the same data dir: every acknowledged controller answers identically.
     let srv = Server::spawn(&dir, &[]);
-    let mut c = Client::connect(&srv.url(), Some(TOKEN)).await.expect("reconnect");
+    let mut c = Client::connect(&srv.url(), Some(TOKEN))
+        .await
+        .expect("reconnect");
     for (id, before) in &acked {
         let after = c.get_controller(id).await.expect("still there");
         assert_eq!(&after.controller_id, id);
-        assert_eq!(after.controller, before.controller, "controller {id} changed");
+        assert_eq!(
+            after.controller, before.controller,
+            "controller {id} changed"
+        );
         assert_eq!(
             after.diagnostics.as_ref().map(|d| d.gamma),
             before.diagnostics.as_ref().map(|d| d.gamma)
@@ -315,8 +343,13 @@ async fn kill_9_under_load_then_restart_keeps_the_store_and_sessions_resume() {
             let got = rx.message().await.expect("ok").expect("answer");
             assert_eq!(got.sequence, j);
             let want = reference.step(k + j, &y, &r, None).expect("step");
-            let d = max_diff(&want.u, &got.u).max(max_diff(&want.state_estimate, &got.state_estimate));
-            assert!(d < 1e-9, "session {s}, step {}: resumed differs by {d:e}", k + j);
+            let d =
+                max_diff(&want.u, &got.u).max(max_diff(&want.state_estimate, &got.state_estimate));
+            assert!(
+                d < 1e-9,
+                "session {s}, step {}: resumed differs by {d:e}",
+                k + j
+            );
             worst = worst.max(d);
         }
         drop(tx);
@@ -325,7 +358,9 @@ async fn kill_9_under_load_then_restart_keeps_the_store_and_sessions_resume() {
     assert!(worst < 1e-9);
     srv.term();
     let mut store = Store::open(&dir).expect("store after a clean stop");
-    store.check_integrity().expect("integrity after the clean stop");
+    store
+        .check_integrity()
+        .expect("integrity after the clean stop");
     drop(store);
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -359,7 +394,9 @@ async fn stream_some_steps(
 ) {
     let (tx, mut rx) = c.control(1).await.expect("stream");
     for k in 1..=n {
-        tx.send(step_req(sid, k, inputs(0, k, true))).await.expect("send");
+        tx.send(step_req(sid, k, inputs(0, k, true)))
+            .await
+            .expect("send");
         rx.message().await.expect("ok").expect("answer");
     }
     (tx, rx)
@@ -369,14 +406,18 @@ async fn stream_some_steps(
 async fn a_client_that_drops_mid_stream_frees_its_session() {
     let dir = temp_dir("drops");
     let srv = Server::spawn(&dir, &["--max-sessions", "3"]);
-    let mut main = Client::connect(&srv.url(), Some(TOKEN)).await.expect("connect");
+    let mut main = Client::connect(&srv.url(), Some(TOKEN))
+        .await
+        .expect("connect");
     let id = main
         .tune(request(0.06, pb::Formulation::Tracking))
         .await
         .expect("tune")
         .controller_id;
     // A: its own connection, streaming. B: streaming on the main connection. C: unary.
-    let mut a = Client::connect(&srv.url(), Some(TOKEN)).await.expect("connect");
+    let mut a = Client::connect(&srv.url(), Some(TOKEN))
+        .await
+        .expect("connect");
     let sa = a
         .open_session(&id, pb::Solver::UnconstrainedLs, vec![], vec![])
         .await
@@ -424,7 +465,9 @@ async fn a_client_that_drops_mid_stream_frees_its_session() {
     let again = main
         .open_session(&id, pb::Solver::UnconstrainedLs, vec![], vec![])
         .await;
-    assert!(matches!(&again, Err(ClientError::Status(s)) if s.code() == tonic::Code::ResourceExhausted));
+    assert!(
+        matches!(&again, Err(ClientError::Status(s)) if s.code() == tonic::Code::ResourceExhausted)
+    );
     let _ = sd;
     srv.term();
     let _ = std::fs::remove_dir_all(dir);
@@ -447,7 +490,10 @@ async fn tls_flags_serve_tls_or_exit_with_code_2() {
         .expect("run");
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("missing-cert.pem") && err.contains("TLS"), "{err}");
+    assert!(
+        err.contains("missing-cert.pem") && err.contains("TLS"),
+        "{err}"
+    );
     // only one of the pair: refused by the argument parser, exit code 2
     let out = Command::new(bin)
         .args(["--addr", "127.0.0.1:0", "--tls-cert", "x.pem"])

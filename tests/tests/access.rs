@@ -26,7 +26,13 @@ fn step(sid: &str, sequence: u64) -> pb::StepRequest {
 
 /// The code every RPC of `c` answers (a valid controller and session id are used, so that only the
 /// token can make a call fail), reflection included.
-async fn every_rpc(c: &mut Client, url: &str, token: Option<&str>, cid: &str, sid: &str) -> Vec<(&'static str, Code)> {
+async fn every_rpc(
+    c: &mut Client,
+    url: &str,
+    token: Option<&str>,
+    cid: &str,
+    sid: &str,
+) -> Vec<(&'static str, Code)> {
     let mut out = Vec::new();
     let ok = |r: Result<(), ClientError>| match r {
         Ok(()) => Code::Ok,
@@ -35,7 +41,9 @@ async fn every_rpc(c: &mut Client, url: &str, token: Option<&str>, cid: &str, si
     };
     out.push((
         "Tune",
-        ok(c.tune(quadrotor_request(pb::WeightPreset::Inverse)).await.map(|_| ())),
+        ok(c.tune(quadrotor_request(pb::WeightPreset::Inverse))
+            .await
+            .map(|_| ())),
     ));
     out.push(("GetController", ok(c.get_controller(cid).await.map(|_| ()))));
     let opened = c
@@ -63,7 +71,12 @@ async fn every_rpc(c: &mut Client, url: &str, token: Option<&str>, cid: &str, si
         controller_id: cid.to_string(),
         ..Default::default()
     };
-    let study = c.raw().study(study).await.map(|_| ()).map_err(ClientError::from);
+    let study = c
+        .raw()
+        .study(study)
+        .await
+        .map(|_| ())
+        .map_err(ClientError::from);
     out.push(("Study", ok(study)));
     // reflection
     let channel = tonic::transport::Endpoint::from_shared(url.to_string())
@@ -115,7 +128,9 @@ async fn missing_or_wrong_token_is_unauthenticated_on_every_rpc_but_health() {
     })
     .await;
     let url = srv.url();
-    let mut alpha = Client::connect(&url, Some("alpha-token")).await.expect("connect");
+    let mut alpha = Client::connect(&url, Some("alpha-token"))
+        .await
+        .expect("connect");
     let cid = alpha
         .tune(quadrotor_request(pb::WeightPreset::Inverse))
         .await
@@ -155,11 +170,14 @@ async fn missing_or_wrong_token_is_unauthenticated_on_every_rpc_but_health() {
         .connect()
         .await
         .expect("connect");
-    let mut raw = pb::ltr_mpc_client::LtrMpcClient::with_interceptor(channel.clone(), |mut req: tonic::Request<()>| {
-        req.metadata_mut()
-            .insert("authorization", "Basic alpha-token".parse().expect("ascii"));
-        Ok(req)
-    });
+    let mut raw = pb::ltr_mpc_client::LtrMpcClient::with_interceptor(
+        channel.clone(),
+        |mut req: tonic::Request<()>| {
+            req.metadata_mut()
+                .insert("authorization", "Basic alpha-token".parse().expect("ascii"));
+            Ok(req)
+        },
+    );
     let e = raw
         .get_controller(pb::GetControllerRequest {
             controller_id: cid.clone(),
@@ -190,15 +208,21 @@ async fn another_tokens_session_is_not_found() {
         ..ServerConfig::default()
     })
     .await;
-    let mut alpha = Client::connect(&srv.url(), Some("alpha-token")).await.expect("connect");
-    let mut beta = Client::connect(&srv.url(), Some("beta-token")).await.expect("connect");
+    let mut alpha = Client::connect(&srv.url(), Some("alpha-token"))
+        .await
+        .expect("connect");
+    let mut beta = Client::connect(&srv.url(), Some("beta-token"))
+        .await
+        .expect("connect");
     let cid = alpha
         .tune(quadrotor_request(pb::WeightPreset::Inverse))
         .await
         .expect("tune")
         .controller_id;
     // Controllers are shared (content-addressed): beta sees alpha's.
-    beta.get_controller(&cid).await.expect("controllers are not owned");
+    beta.get_controller(&cid)
+        .await
+        .expect("controllers are not owned");
     let sid = alpha
         .open_session(&cid, pb::Solver::UnconstrainedLs, vec![], vec![])
         .await
@@ -215,7 +239,10 @@ async fn another_tokens_session_is_not_found() {
     }
     drop(tx);
     assert_eq!(code(beta.close_session(&sid).await), Code::NotFound);
-    let first = alpha.step(step(&sid, 1)).await.expect("alpha still owns it");
+    let first = alpha
+        .step(step(&sid, 1))
+        .await
+        .expect("alpha still owns it");
     assert_eq!(first.sequence, 1);
     // ids are fresh random values: a thousand sessions, no repeats, and no shared prefix pattern.
     let mut seen = std::collections::HashSet::new();
@@ -232,7 +259,11 @@ async fn another_tokens_session_is_not_found() {
     for pos in 0..32 {
         let distinct: std::collections::HashSet<u8> =
             ids.iter().map(|s| s.as_bytes()[pos]).collect();
-        assert!(distinct.len() >= 8, "position {pos}: only {} values", distinct.len());
+        assert!(
+            distinct.len() >= 8,
+            "position {pos}: only {} values",
+            distinct.len()
+        );
     }
     srv.stop().await;
 }
@@ -292,9 +323,10 @@ async fn tls_round_trip_works_and_plaintext_fails() {
     match plain {
         Err(_) => {}
         Ok(mut p) => {
-            let r = tokio::time::timeout(std::time::Duration::from_secs(10), p.get_controller(&cid))
-                .await
-                .expect("plaintext call ends");
+            let r =
+                tokio::time::timeout(std::time::Duration::from_secs(10), p.get_controller(&cid))
+                    .await
+                    .expect("plaintext call ends");
             assert!(r.is_err(), "plaintext call to a TLS server must fail");
             if let Err(ClientError::Status(s)) = &r {
                 assert!(
@@ -323,11 +355,18 @@ async fn tls_round_trip_works_and_plaintext_fails() {
 fn tls_files_are_checked_when_read() {
     let dir = temp_dir("tls-files");
     let (cert, key) = self_signed();
-    let (c, k, junk) = (dir.join("cert.pem"), dir.join("key.pem"), dir.join("junk.pem"));
+    let (c, k, junk) = (
+        dir.join("cert.pem"),
+        dir.join("key.pem"),
+        dir.join("junk.pem"),
+    );
     std::fs::write(&c, cert).expect("write");
     std::fs::write(&k, key).expect("write");
-    std::fs::write(&junk, "-----BEGIN CERTIFICATE-----\nnot base64\n-----END CERTIFICATE-----\n")
-        .expect("write");
+    std::fs::write(
+        &junk,
+        "-----BEGIN CERTIFICATE-----\nnot base64\n-----END CERTIFICATE-----\n",
+    )
+    .expect("write");
     TlsConfig::from_files(&c, &k).expect("good pair");
     let missing = TlsConfig::from_files(&dir.join("nope.pem"), &k).expect_err("missing file");
     assert!(missing.to_string().contains("nope.pem"), "{missing}");

@@ -20,7 +20,9 @@ fn service(config: ServerConfig) -> LtrMpcService {
 }
 
 fn mat(r: usize, c: usize, f: impl Fn(usize, usize) -> f64) -> pb::Matrix {
-    let data = (0..r).flat_map(|i| (0..c).map(move |j| (i, j))).map(|(i, j)| f(i, j));
+    let data = (0..r)
+        .flat_map(|i| (0..c).map(move |j| (i, j)))
+        .map(|(i, j)| f(i, j));
     pb::Matrix {
         rows: r as u32,
         cols: c as u32,
@@ -88,8 +90,14 @@ async fn the_largest_accepted_tuning_finishes_within_the_deadline() {
             .expect("the largest accepted tuning succeeds");
         let took = t.elapsed();
         println!("n = {n}, m = {m}, l = {l}, N = {horizon}: tuned in {took:?}");
-        assert!(took < deadline, "{took:?} is over the tune deadline {deadline:?}");
-        assert_eq!(r.into_inner().controller.expect("controller").horizon, horizon);
+        assert!(
+            took < deadline,
+            "{took:?} is over the tune deadline {deadline:?}"
+        );
+        assert_eq!(
+            r.into_inner().controller.expect("controller").horizon,
+            horizon
+        );
     }
     // One more step of horizon: refused before any numerics.
     let t = Instant::now();
@@ -97,10 +105,18 @@ async fn the_largest_accepted_tuning_finishes_within_the_deadline() {
         .tune(Request::new(big_request(n, m, l, horizon + 1)))
         .await
         .expect_err("over the limit");
-    assert!(t.elapsed() < Duration::from_millis(500), "{:?}", t.elapsed());
+    assert!(
+        t.elapsed() < Duration::from_millis(500),
+        "{:?}",
+        t.elapsed()
+    );
     assert_eq!(e.code(), Code::InvalidArgument);
     assert!(e.message().starts_with("spec.horizon"), "{}", e.message());
-    assert!(e.message().contains("decision variables"), "{}", e.message());
+    assert!(
+        e.message().contains("decision variables"),
+        "{}",
+        e.message()
+    );
 }
 
 fn open(controller_id: &str, solver: pb::Solver) -> Request<pb::OpenSessionRequest> {
@@ -131,7 +147,12 @@ async fn qp_solvers_are_refused_over_their_size_limit() {
     if let Some(s) = req.spec.as_mut() {
         s.horizon = horizon;
     }
-    let id = svc.tune(Request::new(req)).await.expect("tune").into_inner().controller_id;
+    let id = svc
+        .tune(Request::new(req))
+        .await
+        .expect("tune")
+        .into_inner()
+        .controller_id;
     let e = svc
         .open_session(open(&id, pb::Solver::ClarabelQp))
         .await
@@ -161,7 +182,12 @@ async fn qp_solvers_are_refused_over_their_size_limit() {
     if let Some(s) = req.spec.as_mut() {
         s.horizon = (max_qp / 2) as u32;
     }
-    let id = svc.tune(Request::new(req)).await.expect("tune").into_inner().controller_id;
+    let id = svc
+        .tune(Request::new(req))
+        .await
+        .expect("tune")
+        .into_inner()
+        .controller_id;
     let sid = svc
         .open_session(open(&id, pb::Solver::ClarabelQp))
         .await
@@ -263,7 +289,11 @@ async fn a_tuning_past_its_deadline_answers_deadline_exceeded() {
         .expect_err("a 1 ms deadline");
     assert_eq!(e.code(), Code::DeadlineExceeded);
     assert!(e.message().contains("tune timeout"), "{}", e.message());
-    assert!(t.elapsed() < Duration::from_millis(500), "{:?}", t.elapsed());
+    assert!(
+        t.elapsed() < Duration::from_millis(500),
+        "{:?}",
+        t.elapsed()
+    );
     // With one permit, concurrent tunings queue and all finish.
     let svc = std::sync::Arc::new(service(ServerConfig {
         tune_concurrency: 1,

@@ -14,9 +14,9 @@ use ltrmpc::service::{LtrMpcService, ServerConfig};
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_proto::v1::ltr_mpc_server::LtrMpc;
 use ltrmpc_tests::{quadrotor_request, TestServer};
-use prost::Message;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+use prost::Message;
 use tonic::{Code, Request, Status};
 
 /// Deadline of one call.
@@ -382,7 +382,11 @@ impl Tally {
             .map(|(k, v)| (k, v - printed.get(k).copied().unwrap_or(0)))
             .filter(|(_, v)| *v > 0)
             .collect();
-        println!("{phase}: {} answers in {:?}: {diff:?}", diff.values().sum::<u64>(), since.elapsed());
+        println!(
+            "{phase}: {} answers in {:?}: {diff:?}",
+            diff.values().sum::<u64>(),
+            since.elapsed()
+        );
         *printed = codes;
     }
 
@@ -829,10 +833,7 @@ impl tonic::codec::Encoder for RawCodec {
 impl tonic::codec::Decoder for RawCodec {
     type Item = Vec<u8>;
     type Error = Status;
-    fn decode(
-        &mut self,
-        buf: &mut tonic::codec::DecodeBuf<'_>,
-    ) -> Result<Option<Vec<u8>>, Status> {
+    fn decode(&mut self, buf: &mut tonic::codec::DecodeBuf<'_>) -> Result<Option<Vec<u8>>, Status> {
         use bytes::Buf;
         let v = buf.copy_to_bytes(buf.remaining()).to_vec();
         Ok(Some(v))

@@ -50,7 +50,13 @@ impl Default for Limits {
 /// its factor (2·(N·m)²), the reference map ((N·p)·(N·m)) and the free response ((N·p)·n) — times 3
 /// for a QP solver's workspace. Measured against the resident size of sessions on plants of 16 to 64
 /// states: within 10 % for the unconstrained law.
-pub fn session_bytes(states: usize, inputs: usize, outputs: usize, horizon: usize, qp: bool) -> u64 {
+pub fn session_bytes(
+    states: usize,
+    inputs: usize,
+    outputs: usize,
+    horizon: usize,
+    qp: bool,
+) -> u64 {
     let (nx, nm, np) = (
         states as u64,
         (horizon as u64).saturating_mul(inputs as u64),
@@ -61,7 +67,9 @@ pub fn session_bytes(states: usize, inputs: usize, outputs: usize, horizon: usiz
         .saturating_mul(2)
         .saturating_add(np.saturating_mul(nm))
         .saturating_add(np.saturating_mul(nx));
-    values.saturating_mul(8).saturating_mul(if qp { 3 } else { 1 })
+    values
+        .saturating_mul(8)
+        .saturating_mul(if qp { 3 } else { 1 })
 }
 
 #[cfg(test)]

@@ -752,9 +752,7 @@ where
             reason,
         };
         let cfg = tls.server_config().map_err(err)?;
-        builder = builder
-            .tls_config(cfg)
-            .map_err(|e| err(e.to_string()))?;
+        builder = builder.tls_config(cfg).map_err(|e| err(e.to_string()))?;
     }
     let result = builder
         .add_service(health_service)

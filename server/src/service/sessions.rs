@@ -138,7 +138,11 @@ impl Sessions {
         if total > max_bytes {
             return false;
         }
-        if table.map.values().any(|e| std::ptr::eq(Arc::as_ptr(e), entry)) {
+        if table
+            .map
+            .values()
+            .any(|e| std::ptr::eq(Arc::as_ptr(e), entry))
+        {
             table.bytes = total;
             charged.1 = charged.1.saturating_add(bytes);
         }
