@@ -67,6 +67,8 @@ async fn every_rpc(
         "CloseSession",
         ok(c.close_session(own.as_deref().unwrap_or("none")).await),
     ));
+    // (the Study RPC's request gains fields with the studies issue)
+    #[allow(clippy::needless_update)]
     let study = pb::StudyRequest {
         controller_id: cid.to_string(),
         ..Default::default()

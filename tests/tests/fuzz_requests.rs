@@ -532,17 +532,17 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
     };
     let mut t = Instant::now();
     runner(4000)
-        .run(&wild_tune(), |req| tune(req))
+        .run(&wild_tune(), tune)
         .expect("wild tune requests");
     tally.report("wild tune", t);
     t = Instant::now();
     runner(2500)
-        .run(&shaped_tune(), |req| tune(req))
+        .run(&shaped_tune(), tune)
         .expect("shaped tune requests");
     tally.report("shaped tune", t);
     t = Instant::now();
     runner(800)
-        .run(&mutated_quadrotor(), |req| tune(req))
+        .run(&mutated_quadrotor(), tune)
         .expect("mutated quadrotor");
     tally.report("mutated quadrotor", t);
 
@@ -690,6 +690,8 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
                 prop_assert!(r.is_err(), "no session has that id");
                 tally.record("close_session", &r)?;
                 if id != fx.tracking_id {
+                    // (the Study RPC's request gains fields with the studies issue)
+                    #[allow(clippy::needless_update)]
                     let s = pb::StudyRequest {
                         controller_id: id,
                         ..Default::default()
