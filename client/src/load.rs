@@ -379,3 +379,67 @@ pub async fn run(client: &Client, cfg: &LoadConfig) -> Result<LoadReport, LoadEr
     report.max = pct(1.0);
     Ok(report)
 }
+
+/// The arguments of `ltrmpc load`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct LoadArgs {
+    /// Concurrent sessions K.
+    #[arg(long, default_value_t = 64)]
+    pub sessions: usize,
+    /// Steps S per session.
+    #[arg(long, default_value_t = 5000)]
+    pub steps: u64,
+    /// Controller to run (default: tune the built-in quadrotor example).
+    #[arg(long)]
+    pub controller: Option<String>,
+    /// Tune the example without its input-gain tables (no scheduled B(u): each step is then the
+    /// precomputed law alone, so the run measures the service rather than the numerics).
+    #[arg(long, conflicts_with = "controller")]
+    pub no_schedule: bool,
+    /// Solver: ls, clarabel or osqp.
+    #[arg(long, default_value = "ls")]
+    pub solver: String,
+    /// Steps in flight per stream (1 = lock-step, as a control loop).
+    #[arg(long, default_value_t = 1)]
+    pub window: usize,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 600)]
+    pub timeout_secs: u64,
+}
+
+/// `ltrmpc load`: tune the example unless a controller is given, run, print the report; an error
+/// when anything was lost or failed.
+pub async fn run_cli(client: Client, args: &LoadArgs) -> Result<(), String> {
+    let solver = match args.solver.as_str() {
+        "ls" => pb::Solver::UnconstrainedLs,
+        "clarabel" => pb::Solver::ClarabelQp,
+        "osqp" => pb::Solver::OsqpQp,
+        other => return Err(format!("--solver: unknown {other:?} (ls, clarabel, osqp)")),
+    };
+    let id = match &args.controller {
+        Some(id) => id.clone(),
+        None => {
+            let mut req = quadrotor_example()?;
+            if args.no_schedule {
+                if let Some(p) = req.plant.as_mut() {
+                    p.input_gain.clear();
+                }
+            }
+            let mut c = client.clone();
+            c.tune(req).await.map_err(|e| e.to_string())?.controller_id
+        }
+    };
+    let cfg = LoadConfig {
+        solver,
+        window: args.window,
+        timeout: std::time::Duration::from_secs(args.timeout_secs),
+        ..LoadConfig::new(id, args.sessions, args.steps)
+    };
+    let report = run(&client, &cfg).await.map_err(|e| e.to_string())?;
+    println!("{report}");
+    if report.is_clean() {
+        Ok(())
+    } else {
+        Err("steps were lost, duplicated, reordered or failed".into())
+    }
+}

@@ -62,69 +62,7 @@ enum Command {
         reference: Vec<f64>,
     },
     /// Load test: K concurrent Control streams × S steps; reports throughput, latency, losses.
-    Load(LoadArgs),
-}
-
-#[derive(clap::Args)]
-struct LoadArgs {
-    /// Concurrent sessions K.
-    #[arg(long, default_value_t = 64)]
-    sessions: usize,
-    /// Steps S per session.
-    #[arg(long, default_value_t = 5000)]
-    steps: u64,
-    /// Controller to run (default: tune the built-in quadrotor example).
-    #[arg(long)]
-    controller: Option<String>,
-    /// Tune the example without its input-gain tables (no scheduled B(u): each step is then the
-    /// precomputed law alone, so the run measures the service rather than the numerics).
-    #[arg(long, conflicts_with = "controller")]
-    no_schedule: bool,
-    /// Solver: ls, clarabel or osqp.
-    #[arg(long, default_value = "ls")]
-    solver: String,
-    /// Steps in flight per stream (1 = lock-step, as a control loop).
-    #[arg(long, default_value_t = 1)]
-    window: usize,
-    /// Give up after this many seconds.
-    #[arg(long, default_value_t = 600)]
-    timeout_secs: u64,
-}
-
-async fn load(client: Client, args: &LoadArgs) -> Result<(), String> {
-    use ltrmpc_client::load;
-    let solver = match args.solver.as_str() {
-        "ls" => pb::Solver::UnconstrainedLs,
-        "clarabel" => pb::Solver::ClarabelQp,
-        "osqp" => pb::Solver::OsqpQp,
-        other => return Err(format!("--solver: unknown {other:?} (ls, clarabel, osqp)")),
-    };
-    let id = match &args.controller {
-        Some(id) => id.clone(),
-        None => {
-            let mut req = load::quadrotor_example()?;
-            if args.no_schedule {
-                if let Some(p) = req.plant.as_mut() {
-                    p.input_gain.clear();
-                }
-            }
-            let mut c = client.clone();
-            c.tune(req).await.map_err(|e| e.to_string())?.controller_id
-        }
-    };
-    let cfg = load::LoadConfig {
-        solver,
-        window: args.window,
-        timeout: std::time::Duration::from_secs(args.timeout_secs),
-        ..load::LoadConfig::new(id, args.sessions, args.steps)
-    };
-    let report = load::run(&client, &cfg).await.map_err(|e| e.to_string())?;
-    println!("{report}");
-    if report.is_clean() {
-        Ok(())
-    } else {
-        Err("steps were lost, duplicated, reordered or failed".into())
-    }
+    Load(ltrmpc_client::load::LoadArgs),
 }
 
 #[derive(Subcommand)]
@@ -200,7 +138,7 @@ async fn run(cli: Cli) -> Result<(), String> {
             .map_err(|e| e.to_string())
     };
     match &cli.command {
-        Command::Load(args) => load(connect().await?, args).await?,
+        Command::Load(args) => ltrmpc_client::load::run_cli(connect().await?, args).await?,
         Command::Tune { file, full } => {
             let req = TuneFile::read(file)
                 .map_err(|e| e.to_string())?
