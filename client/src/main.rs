@@ -23,6 +23,9 @@ struct Cli {
     /// Bearer token (default: $LTRMPC_TOKEN).
     #[arg(long, global = true, env = "LTRMPC_TOKEN", hide_env_values = true)]
     token: Option<String>,
+    /// PEM file of the CA that signed the server's TLS certificate (with an https:// --server).
+    #[arg(long, global = true)]
+    tls_ca: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -84,6 +87,8 @@ enum Command {
         #[command(subcommand)]
         command: ltrmpc_client::study::StudyCommand,
     },
+    /// Load test: K concurrent Control streams × S steps; reports throughput, latency, losses.
+    Load(ltrmpc_client::load::LoadArgs),
 }
 
 #[derive(Subcommand)]
@@ -147,15 +152,23 @@ fn print_tune(resp: &pb::TuneResponse, full: bool) {
 }
 
 async fn run(cli: Cli) -> Result<(), String> {
+    let tls = match &cli.tls_ca {
+        Some(path) => {
+            Some(ltrmpc_client::ClientTls::from_ca_file(path).map_err(|e| e.to_string())?)
+        }
+        None => None,
+    };
     let connect = || async {
-        Client::connect(
+        Client::connect_with(
             cli.server.as_deref().unwrap_or(DEFAULT_SERVER),
             cli.token.as_deref(),
+            tls.as_ref(),
         )
         .await
         .map_err(|e| e.to_string())
     };
     match &cli.command {
+        Command::Load(args) => ltrmpc_client::load::run_cli(connect().await?, args).await?,
         Command::Demo {
             out,
             format,

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use clap::Parser;
 use std::time::Duration;
 
-use ltrmpc::service::{bind, serve_service, Limits, LtrMpcService, ServerConfig};
+use ltrmpc::service::{bind, serve_service, Limits, LtrMpcService, ServerConfig, TlsConfig};
 
 /// Tune output-feedback MPC by the frequency-domain method and run it step by step, over gRPC.
 #[derive(Parser, Debug)]
@@ -46,6 +46,27 @@ struct Args {
     /// Stop a study running longer than this many seconds.
     #[arg(long, default_value_t = 300)]
     study_timeout_secs: u64,
+    /// Largest number of decision variables N·m of a tuned controller.
+    #[arg(long, default_value_t = 1024)]
+    max_decision_variables: usize,
+    /// Largest N·m of a controller run by a QP solver (Clarabel, OSQP).
+    #[arg(long, default_value_t = 256)]
+    max_qp_decision_variables: usize,
+    /// Memory budget of all open sessions together (estimated), MiB.
+    #[arg(long, default_value_t = 4096)]
+    max_session_mib: u64,
+    /// Most tunings running at once (default: the number of CPUs).
+    #[arg(long)]
+    tune_concurrency: Option<usize>,
+    /// A tuning not finished after this many seconds answers DEADLINE_EXCEEDED.
+    #[arg(long, default_value_t = 60)]
+    tune_timeout_secs: u64,
+    /// Serve TLS with this PEM certificate chain (needs --tls-key).
+    #[arg(long, requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
 }
 
 /// Register SIGTERM and SIGINT handlers now (before the address is printed, so a signal sent
@@ -79,8 +100,22 @@ async fn main() -> ExitCode {
         max_message_bytes: args.max_message_bytes,
         max_study_samples: args.max_study_samples,
         max_report_bytes: args.max_report_bytes,
+        max_decision_variables: args.max_decision_variables,
+        max_qp_decision_variables: args.max_qp_decision_variables,
+        max_session_bytes: args.max_session_mib.saturating_mul(1 << 20),
         ..Limits::default()
     };
+    let tls = match (&args.tls_cert, &args.tls_key) {
+        (Some(cert), Some(key)) => match TlsConfig::from_files(cert, key) {
+            Ok(t) => Some(t),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
+        },
+        _ => None,
+    };
+    let defaults = ServerConfig::default();
     let config = ServerConfig {
         data_dir: args.data_dir,
         token: std::env::var("LTRMPC_TOKEN").ok().filter(|t| !t.is_empty()),
@@ -89,6 +124,9 @@ async fn main() -> ExitCode {
         max_sessions: args.max_sessions,
         study_timeout: Duration::from_secs(args.study_timeout_secs.max(1)),
         max_studies: args.max_studies,
+        tls,
+        tune_concurrency: args.tune_concurrency.unwrap_or(defaults.tune_concurrency),
+        tune_timeout: Duration::from_secs(args.tune_timeout_secs.max(1)),
     };
     let shutdown = match shutdown_signal() {
         Ok(f) => f,
