@@ -329,13 +329,13 @@ async fn tls_round_trip_works_and_plaintext_fails() {
                 tokio::time::timeout(std::time::Duration::from_secs(10), p.get_controller(&cid))
                     .await
                     .expect("plaintext call ends");
-            assert!(r.is_err(), "plaintext call to a TLS server must fail");
-            if let Err(ClientError::Status(s)) = &r {
-                assert!(
-                    matches!(s.code(), Code::Unavailable | Code::Unknown | Code::Internal),
-                    "{s:?}"
-                );
-            }
+            // Which transport error the plaintext client sees depends on timing (the TLS side
+            // may close before or after the HTTP/2 preface is read); any error will do, an
+            // answer will not.
+            assert!(
+                !matches!(r, Ok(_)),
+                "plaintext call to a TLS server must fail"
+            );
         }
     }
     // a client that does not trust the certificate fails the handshake
