@@ -1,64 +1,60 @@
-//! Per-step cost of the MPC laws on the aggressive quadrotor step sequence (QUADROTOR.md,
-//! illustrative numbers; tracking form, ρ = 1e-3, ±1 bounds). The closed loop is simulated once
-//! per horizon and its `(x, u_prev, r)` recorded; the benches replay that sequence step by step.
+//! Per-step cost of the MPC laws in process on the quadrotor (QUADROTOR.md, illustrative stand-in
+//! numbers; tracking form, N = 50 → 100 variables, ρ = 1e-3, ±1 bounds, input-disturbance
+//! preset). The closed loop of the tracking study (true plant, Clarabel in the loop, the normal
+//! and the aggressive waypoint reference) is run once and every step's law inputs are recorded
+//! (`ltrmpc::qp_sequence::record_tracking`); the benches replay that sequence step by step through
+//! fresh laws:
+//!
+//! - `unconstrained`: the least-squares law with fixed gains (nominal `B`; target ≤ 2 µs);
+//! - `unconstrained_scheduled`: the same with the scheduled `B(u(k−1))` (rebuilds `H`, `F` and
+//!   the gains whenever `u(k−1)` changes);
+//! - `clarabel`, `osqp`: the QP laws as the session runs them (scheduled `B`), over all steps
+//!   (the shortcut included) and over the steps that needed the solver (`*_qp_only`; the
+//!   "Clarabel median ≤ 1 ms" target);
+//! - `clarabel_fixed_qp_only`, `osqp_fixed_qp_only`: the QP laws with the nominal `B` (fixed `H`);
+//! - `clarabel_fresh_default_qp_only`: a fresh Clarabel with its default settings on each
+//!   recorded box QP (what a solver without kept state pays);
+//! - `qp_horizon`: the cost against N ∈ {10, 25, 50, 100, 200} (nominal `B`, aggressive run
+//!   recorded at each N).
 //!
 //! `cargo bench -p ltrmpc-benches --bench qp` (add `--features osqp` for OSQP). Besides the
-//! Criterion estimates (mean over the mixed sequence) it prints the median of individually timed
-//! steps. Keep in mind the machine is shared: numbers are noisy.
-
-#[path = "../../server/tests/qp_support/mod.rs"]
-mod qp_support;
+//! Criterion estimates (means over the replayed sequence) it prints medians and p99 of
+//! individually timed steps and Clarabel's own reported solve times.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use ltrmpc::mpc::{
-    ClarabelLaw, ClarabelSettings, ConstrainedQp, Csc, Formulation, GainSchedule, Law,
-    UnconstrainedLaw,
+use ltrmpc::mpc::{ClarabelLaw, ClarabelSettings, ConstrainedQp, Law, UnconstrainedLaw};
+use ltrmpc::qp_sequence::LoopStep;
+use ltrmpc::qp_sequence::{QpSequence, QpStep, StepMethod};
+use ltrmpc::session::Prepared;
+use ltrmpc_benches::{
+    percentile, quadrotor_controller, quadrotor_params, record, replay_step, solver_steps,
+    timed_steps,
 };
-use qp_support::{quadrotor_qp, simulate, Record};
 use std::hint::black_box;
-use std::time::{Duration, Instant};
+use std::sync::Arc;
+use std::time::Duration;
 
-const RHO: f64 = 1e-3;
-const STEPS: usize = 200;
-
-fn record(horizon: usize) -> Vec<Record> {
-    let mut law =
-        ClarabelLaw::new(quadrotor_qp(horizon, RHO), ClarabelSettings::default()).expect("law");
-    simulate(&mut law, STEPS, |_, _, _| {})
+/// The QP data of a controller: as the session has it (scheduled `B` if the plant has tables) and
+/// with the nominal `B`.
+fn qps(ctrl: &Arc<ltrmpc::tuning::TunedController>) -> (ConstrainedQp, ConstrainedQp) {
+    let prep = Prepared::new(Arc::clone(ctrl)).expect("prepared");
+    let scheduled = prep.qp().clone();
+    let fixed = scheduled.clone().without_schedule().expect("nominal B");
+    (scheduled, fixed)
 }
 
-/// Replay the sequence through `law`, one step per call (cycling).
-fn replay<L: Law>(law: &mut L, recs: &[Record], k: &mut usize, u: &mut [f64]) {
-    let r = &recs[*k % recs.len()];
-    *k += 1;
-    black_box(law.step(&r.x, &r.u_prev, &r.reference, u).expect("step"));
+fn clarabel(qp: &ConstrainedQp) -> ClarabelLaw {
+    ClarabelLaw::new(qp.clone(), ClarabelSettings::default()).expect("law")
 }
 
-/// Median of individually timed steps over the whole sequence (3 passes).
-fn median_step_us<L: Law>(law: &mut L, recs: &[Record], only_qp: bool) -> f64 {
-    let mut t = Vec::new();
-    let mut u = vec![0.0; 2];
-    for _ in 0..3 {
-        for r in recs {
-            if only_qp && r.info.unconstrained_feasible {
-                continue;
-            }
-            let s = Instant::now();
-            black_box(
-                law.step(&r.x, &r.u_prev, &r.reference, &mut u)
-                    .expect("step"),
-            );
-            t.push(s.elapsed().as_secs_f64() * 1e6);
-        }
-    }
-    t.sort_by(|a, b| a.total_cmp(b));
-    t[t.len() / 2]
+#[cfg(feature = "osqp")]
+fn osqp(qp: &ConstrainedQp) -> ltrmpc::mpc::OsqpLaw {
+    ltrmpc::mpc::OsqpLaw::new(qp.clone(), ltrmpc::mpc::OsqpSettings::default()).expect("law")
 }
 
-/// A fresh Clarabel solver with Clarabel's default settings (presolve on, no data reuse) on the
-/// QP as stated: `min ½ΔUᵀHΔU + qᵀΔU`, `lb − S u_prev ≤ T ΔU ≤ ub − S u_prev`.
+/// A recorded box QP `min ½wᵀHw + qᵀw`, `lo ≤ w ≤ hi`, in Clarabel's form (`[I; −I] w + s = b`).
 struct FreshProblem {
     p: CscMatrix<f64>,
     a: CscMatrix<f64>,
@@ -66,39 +62,26 @@ struct FreshProblem {
     b: Vec<f64>,
 }
 
-fn fresh_problems(qp: &ConstrainedQp, recs: &[Record]) -> Vec<FreshProblem> {
-    let n = qp.n_decision();
-    let p = Csc::from_dense(qp.hessian(), true);
-    let t = qp.solver_constraints(Formulation::Decision);
-    let mut colptr = vec![0];
-    let (mut rowval, mut nzval) = (vec![], vec![]);
-    for j in 0..n {
-        for k in t.colptr[j]..t.colptr[j + 1] {
-            rowval.push(t.rowval[k]);
-            nzval.push(t.nzval[k]);
-        }
-        for k in t.colptr[j]..t.colptr[j + 1] {
-            rowval.push(t.rowval[k] + n);
-            nzval.push(-t.nzval[k]);
-        }
-        colptr.push(rowval.len());
-    }
+fn fresh_problems(seq: &QpSequence) -> Vec<FreshProblem> {
+    let n = seq.n_vars;
+    let colptr: Vec<usize> = (0..=n).map(|j| 2 * j).collect();
+    let rowval: Vec<usize> = (0..n).flat_map(|j| [j, j + n]).collect();
+    let nzval: Vec<f64> = (0..n).flat_map(|_| [1.0, -1.0]).collect();
     let a = CscMatrix::new(2 * n, n, colptr, rowval, nzval);
-    let pc = CscMatrix::new(n, n, p.colptr, p.rowval, p.nzval);
-    recs.iter()
-        .filter(|r| !r.info.unconstrained_feasible)
-        .map(|r| {
-            let mut q = vec![0.0; n];
-            qp.linear_term_into(&r.x, &r.u_prev, &r.reference, &mut q)
-                .expect("q");
-            let (mut lo, mut hi) = (vec![0.0; n], vec![0.0; n]);
-            qp.solver_bounds_into(Formulation::Decision, &r.u_prev, &mut lo, &mut hi);
-            let b = hi.iter().copied().chain(lo.iter().map(|v| -v)).collect();
+    seq.steps
+        .iter()
+        .filter(|s| s.method == StepMethod::Solver)
+        .map(|s: &QpStep| {
+            let h = &seq.hessians[s.hessian];
             FreshProblem {
-                p: pc.clone(),
+                p: CscMatrix::new(n, n, h.colptr.clone(), h.rowval.clone(), h.nzval.clone()),
                 a: a.clone(),
-                q,
-                b,
+                q: s.q.clone(),
+                b: s.upper
+                    .iter()
+                    .copied()
+                    .chain(s.lower.iter().map(|v| -v))
+                    .collect(),
             }
         })
         .collect()
@@ -123,131 +106,156 @@ fn fresh_solve(fp: &FreshProblem) {
     black_box(&s.solution.x);
 }
 
-fn quadrotor_n50(c: &mut Criterion) {
-    let recs = record(50);
-    let qp = quadrotor_qp(50, RHO);
-    let qp_steps: Vec<Record> = recs
-        .iter()
-        .filter(|r| !r.info.unconstrained_feasible)
-        .cloned()
-        .collect();
+fn summary(what: &str, t: &[f64]) {
     println!(
-        "aggressive run N = 50: {} of {} steps need the QP",
-        qp_steps.len(),
-        recs.len()
+        "  {what:<34} median {:>8.2} µs  p99 {:>8.2} µs  ({} steps timed)",
+        percentile(t, 0.5),
+        percentile(t, 0.99),
+        t.len()
     );
-    let mut g = c.benchmark_group("qp_n50");
-    g.sample_size(20)
-        .measurement_time(Duration::from_secs(3))
-        .warm_up_time(Duration::from_millis(500));
-    let mut u = vec![0.0; 2];
+}
 
-    let mut unc = UnconstrainedLaw::new(qp.clone(), true);
-    let mut k = 0;
-    g.bench_function("unconstrained_step", |b| {
-        b.iter(|| replay(&mut unc, &recs, &mut k, &mut u))
-    });
-    let mut clar = ClarabelLaw::new(qp.clone(), ClarabelSettings::default()).expect("law");
-    let mut k = 0;
-    g.bench_function("clarabel_step_sequence", |b| {
-        b.iter(|| replay(&mut clar, &recs, &mut k, &mut u))
-    });
-    let mut k = 0;
-    g.bench_function("clarabel_step_qp_only", |b| {
-        b.iter(|| replay(&mut clar, &qp_steps, &mut k, &mut u))
-    });
-    let fresh = fresh_problems(&qp, &recs);
-    let mut k = 0;
-    g.bench_function("clarabel_fresh_default_qp_only", |b| {
-        b.iter_batched(
-            || {
-                k += 1;
-                k % fresh.len()
-            },
-            |i| fresh_solve(&fresh[i]),
-            BatchSize::SmallInput,
-        )
-    });
-    let sched = GainSchedule::uniform(
-        2,
-        vec![0.0, 0.25, 0.5, 0.75, 1.0],
-        vec![1.0, 0.9125, 0.825, 0.7375, 0.65],
-    )
-    .expect("schedule");
-    let sqp = quadrotor_qp(50, RHO)
-        .with_schedule(sched)
-        .expect("schedule");
-    let mut sclar = ClarabelLaw::new(sqp, ClarabelSettings::default()).expect("law");
-    let mut k = 0;
-    g.bench_function("clarabel_scheduled_step_sequence", |b| {
-        b.iter(|| replay(&mut sclar, &recs, &mut k, &mut u))
-    });
-    #[cfg(feature = "osqp")]
-    let mut osqp =
-        ltrmpc::mpc::OsqpLaw::new(qp.clone(), ltrmpc::mpc::OsqpSettings::default()).expect("law");
-    #[cfg(feature = "osqp")]
-    {
-        let mut k = 0;
-        g.bench_function("osqp_step_sequence", |b| {
-            b.iter(|| replay(&mut osqp, &recs, &mut k, &mut u))
-        });
+fn group_config(g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>) {
+    g.sample_size(10)
+        .measurement_time(Duration::from_millis(1500))
+        .warm_up_time(Duration::from_millis(300));
+}
+
+fn bench_law<L: Law>(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    law: &mut L,
+    steps: &[LoopStep],
+) {
+    if steps.is_empty() {
+        println!("  {name}: no steps to replay (skipped)");
+        return;
     }
-    g.finish();
+    let mut u = vec![0.0; law.qp().n_inputs()];
+    let mut k = 0;
+    g.bench_function(name, |b| b.iter(|| replay_step(law, steps, &mut k, &mut u)));
+}
 
-    // medians of individually timed steps
-    let t_unc = median_step_us(&mut unc, &recs, false);
-    let t_clar_all = median_step_us(&mut clar, &recs, false);
-    let t_clar_qp = median_step_us(&mut clar, &recs, true);
-    let mut tf: Vec<f64> = fresh
-        .iter()
-        .map(|fp| {
-            let s = Instant::now();
-            fresh_solve(fp);
-            s.elapsed().as_secs_f64() * 1e6
-        })
-        .collect();
-    tf.sort_by(|a, b| a.total_cmp(b));
-    let t_fresh = tf[tf.len() / 2];
-    println!(
-        "per-step medians N = 50: unconstrained {t_unc:.2} µs; Clarabel {t_clar_all:.0} µs \
-         (all steps), {t_clar_qp:.0} µs (QP steps); fresh default Clarabel {t_fresh:.0} µs \
-         (ratio {:.1}); scheduled Clarabel {:.0} µs",
-        t_fresh / t_clar_qp,
-        median_step_us(&mut sclar, &recs, false)
-    );
-    #[cfg(feature = "osqp")]
-    println!(
-        "per-step medians N = 50: OSQP {:.0} µs (all steps), {:.0} µs (QP steps)",
-        median_step_us(&mut osqp, &recs, false),
-        median_step_us(&mut osqp, &recs, true)
-    );
+fn quadrotor_n50(c: &mut Criterion) {
+    let ctrl = quadrotor_controller(50, true);
+    let (sched, fixed) = qps(&ctrl);
+    for (name, aggressive) in [("normal", false), ("aggressive", true)] {
+        let rec = record(&ctrl, &quadrotor_params(aggressive), name);
+        let all = &rec.steps;
+        let qp_only = solver_steps(&rec);
+        let seq = &rec.sequence;
+        let own: Vec<f64> = seq.steps.iter().filter_map(|s| s.solver_time_us).collect();
+        println!(
+            "quadrotor {name} run, N = 50: {} steps, {} needed the QP solver, {} with a bound \
+             active over the horizon, {} distinct H",
+            all.len(),
+            qp_only.len(),
+            seq.steps.iter().filter(|s| s.active > 0).count(),
+            seq.hessians.len()
+        );
+        let mut g = c.benchmark_group(format!("qp_step_n50_{name}"));
+        group_config(&mut g);
+        let mut unc = UnconstrainedLaw::new(fixed.clone(), true);
+        let mut unc_s = UnconstrainedLaw::new(sched.clone(), true);
+        let mut clar = clarabel(&sched);
+        let mut clar_f = clarabel(&fixed);
+        bench_law(&mut g, "unconstrained", &mut unc, all);
+        bench_law(&mut g, "unconstrained_scheduled", &mut unc_s, all);
+        bench_law(&mut g, "clarabel", &mut clar, all);
+        bench_law(&mut g, "clarabel_qp_only", &mut clar, &qp_only);
+        bench_law(&mut g, "clarabel_fixed_qp_only", &mut clar_f, &qp_only);
+        #[cfg(feature = "osqp")]
+        let (mut osq, mut osq_f) = (osqp(&sched), osqp(&fixed));
+        #[cfg(feature = "osqp")]
+        {
+            bench_law(&mut g, "osqp", &mut osq, all);
+            bench_law(&mut g, "osqp_qp_only", &mut osq, &qp_only);
+            bench_law(&mut g, "osqp_fixed_qp_only", &mut osq_f, &qp_only);
+        }
+        let fresh = fresh_problems(seq);
+        if aggressive && !fresh.is_empty() {
+            let mut k = 0;
+            g.bench_function("clarabel_fresh_default_qp_only", |b| {
+                b.iter_batched(
+                    || {
+                        k += 1;
+                        k % fresh.len()
+                    },
+                    |i| fresh_solve(&fresh[i]),
+                    BatchSize::SmallInput,
+                )
+            });
+        }
+        g.finish();
+        println!("per-step times, quadrotor {name} run, N = 50 (individually timed, 3 passes):");
+        summary(
+            "unconstrained (fixed gains)",
+            &timed_steps(&mut unc, all, 3),
+        );
+        summary(
+            "unconstrained (scheduled B)",
+            &timed_steps(&mut unc_s, all, 3),
+        );
+        summary("clarabel, all steps", &timed_steps(&mut clar, all, 3));
+        if !qp_only.is_empty() {
+            summary("clarabel, QP steps", &timed_steps(&mut clar, &qp_only, 3));
+            summary(
+                "clarabel fixed H, QP steps",
+                &timed_steps(&mut clar_f, &qp_only, 3),
+            );
+            summary("clarabel own solve_time (in the loop)", &own);
+        }
+        #[cfg(feature = "osqp")]
+        {
+            summary("osqp, all steps", &timed_steps(&mut osq, all, 3));
+            if !qp_only.is_empty() {
+                summary("osqp, QP steps", &timed_steps(&mut osq, &qp_only, 3));
+                summary(
+                    "osqp fixed H, QP steps",
+                    &timed_steps(&mut osq_f, &qp_only, 3),
+                );
+            }
+        }
+    }
 }
 
 fn horizons(c: &mut Criterion) {
     let mut g = c.benchmark_group("qp_horizon");
-    g.sample_size(10)
-        .measurement_time(Duration::from_secs(2))
-        .warm_up_time(Duration::from_millis(300));
-    let mut u = vec![0.0; 2];
+    group_config(&mut g);
+    let params = quadrotor_params(true);
     for n_h in [10, 25, 50, 100, 200] {
-        let recs = record(n_h);
-        let qp_steps: Vec<Record> = recs
-            .iter()
-            .filter(|r| !r.info.unconstrained_feasible)
-            .cloned()
-            .collect();
-        let mut law =
-            ClarabelLaw::new(quadrotor_qp(n_h, RHO), ClarabelSettings::default()).expect("law");
-        let mut k = 0;
-        g.bench_function(format!("clarabel_step_qp_only/N{n_h}"), |b| {
-            b.iter(|| replay(&mut law, &qp_steps, &mut k, &mut u))
-        });
-        println!(
-            "N = {n_h}: {} QP steps of {}, median Clarabel QP step {:.0} µs",
-            qp_steps.len(),
-            recs.len(),
-            median_step_us(&mut law, &recs, true)
+        let ctrl = quadrotor_controller(n_h, false);
+        let rec = record(&ctrl, &params, "horizon sweep");
+        let qp_only = solver_steps(&rec);
+        let (_, fixed) = qps(&ctrl);
+        let mut unc = UnconstrainedLaw::new(fixed.clone(), true);
+        let mut clar = clarabel(&fixed);
+        bench_law(
+            &mut g,
+            &format!("unconstrained/N{n_h}"),
+            &mut unc,
+            &rec.steps,
         );
+        bench_law(
+            &mut g,
+            &format!("clarabel_qp_only/N{n_h}"),
+            &mut clar,
+            &qp_only,
+        );
+        #[cfg(feature = "osqp")]
+        let mut osq = osqp(&fixed);
+        #[cfg(feature = "osqp")]
+        bench_law(&mut g, &format!("osqp_qp_only/N{n_h}"), &mut osq, &qp_only);
+        println!(
+            "N = {n_h} ({} variables): {} QP steps of {}",
+            n_h * 2,
+            qp_only.len(),
+            rec.steps.len()
+        );
+        summary("unconstrained", &timed_steps(&mut unc, &rec.steps, 2));
+        summary("clarabel, QP steps", &timed_steps(&mut clar, &qp_only, 2));
+        #[cfg(feature = "osqp")]
+        summary("osqp, QP steps", &timed_steps(&mut osq, &qp_only, 2));
     }
     g.finish();
 }

@@ -7,6 +7,7 @@
 pub mod loopshape;
 pub mod lti;
 pub mod mpc;
+pub mod qp_sequence;
 pub mod quadrotor;
 pub mod reference;
 pub mod riccati;

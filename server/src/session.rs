@@ -197,6 +197,11 @@ impl Prepared {
     pub fn nu(&self) -> usize {
         self.nu
     }
+    /// The constrained QP data the session laws are built from (nominal `B_nk`, with the gain
+    /// schedule if the plant has one).
+    pub fn qp(&self) -> &ConstrainedQp {
+        &self.qp
+    }
     fn is_tracking(&self) -> bool {
         matches!(self.controller.law, ControlLaw::Tracking(_))
     }
@@ -328,6 +333,17 @@ impl Session {
     /// The controller this session runs.
     pub fn controller(&self) -> &Arc<TunedController> {
         &self.prep.controller
+    }
+
+    /// The law of `kind` if this session has used it (set up on first use).
+    pub fn law(&self, kind: SolverKind) -> Option<&(dyn Law + Send)> {
+        self.laws[law_index(kind)].as_deref()
+    }
+
+    /// The estimate `x̂` the MPC used in the last step (`x̂(k|k)` filtered or `x̂(k|k−1)`
+    /// predicted; zeros before the first step).
+    pub fn mpc_state(&self) -> &[f64] {
+        &self.x_used
     }
 
     /// One control step: measurement `y` (l values) and `reference` (p values held, or N·p preview;

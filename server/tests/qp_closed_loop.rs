@@ -1,7 +1,8 @@
 //! The constrained laws in closed loop on the quadrotor (QUADROTOR.md, illustrative numbers):
-//! agreement when the bounds are inactive, KKT conditions of every Clarabel answer over an
-//! aggressive run where the ±1 bounds bind, agreement with OSQP, the fallback path, and the
-//! handling of bad per-step inputs.
+//! agreement when the bounds are inactive, KKT conditions of every Clarabel answer over the
+//! aggressive waypoint run of the tracking study (true plant, Clarabel in the loop, ±1 bounds
+//! binding), agreement with OSQP on every step of it, the fallback path, and the handling of bad
+//! per-step inputs.
 
 mod qp_support;
 
@@ -99,78 +100,148 @@ fn with_bounds_inactive_all_laws_give_the_same_input() {
     println!("bounds inactive: worst |u − u_LS| Clarabel {worst_c:.1e}, OSQP {worst_o:.1e}");
 }
 
+/// The paper's controller (QUADROTOR.md: N = 50, ρ = 1e-3, tracking, filtered estimate, the
+/// input-disturbance W1 preset, scheduled B(u(k−1))), tuned without the loop sweep.
+fn quadrotor_controller() -> std::sync::Arc<ltrmpc::tuning::TunedController> {
+    std::sync::Arc::new(
+        ltrmpc::tuning::tune_without_sweep(
+            &ltrmpc::quadrotor::plant(),
+            &ltrmpc::quadrotor::spec(ltrmpc::tuning::WeightPreset::InputDisturbance),
+        )
+        .unwrap(),
+    )
+}
+
 #[test]
-fn aggressive_run_every_clarabel_answer_is_a_kkt_point() {
-    let n_h = 50;
-    let mut law = ClarabelLaw::new(quadrotor_qp(n_h, 1e-3), ClarabelSettings::default()).unwrap();
-    #[cfg(feature = "osqp")]
-    let mut osqp = ltrmpc::mpc::OsqpLaw::new(
-        quadrotor_qp(n_h, 1e-3),
-        ltrmpc::mpc::OsqpSettings::default(),
+fn aggressive_waypoint_run_every_clarabel_answer_is_a_kkt_point_and_agrees_with_osqp() {
+    use ltrmpc::qp_sequence::{record_tracking, StepMethod};
+    use ltrmpc::reference::quadrotor_reference;
+    use ltrmpc::session::SolverKind;
+    use ltrmpc::sim::quadrotor_truth;
+    use ltrmpc::study::TrackingParams;
+
+    // The closed loop of the tracking study: the true plant (gain mismatch, coupling, wind,
+    // noise, saturation), the session's observer and scheduled B(u(k−1)), Clarabel in the loop.
+    let ctrl = quadrotor_controller();
+    let params = TrackingParams::new(quadrotor_truth(), quadrotor_reference(true));
+    let rec = record_tracking(
+        std::sync::Arc::clone(&ctrl),
+        &params,
+        SolverKind::ClarabelQp,
+        "test",
     )
     .unwrap();
+    let seq = &rec.sequence;
+    seq.validate().unwrap();
+    assert_eq!(seq.n_vars, 100);
+    assert_eq!(seq.steps.len(), rec.steps.len());
     let mut worst = ltrmpc::mpc::KktResiduals {
         stationarity: 0.0,
         primal: 0.0,
         complementarity: 0.0,
     };
-    #[cfg_attr(not(feature = "osqp"), allow(unused_mut))]
-    let (mut worst_osqp, mut solved, mut polished, mut at_bound) = (0f64, 0, 0, 0);
+    let (mut solved, mut polished, mut horizon_active, mut u_at_bound) = (0, 0, 0, 0);
     let mut times = vec![];
-    #[cfg_attr(not(feature = "osqp"), allow(unused_mut))]
-    let mut osqp_times = vec![];
-    let recs = simulate(&mut law, 200, |k, rec, law| {
-        assert_eq!(rec.info.status, StepStatus::Optimal, "step {k}");
-        assert!(law.qp().bounds().contains(&rec.u), "step {k}: {:?}", rec.u);
-        let r = law
-            .qp()
-            .kkt_residuals(
-                law.decision(),
-                law.linear_term(),
-                &rec.u_prev,
-                law.multipliers(),
-            )
-            .unwrap();
+    for (k, s) in seq.steps.iter().enumerate() {
+        assert_eq!(s.status, StepStatus::Optimal, "step {k}");
+        assert_ne!(s.method, StepMethod::Fallback, "step {k}");
+        // every answer, the shortcut's included, is a KKT point of its box QP
+        let r = seq.kkt_of_step(k).unwrap();
         assert!(r.max() <= 1e-6, "step {k}: {r:?}");
         worst.stationarity = worst.stationarity.max(r.stationarity);
         worst.primal = worst.primal.max(r.primal);
         worst.complementarity = worst.complementarity.max(r.complementarity);
-        if !rec.info.unconstrained_feasible {
+        // u(k) is the first block of the answer
+        assert!(
+            max_abs_diff(&s.x_ours[..2], &rec.steps[k].u) <= 1e-12,
+            "step {k}"
+        );
+        if s.method == StepMethod::Solver {
             solved += 1;
-            polished += law.polished() as usize;
-            times.push(rec.info.solve_time_us);
+            polished += s.polished as usize;
+            times.push(s.step_time_us);
+            assert!(s.solver_time_us.is_some_and(|t| t > 0.0), "step {k}");
         }
-        if rec.info.active_bounds > 0 {
-            at_bound += 1;
-        }
-        #[cfg(feature = "osqp")]
-        {
-            let o = osqp
-                .step_owned(&rec.x, &rec.u_prev, &rec.reference)
+        horizon_active += (s.active > 0) as usize;
+        u_at_bound += ltrmpc::mpc::InputBounds::unit(2)
+            .count_active(&rec.steps[k].u)
+            .min(1) as usize;
+    }
+    let distinct_h = seq.hessians.len();
+    // the bounds really bind: most of the run needs the solver, u(k) is often at a bound
+    assert!(
+        solved >= seq.steps.len() / 2,
+        "only {solved} of {} steps needed the QP",
+        seq.steps.len()
+    );
+    assert!(horizon_active >= solved, "{horizon_active} < {solved}");
+    assert!(
+        u_at_bound >= 100,
+        "only {u_at_bound} steps with u(k) at a bound"
+    );
+    // the scheduled gain changes H during the run
+    assert!(distinct_h > 1);
+    #[cfg_attr(not(feature = "osqp"), allow(unused_mut))]
+    let (mut worst_u, mut worst_w, mut osqp_times) = (0f64, 0f64, Vec::<f64>::new());
+    #[cfg(feature = "osqp")]
+    {
+        // OSQP on the same QPs: its law replays the recorded law inputs (same schedule, same
+        // linear term — checked bit for bit), warm-started as in a session.
+        use ltrmpc::qp_sequence::{SequenceRecorder, SolverDescription};
+        let prep = ltrmpc::session::Prepared::new(std::sync::Arc::clone(&ctrl)).unwrap();
+        let mut osqp =
+            ltrmpc::mpc::OsqpLaw::new(prep.qp().clone(), ltrmpc::mpc::OsqpSettings::default())
                 .unwrap();
+        let mut orec = SequenceRecorder::new(
+            prep.qp(),
+            SolverDescription {
+                name: "osqp".into(),
+                crate_version: String::new(),
+                settings: serde_json::Value::Null,
+                formulation: ltrmpc::mpc::Formulation::Inputs,
+            },
+            0.06,
+            "replay",
+        );
+        for (k, st) in rec.steps.iter().enumerate() {
+            let o = osqp.step_owned(&st.x, &st.u_prev, &st.reference).unwrap();
             assert_eq!(o.info.status, StepStatus::Optimal, "step {k}");
+            orec.push(
+                k,
+                osqp.qp(),
+                &osqp.last_solve().unwrap(),
+                &o.info,
+                &st.u_prev,
+            )
+            .unwrap();
+            let os = &orec.sequence().steps[k];
+            let cs = &seq.steps[k];
+            assert_eq!(os.q, cs.q, "step {k}: not the same QP");
             assert_eq!(
-                o.info.unconstrained_feasible,
-                rec.info.unconstrained_feasible
+                orec.sequence().hessians[os.hessian],
+                seq.hessians[cs.hessian],
+                "step {k}: not the same H"
             );
-            let d = max_abs_diff(&o.u, &rec.u);
-            assert!(d <= 1e-4, "step {k}: OSQP differs by {d:e}");
-            worst_osqp = worst_osqp.max(d);
-            if !o.info.unconstrained_feasible {
+            assert_eq!(os.method, cs.method, "step {k}");
+            let du = max_abs_diff(&o.u, &st.u);
+            assert!(du <= 1e-4, "step {k}: u(k) of OSQP differs by {du:e}");
+            worst_u = worst_u.max(du);
+            // the whole planned input sequence, too
+            let dw = max_abs_diff(&os.x_ours, &cs.x_ours);
+            assert!(dw <= 1e-4, "step {k}: OSQP's w differs by {dw:e}");
+            worst_w = worst_w.max(dw);
+            if os.method == StepMethod::Solver {
                 osqp_times.push(o.info.solve_time_us);
             }
         }
-    });
-    // the bounds really bind: many steps at a bound, most steps need the solver
-    assert!(solved >= 100, "only {solved} steps needed the QP");
-    assert!(at_bound >= 30, "only {at_bound} steps at a bound");
-    // the run tracks: x reaches the 4 m set-point before the y step
-    let x_at_59 = recs[59].x[0];
-    assert!((x_at_59 - 4.0).abs() < 0.2, "x(59) = {x_at_59}");
+    }
     println!(
-        "aggressive run: {solved} QP steps ({polished} polished), {at_bound} steps at a bound; \
-         worst KKT {worst:?}; worst |u_OSQP − u_Clarabel| {worst_osqp:.1e}; median step \
+        "aggressive waypoint run ({} steps, true plant, Clarabel in the loop): {solved} QP steps \
+         ({polished} polished), {horizon_active} steps with a bound active over the horizon, \
+         {u_at_bound} with u(k) at a bound, {distinct_h} distinct H; worst box KKT {worst:?}; \
+         worst OSQP difference |Δu(k)|∞ {worst_u:.1e}, |Δw|∞ {worst_w:.1e}; median QP step \
          Clarabel {:.0} µs, OSQP {:.0} µs (test profile, shared machine)",
+        seq.steps.len(),
         median(times),
         if osqp_times.is_empty() {
             f64::NAN

@@ -34,7 +34,7 @@
 //! equilibration on (done once at setup), 50 iterations (at most 12 seen). A fresh solve would
 //! additionally pay about 0.25 ms of setup.
 
-use super::law::{clipped_fallback, elapsed_us, Law, LawError, StepInfo, StepStatus};
+use super::law::{clipped_fallback, elapsed_us, LastSolve, Law, LawError, StepInfo, StepStatus};
 use super::qp::{BoxPolisher, ConstrainedQp, Csc, Formulation};
 use crate::lti::Mat;
 use clarabel::algebra::CscMatrix;
@@ -195,6 +195,9 @@ pub struct ClarabelLaw {
     lambda: Vec<f64>,
     last_status: Option<SolverStatus>,
     recreated: usize,
+    stepped: bool,
+    solver_called: bool,
+    solver_time_s: f64,
 }
 
 impl std::fmt::Debug for ClarabelLaw {
@@ -232,6 +235,9 @@ impl ClarabelLaw {
             lambda: vec![0.0; n],
             last_status: None,
             recreated: 0,
+            stepped: false,
+            solver_called: false,
+            solver_time_s: 0.0,
             qp,
         })
     }
@@ -376,6 +382,24 @@ impl Law for ClarabelLaw {
         &self.qp
     }
 
+    fn last_solve(&self) -> Option<LastSolve<'_>> {
+        if !self.stepped {
+            return None;
+        }
+        Some(LastSolve {
+            linear_term: &self.q,
+            decision: &self.decision,
+            multipliers: &self.lambda,
+            solver_called: self.solver_called,
+            solver_time_us: self.solver_called.then_some(self.solver_time_s * 1e6),
+            solver_status: self
+                .solver_called
+                .then(|| self.last_status.map(|s| format!("{s:?}")))
+                .flatten(),
+            polished: self.polished,
+        })
+    }
+
     fn step(
         &mut self,
         x: &[f64],
@@ -391,6 +415,8 @@ impl Law for ClarabelLaw {
         }
         let m = self.qp.n_inputs();
         self.polished = false;
+        self.stepped = true;
+        self.solver_called = false;
         self.qp
             .linear_term_into(x, u_prev, reference, &mut self.q)?;
         // finite inputs can still overflow (a huge state): then no solve, the fallback
@@ -435,6 +461,8 @@ impl Law for ClarabelLaw {
                 .update_b(&self.b)
                 .map_err(|e| solver_error(format!("b update failed: {e}")))?;
             self.solver.solve();
+            self.solver_called = true;
+            self.solver_time_s = self.solver.info.solve_time;
             let sol = &self.solver.solution;
             self.last_status = Some(sol.status);
             let usable = sol.x.iter().chain(&sol.z).all(|v| v.is_finite());

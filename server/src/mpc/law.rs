@@ -108,6 +108,30 @@ pub struct StepOutput {
     pub info: StepInfo,
 }
 
+/// What a QP backend solved in its last step, in the condensed decision (`U` or `ΔU`): for
+/// diagnostics and for exporting the QP sequence (see `crate::qp_sequence`). Borrowed from the law;
+/// valid until its next step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LastSolve<'a> {
+    /// The condensed linear term `q` of the step.
+    pub linear_term: &'a [f64],
+    /// The condensed decision the law answered with (the solver's answer, its polish, or the
+    /// unconstrained optimum after the shortcut or a fallback).
+    pub decision: &'a [f64],
+    /// Signed multipliers of the input rows (`> 0` upper bound, `< 0` lower; zero after the
+    /// shortcut or a fallback).
+    pub multipliers: &'a [f64],
+    /// Whether the QP solver was called (false: the shortcut, or a fallback before any solve).
+    pub solver_called: bool,
+    /// The solver's own reported time of that call, µs (Clarabel `info.solve_time`; OSQP
+    /// `solve_time + polish_time`); `None` when the solver was not called.
+    pub solver_time_us: Option<f64>,
+    /// The solver's status name (e.g. Clarabel `Solved`, OSQP `Solved`).
+    pub solver_status: Option<String>,
+    /// The answer is the law's exact active-set polish of the solver's answer.
+    pub polished: bool,
+}
+
 /// A per-step MPC law.
 pub trait Law {
     /// Short name of the backend (e.g. "clarabel").
@@ -139,6 +163,12 @@ pub trait Law {
         let mut u = vec![0.0; self.qp().n_inputs()];
         let info = self.step(x, u_prev, reference, &mut u)?;
         Ok(StepOutput { u, info })
+    }
+
+    /// The QP of the last step and its answer (QP backends; `None` for the unconstrained law or
+    /// before the first step).
+    fn last_solve(&self) -> Option<LastSolve<'_>> {
+        None
     }
 }
 

@@ -36,7 +36,7 @@ pub use error::MpcError;
 pub use factor::{HessianFactor, SolveMethod};
 pub use gains::{FirstMoveGains, MoveKind};
 pub use input_map::{InputMap, InputMapKind};
-pub use law::{Law, LawError, StepInfo, StepOutput, StepStatus, UnconstrainedLaw};
+pub use law::{LastSolve, Law, LawError, StepInfo, StepOutput, StepStatus, UnconstrainedLaw};
 pub use model::PredictionModel;
 #[cfg(feature = "osqp")]
 pub use osqp_law::{OsqpLaw, OsqpSettings};

@@ -4,7 +4,7 @@
 //! multipliers likewise with a zero at the end). The same exact unconstrained shortcut and
 //! clipped least-squares fallback as the Clarabel law.
 
-use super::law::{clipped_fallback, elapsed_us, Law, LawError, StepInfo, StepStatus};
+use super::law::{clipped_fallback, elapsed_us, LastSolve, Law, LawError, StepInfo, StepStatus};
 use super::qp::{ConstrainedQp, Csc, Formulation};
 use osqp::{CscMatrix, Problem, Settings, Status};
 use serde::{Deserialize, Serialize};
@@ -33,16 +33,21 @@ pub struct OsqpSettings {
 }
 
 impl Default for OsqpSettings {
-    /// `eps_abs = eps_rel = 1e-6`, polishing with 10 refinement steps, 20 000 iterations, the
-    /// `Inputs` (box) formulation, shifted warm start.
+    /// `eps_abs = eps_rel = 1e-8`, polishing with 10 refinement steps, 20 000 iterations, the
+    /// `Inputs` (box) formulation, shifted warm start. Measured on the aggressive waypoint run
+    /// of the tracking study (QUADROTOR.md, N = 50, 339 QP steps; `qp_closed_loop` test): at
+    /// 1e-6 the first move differs from the exact (KKT-checked) optimum by up to 7.9e-4 and the
+    /// planned sequence by 3e-2 (OSQP's polish fails on ill-conditioned steps); at 1e-7 by 4.6e-6
+    /// and 2.7e-3; at 1e-8 the polish succeeds on every step (6e-13 and 4e-12) with at most
+    /// 6 675 iterations, for about 1.8× the median step time of 1e-6.
     fn default() -> Self {
         Self {
             formulation: Formulation::Inputs,
             shortcut: true,
             warm_start: true,
             max_iter: 20_000,
-            eps_abs: 1e-6,
-            eps_rel: 1e-6,
+            eps_abs: 1e-8,
+            eps_rel: 1e-8,
             polish: true,
             polish_refine_iter: 10,
         }
@@ -117,6 +122,10 @@ pub struct OsqpLaw {
     y_last: Vec<f64>,
     have_previous: bool,
     recreated: usize,
+    stepped: bool,
+    solver_called: bool,
+    solver_time_s: f64,
+    solver_status: &'static str,
 }
 
 impl std::fmt::Debug for OsqpLaw {
@@ -152,6 +161,10 @@ impl OsqpLaw {
             y_last: vec![0.0; n],
             have_previous: false,
             recreated: 0,
+            stepped: false,
+            solver_called: false,
+            solver_time_s: 0.0,
+            solver_status: "",
             qp,
         })
     }
@@ -267,9 +280,40 @@ impl OsqpLaw {
     }
 }
 
+/// OSQP's status as its name.
+fn status_name(s: &Status<'_>) -> &'static str {
+    match s {
+        Status::Solved(_) => "Solved",
+        Status::SolvedInaccurate(_) => "SolvedInaccurate",
+        Status::MaxIterationsReached(_) => "MaxIterationsReached",
+        Status::TimeLimitReached(_) => "TimeLimitReached",
+        Status::PrimalInfeasible(_) => "PrimalInfeasible",
+        Status::PrimalInfeasibleInaccurate(_) => "PrimalInfeasibleInaccurate",
+        Status::DualInfeasible(_) => "DualInfeasible",
+        Status::DualInfeasibleInaccurate(_) => "DualInfeasibleInaccurate",
+        Status::NonConvex(_) => "NonConvex",
+        _ => "Unknown",
+    }
+}
+
 impl Law for OsqpLaw {
     fn name(&self) -> &'static str {
         "osqp"
+    }
+
+    fn last_solve(&self) -> Option<LastSolve<'_>> {
+        if !self.stepped {
+            return None;
+        }
+        Some(LastSolve {
+            linear_term: &self.q,
+            decision: &self.decision,
+            multipliers: &self.lambda,
+            solver_called: self.solver_called,
+            solver_time_us: self.solver_called.then_some(self.solver_time_s * 1e6),
+            solver_status: self.solver_called.then(|| self.solver_status.to_string()),
+            polished: false,
+        })
     }
 
     fn qp(&self) -> &ConstrainedQp {
@@ -290,6 +334,8 @@ impl Law for OsqpLaw {
             self.refresh_hessian()?;
         }
         let m = self.qp.n_inputs();
+        self.stepped = true;
+        self.solver_called = false;
         self.qp
             .linear_term_into(x, u_prev, reference, &mut self.q)?;
         // finite inputs can still overflow (a huge state): then no solve, the fallback
@@ -332,6 +378,9 @@ impl Law for OsqpLaw {
         self.problem.update_bounds(&self.lo, &self.hi);
         let status = self.problem.solve();
         let iterations = status.iter();
+        self.solver_called = true;
+        self.solver_time_s = (status.solve_time() + status.polish_time()).as_secs_f64();
+        self.solver_status = status_name(&status);
         let (step_status, solution) = match &status {
             Status::Solved(s) => (StepStatus::Optimal, Some(s.clone())),
             Status::SolvedInaccurate(s) => (StepStatus::MaxIterations, Some(s.clone())),

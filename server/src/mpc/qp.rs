@@ -354,6 +354,17 @@ impl ConstrainedQp {
         Ok(self)
     }
 
+    /// Drop the gain schedule: the data return to the nominal `B_nk` (rebuilt if the current
+    /// factors are not all 1) and stay there.
+    pub fn without_schedule(mut self) -> Result<Self, LawError> {
+        if self.factors.iter().any(|f| *f != 1.0) {
+            let ones = vec![1.0; self.n_inputs()];
+            self.rebuild_for(&ones)?;
+        }
+        self.schedule = None;
+        Ok(self)
+    }
+
     /// The model with the nominal `B_nk`.
     pub fn model(&self) -> &PredictionModel {
         &self.model
