@@ -13,21 +13,28 @@ Each solver gets every step cold: a fresh setup per step (the Hessian may change
 with the scheduled input gain), no warm start. Times are the solver's OWN reported solve time
 where it reports one (setup excluded), otherwise the wall time of the call:
 
-    solver       interface         time reported                       tolerances
-    clarabel     clarabel (Rust)   solution.solve_time                 tol_gap_abs = tol_gap_rel = tol_feas = 1e-9
-    osqp         osqp 1.x          info.solve_time + info.polish_time  eps_abs = eps_rel = 1e-7, polish on, max_iter 100000
-    piqp         piqp.DenseSolver  result.info.solve_time              eps_abs = eps_rel = 1e-9
-    proxqp       proxsuite dense   results.info.solve_time (µs)        eps_abs = 1e-9, eps_rel = 0, box constraints native
-    daqp         daqp.solve        info["solve_time"]                  primal_tol = 1e-9 (active set: exact up to round-off)
-    quadprog     quadprog.solve_qp wall time of the call               (exact dual active set, no tolerance)
-    highs        qpsolvers 'highs' wall time of qpsolvers.solve_qp     dual_feasibility/primal_feasibility 1e-9
+    solver     interface          time reported                       tolerances
+    clarabel   clarabel (Python)  solution.solve_time                 tol_gap_abs = tol_gap_rel = tol_feas = 1e-12, max_iter 200
+    osqp       osqp 1.x           info.solve_time + info.polish_time  eps_abs = eps_rel = 1e-8, polish on, max_iter 200000
+    piqp       piqp.DenseSolver   result.info.solve_time              eps_abs = eps_rel = eps_duality_gap_abs/rel = 1e-10
+    proxqp     proxsuite dense    results.info.solve_time (µs)        eps_abs = 1e-10, eps_rel = 0, native box constraints
+    daqp       daqp.solve         info["solve_time"]                  primal_tol = 1e-9 (active set: exact up to round-off)
+    quadprog   quadprog.solve_qp  wall time of the call               none (dual active set, exact up to round-off)
+    highs      qpsolvers 'highs'  wall time of qpsolvers.solve_qp     primal/dual feasibility 1e-10
+
+The tolerances are tighter than each solver's default because the problem is ill-conditioned
+(cond(H) about 2e5 for the quadrotor at N = 50): the late-horizon entries of w are poorly determined,
+and an interior-point or ADMM answer at its default 1e-8 differs from the exact optimum by 1e-3 to
+1e-2 there (while its first move u(k) is much closer). These are the loosest settings (tried in
+decades) at which each solver met the 1e-4 agreement on the aggressive quadrotor sequence, where it
+could: PIQP (down to 1e-12) and HiGHS (down to 1e-10) did not.
 
 ltrmpc's reference row uses the file's `solver_time_us` (Clarabel's own `info.solve_time` in the
 loop: kept solver, data updated per step) and `step_time_us` (the whole law step, wall time).
 
 The table: median and p99 per-step time, the ratio of each median to ltrmpc's own solver-time
-median, the largest |w - x_ours|_inf over the steps, and whether every step agrees within --tol
-(default 1e-4). Exit status 1 if any installed solver fails a step or disagrees; solvers that are
+median, the largest |w - x_ours|_inf over the steps (and over the first move u(k) alone), and
+whether w agrees within --tol (default 1e-4) on every step. Exit status 1 if any installed solver fails a step or disagrees; solvers that are
 not installed are listed and skipped (exit status unaffected unless --require-all).
 """
 
@@ -79,7 +86,8 @@ def solver_clarabel():
         b = np.concatenate([hi, -lo])
         s = clarabel.DefaultSettings()
         s.verbose = False
-        s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = 1e-9
+        s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = 1e-12
+        s.max_iter = 200
         solver = clarabel.DefaultSolver(hu, q, a, b, [clarabel.NonnegativeConeT(2 * n)], s)
         sol = solver.solve()
         ok = str(sol.status) in ("Solved", "SolverStatus.Solved")
@@ -101,10 +109,10 @@ def solver_osqp():
             lo,
             hi,
             verbose=False,
-            eps_abs=1e-7,
-            eps_rel=1e-7,
+            eps_abs=1e-8,
+            eps_rel=1e-8,
             polishing=True,
-            max_iter=100000,
+            max_iter=200000,
         )
         res = prob.solve()
         status = str(res.info.status).lower()
@@ -120,8 +128,10 @@ def solver_piqp():
     def solve(hd, hu, q, lo, hi):
         s = piqp.DenseSolver()
         s.settings.verbose = False
-        s.settings.eps_abs = 1e-9
-        s.settings.eps_rel = 1e-9
+        st = s.settings
+        st.eps_abs = st.eps_rel = 1e-10
+        st.eps_duality_gap_abs = st.eps_duality_gap_rel = 1e-10
+        st.compute_timings = True
         s.setup(np.asfortranarray(hd), q, None, None, None, None, None, lo, hi)
         status = s.solve()
         return np.array(s.result.x), s.result.info.solve_time, status == piqp.PIQP_SOLVED
@@ -135,7 +145,7 @@ def solver_proxqp():
     def solve(hd, hu, q, lo, hi):
         n = len(q)
         qp = proxsuite.proxqp.dense.QP(n, 0, 0, True)
-        qp.settings.eps_abs = 1e-9
+        qp.settings.eps_abs = 1e-10
         qp.settings.eps_rel = 0.0
         qp.settings.verbose = False
         qp.settings.compute_timings = True
@@ -183,8 +193,9 @@ def solver_highs():
             lb=lo,
             ub=hi,
             solver="highs",
-            dual_feasibility_tolerance=1e-9,
-            primal_feasibility_tolerance=1e-9,
+            dual_feasibility_tolerance=1e-10,
+            primal_feasibility_tolerance=1e-10,
+            output_flag=False,
         )
         if x is None:
             return np.full(len(q), np.nan), None, False
@@ -258,7 +269,8 @@ def main():
         except ImportError as e:
             missing.append(f"{name} ({e})")
             continue
-        times, worst, bad = [], 0.0, 0
+        m = seq["n_inputs"]
+        times, worst, worst_u, bad = [], 0.0, 0.0, 0
         for (h, q, lo, hi, x_ours) in data:
             t0 = time.perf_counter()
             try:
@@ -270,6 +282,8 @@ def main():
             times.append((own_t if own_t is not None else t1 - t0) * 1e6)
             d = float(np.max(np.abs(w - x_ours))) if np.all(np.isfinite(w)) else math.inf
             worst = max(worst, d)
+            du = float(np.max(np.abs(w[:m] - x_ours[:m]))) if np.all(np.isfinite(w)) else math.inf
+            worst_u = max(worst_u, du)
             if not ok or not d <= args.tol:
                 bad += 1
         agree = bad == 0
@@ -282,24 +296,33 @@ def main():
                 percentile(times, 0.99),
                 percentile(times, 0.5) / ours_med,
                 worst,
+                worst_u,
                 "yes" if agree else f"NO ({bad} steps)",
             )
         )
-    header = ("solver", "time", "median µs", "p99 µs", "ratio", "max|Δw|∞", f"agree ≤ {args.tol:g}")
+    header = (
+        "solver", "time", "median µs", "p99 µs", "ratio", "max|Δw|∞", "max|Δu(k)|∞",
+        f"w agrees ≤ {args.tol:g}",
+    )
     ours_rows = []
     if own:
         ours_rows.append(
             (f"ltrmpc {seq['solver']['name']} (in loop)", "own", percentile(own, 0.5),
-             percentile(own, 0.99), 1.0, 0.0, "-")
+             percentile(own, 0.99), 1.0, 0.0, 0.0, "-")
         )
     ours_rows.append(
         ("ltrmpc law step (in loop)", "wall", percentile(wall, 0.5), percentile(wall, 0.99),
-         percentile(wall, 0.5) / ours_med, 0.0, "-")
+         percentile(wall, 0.5) / ours_med, 0.0, 0.0, "-")
     )
-    fmt = "{:<28} {:>5} {:>10} {:>10} {:>7} {:>10} {:>14}"
+    fmt = "{:<28} {:>5} {:>10} {:>10} {:>7} {:>10} {:>12} {:>17}"
     print(fmt.format(*header))
     for r in ours_rows + rows:
-        print(fmt.format(r[0], r[1], f"{r[2]:.1f}", f"{r[3]:.1f}", f"{r[4]:.2f}", f"{r[5]:.1e}", r[6]))
+        print(
+            fmt.format(
+                r[0], r[1], f"{r[2]:.1f}", f"{r[3]:.1f}", f"{r[4]:.2f}", f"{r[5]:.1e}",
+                f"{r[6]:.1e}", r[7],
+            )
+        )
     if missing:
         print("not installed (skipped): " + "; ".join(missing))
     if missing and args.require_all:

@@ -616,8 +616,14 @@ pub fn record_tracking(
             format!("must be finite and > 0, got {duration}"),
         ));
     }
-    let steps =
-        ((duration / ts + 1e-9).floor() + 1.0).min(crate::reference::MAX_SAMPLES as f64) as usize;
+    let steps = (duration / ts + 1e-9).floor() + 1.0;
+    if steps > crate::reference::MAX_SAMPLES as f64 {
+        return Err(invalid(
+            "duration",
+            format!("more than {} samples", crate::reference::MAX_SAMPLES),
+        ));
+    }
+    let steps = steps as usize;
     let sim_err = |e: crate::sim::SimError| match e {
         crate::sim::SimError::Invalid { field, reason } => SequenceError::Invalid { field, reason },
         crate::sim::SimError::Numerical(s) => SequenceError::Numerical(s),

@@ -34,7 +34,8 @@
 //! equilibration on (done once at setup), 50 iterations (at most 12 seen). A fresh solve would
 //! additionally pay about 0.25 ms of setup.
 
-use super::law::{clipped_fallback, elapsed_us, LastSolve, Law, LawError, StepInfo, StepStatus};
+use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
+use super::law::{LastSolve, Law, LawError, StepInfo, StepStatus};
 use super::qp::{BoxPolisher, ConstrainedQp, Csc, Formulation};
 use crate::lti::Mat;
 use clarabel::algebra::CscMatrix;
@@ -42,7 +43,6 @@ use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 /// Settings of the Clarabel law.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -177,7 +177,12 @@ fn to_clarabel(c: &Csc) -> CscMatrix<f64> {
 /// The constrained MPC law solved by Clarabel, with the exact unconstrained shortcut and the
 /// clipped least-squares fallback.
 pub struct ClarabelLaw {
-    qp: ConstrainedQp,
+    driver: QpDriver,
+    backend: ClarabelBackend,
+}
+
+/// The kept Clarabel solver and the polish.
+struct ClarabelBackend {
     settings: ClarabelSettings,
     solver: DefaultSolver<f64>,
     p_pattern: Csc,
@@ -186,37 +191,28 @@ pub struct ClarabelLaw {
     polisher: BoxPolisher,
     polished: bool,
     q: Vec<f64>,
-    q_solver: Vec<f64>,
-    lo: Vec<f64>,
-    hi: Vec<f64>,
     b: Vec<f64>,
-    decision: Vec<f64>,
-    inputs: Vec<f64>,
-    lambda: Vec<f64>,
     last_status: Option<SolverStatus>,
-    recreated: usize,
-    stepped: bool,
-    solver_called: bool,
     solver_time_s: f64,
+    recreated: usize,
 }
 
 impl std::fmt::Debug for ClarabelLaw {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ClarabelLaw")
-            .field("settings", &self.settings)
-            .field("n_decision", &self.qp.n_decision())
-            .field("last_status", &self.last_status)
+            .field("settings", &self.backend.settings)
+            .field("n_decision", &self.driver.qp.n_decision())
+            .field("last_status", &self.backend.last_status)
             .finish()
     }
 }
 
-impl ClarabelLaw {
-    /// Build the law: the Clarabel solver is set up once here (P, A, cones) and kept.
-    pub fn new(qp: ConstrainedQp, settings: ClarabelSettings) -> Result<Self, LawError> {
+impl ClarabelBackend {
+    fn new(qp: &ConstrainedQp, settings: ClarabelSettings) -> Result<Self, LawError> {
         let n = qp.n_decision();
         let p_dense = qp.solver_hessian(settings.formulation);
         let p_pattern = Csc::from_dense(&p_dense, true);
-        let solver = Self::build_solver(&qp, &settings, &p_pattern)?;
+        let solver = Self::build_solver(qp, &settings, &p_pattern)?;
         Ok(Self {
             p_values: p_pattern.nzval.clone(),
             p_pattern,
@@ -226,19 +222,10 @@ impl ClarabelLaw {
             solver,
             settings,
             q: vec![0.0; n],
-            q_solver: vec![0.0; n],
-            lo: vec![0.0; n],
-            hi: vec![0.0; n],
             b: vec![0.0; 2 * n],
-            decision: vec![0.0; n],
-            inputs: vec![0.0; n],
-            lambda: vec![0.0; n],
             last_status: None,
-            recreated: 0,
-            stepped: false,
-            solver_called: false,
             solver_time_s: 0.0,
-            qp,
+            recreated: 0,
         })
     }
 
@@ -275,11 +262,13 @@ impl ClarabelLaw {
         }
         Ok(solver)
     }
+}
 
+impl QpBackend for ClarabelBackend {
     /// After a schedule rebuild: overwrite Clarabel's `P` (same pattern), or re-create the
     /// solver when the new Hessian has a non-zero outside the stored pattern.
-    fn refresh_hessian(&mut self) -> Result<(), LawError> {
-        self.p_dense = self.qp.solver_hessian(self.settings.formulation);
+    fn refresh_hessian(&mut self, qp: &ConstrainedQp) -> Result<(), LawError> {
+        self.p_dense = qp.solver_hessian(self.settings.formulation);
         if self
             .p_pattern
             .values_from_dense(&self.p_dense, &mut self.p_values)
@@ -287,196 +276,46 @@ impl ClarabelLaw {
         {
             return Ok(());
         }
-        self.recreate()
-    }
-
-    fn recreate(&mut self) -> Result<(), LawError> {
         self.p_pattern = Csc::from_dense(&self.p_dense, true);
         self.p_values = self.p_pattern.nzval.clone();
-        self.solver = Self::build_solver(&self.qp, &self.settings, &self.p_pattern)?;
+        self.solver = Self::build_solver(qp, &self.settings, &self.p_pattern)?;
         self.recreated += 1;
         Ok(())
     }
 
-    /// The settings.
-    pub fn settings(&self) -> &ClarabelSettings {
-        &self.settings
-    }
-
-    /// The last full decision (`U` or `ΔU`): the solver's answer, the unconstrained optimum
-    /// (shortcut), or the unconstrained optimum after a fallback.
-    pub fn decision(&self) -> &[f64] {
-        &self.decision
-    }
-
-    /// The last input sequence `u(0..N−1) = T U + S u_prev` (N·m, before clipping).
-    pub fn inputs(&self) -> &[f64] {
-        &self.inputs
-    }
-
-    /// Signed multipliers of the input rows from the last step (`z_upper − z_lower`; zero after
-    /// the shortcut or a fallback).
-    pub fn multipliers(&self) -> &[f64] {
-        &self.lambda
-    }
-
-    /// The last linear term `q` of the condensed QP.
-    pub fn linear_term(&self) -> &[f64] {
-        &self.q
-    }
-
-    /// Whether the last solver answer was replaced by its exact active-set polish.
-    pub fn polished(&self) -> bool {
-        self.polished
-    }
-
-    /// Clarabel's status of the last solver call (None if it was never called).
-    pub fn solver_status(&self) -> Option<SolverStatus> {
-        self.last_status
-    }
-
-    /// How often the solver had to be re-created (pattern change after a schedule rebuild).
-    pub fn recreated(&self) -> usize {
-        self.recreated
-    }
-
-    /// Replace the iteration limit and tolerances (kept solver; Clarabel allows this update).
-    pub fn update_settings(&mut self, settings: ClarabelSettings) -> Result<(), LawError> {
-        if settings.formulation != self.settings.formulation
-            || settings.equilibrate != self.settings.equilibrate
-            || settings.direct_solve_method != self.settings.direct_solve_method
-        {
-            return Err(LawError::Settings(
-                "formulation, equilibration and direct solver are fixed when the law is built"
-                    .into(),
-            ));
+    fn solve(
+        &mut self,
+        qp: &ConstrainedQp,
+        data: &SolverQp<'_>,
+        v: &mut [f64],
+        lambda: &mut [f64],
+    ) -> Result<Answer, LawError> {
+        let n = qp.n_decision();
+        self.polished = false;
+        // (Clarabel takes its data updates as `Vec`s)
+        self.q.copy_from_slice(data.q);
+        for i in 0..n {
+            self.b[i] = data.hi[i];
+            self.b[n + i] = -data.lo[i];
         }
         self.solver
-            .update_settings(settings.solver_settings()?)
-            .map_err(|e| LawError::Settings(format!("Clarabel: {e}")))?;
-        self.settings = settings;
-        Ok(())
-    }
-
-    /// The clipped least-squares input, flagged [`StepStatus::Fallback`], without a solve.
-    fn fallback(
-        &mut self,
-        start: Instant,
-        x: &[f64],
-        u_prev: &[f64],
-        reference: &[f64],
-        u_out: &mut [f64],
-        rebuilt: bool,
-    ) -> Result<StepInfo, LawError> {
-        self.lambda.iter_mut().for_each(|v| *v = 0.0);
-        clipped_fallback(&self.qp, start, x, u_prev, reference, u_out, rebuilt)
-    }
-}
-
-impl Law for ClarabelLaw {
-    fn name(&self) -> &'static str {
-        "clarabel"
-    }
-
-    fn qp(&self) -> &ConstrainedQp {
-        &self.qp
-    }
-
-    fn last_solve(&self) -> Option<LastSolve<'_>> {
-        if !self.stepped {
-            return None;
-        }
-        Some(LastSolve {
-            linear_term: &self.q,
-            decision: &self.decision,
-            multipliers: &self.lambda,
-            solver_called: self.solver_called,
-            solver_time_us: self.solver_called.then_some(self.solver_time_s * 1e6),
-            solver_status: self
-                .solver_called
-                .then(|| self.last_status.map(|s| format!("{s:?}")))
-                .flatten(),
-            polished: self.polished,
-        })
-    }
-
-    fn step(
-        &mut self,
-        x: &[f64],
-        u_prev: &[f64],
-        reference: &[f64],
-        u_out: &mut [f64],
-    ) -> Result<StepInfo, LawError> {
-        let start = Instant::now();
-        self.qp.check_step(x, u_prev, reference, u_out)?;
-        let rebuilt = self.qp.apply_schedule(u_prev)?;
-        if rebuilt {
-            self.refresh_hessian()?;
-        }
-        let m = self.qp.n_inputs();
-        self.polished = false;
-        self.stepped = true;
-        self.solver_called = false;
-        self.qp
-            .linear_term_into(x, u_prev, reference, &mut self.q)?;
-        // finite inputs can still overflow (a huge state): then no solve, the fallback
-        if !self.q.iter().all(|v| v.is_finite()) {
-            return self.fallback(start, x, u_prev, reference, u_out, rebuilt);
-        }
-        self.qp.unconstrained_into(&self.q, &mut self.decision)?;
-        if !self.decision.iter().all(|v| v.is_finite()) {
-            return self.fallback(start, x, u_prev, reference, u_out, rebuilt);
-        }
-        self.qp
-            .inputs_into(&self.decision, u_prev, &mut self.inputs)?;
-        if self.settings.shortcut && self.qp.sequence_within_bounds(&self.inputs) {
-            u_out.copy_from_slice(&self.inputs[..m]);
-            self.lambda.iter_mut().for_each(|v| *v = 0.0);
-            return Ok(StepInfo {
-                status: StepStatus::Optimal,
-                iterations: 0,
-                solve_time_us: elapsed_us(start),
-                unconstrained_feasible: true,
-                active_bounds: self.qp.bounds().count_active(u_out),
-                rebuilt,
-            });
-        }
-        let f = self.settings.formulation;
-        self.qp
-            .solver_linear_into(f, &self.q, u_prev, &mut self.q_solver);
-        self.qp
-            .solver_bounds_into(f, u_prev, &mut self.lo, &mut self.hi);
-        let n = self.qp.n_decision();
-        for i in 0..n {
-            self.b[i] = self.hi[i];
-            self.b[n + i] = -self.lo[i];
-        }
-        // finite inputs can still overflow (a huge state): then no solve, the fallback
-        let data_finite = self.q_solver.iter().chain(&self.b).all(|v| v.is_finite());
-        let (mut status, iterations) = if data_finite {
-            self.solver
-                .update_q(&self.q_solver)
-                .map_err(|e| solver_error(format!("q update failed: {e}")))?;
-            self.solver
-                .update_b(&self.b)
-                .map_err(|e| solver_error(format!("b update failed: {e}")))?;
-            self.solver.solve();
-            self.solver_called = true;
-            self.solver_time_s = self.solver.info.solve_time;
-            let sol = &self.solver.solution;
-            self.last_status = Some(sol.status);
-            let usable = sol.x.iter().chain(&sol.z).all(|v| v.is_finite());
-            let status = match sol.status {
-                SolverStatus::Solved if usable => StepStatus::Optimal,
-                SolverStatus::AlmostSolved if usable => StepStatus::MaxIterations,
-                _ => StepStatus::Fallback,
-            };
-            (status, sol.iterations)
-        } else {
-            (StepStatus::Fallback, 0)
-        };
+            .update_q(&self.q)
+            .map_err(|e| solver_error(format!("q update failed: {e}")))?;
+        self.solver
+            .update_b(&self.b)
+            .map_err(|e| solver_error(format!("b update failed: {e}")))?;
+        self.solver.solve();
+        self.solver_time_s = self.solver.info.solve_time;
         let sol = &self.solver.solution;
-        if status != StepStatus::Fallback && self.settings.polish && self.qp.is_box(f) {
+        self.last_status = Some(sol.status);
+        let iterations = sol.iterations;
+        let usable = sol.x.iter().chain(&sol.z).all(|v| v.is_finite());
+        let mut status = match sol.status {
+            SolverStatus::Solved if usable => StepStatus::Optimal,
+            SolverStatus::AlmostSolved if usable => StepStatus::MaxIterations,
+            _ => return Ok(Answer::Unusable { iterations }),
+        };
+        if self.settings.polish && qp.is_box(self.settings.formulation) {
             let side = self.polisher.side_mut();
             for (i, s) in side.iter_mut().enumerate() {
                 *s = if sol.z[i] > sol.s[i] {
@@ -489,43 +328,130 @@ impl Law for ClarabelLaw {
             }
             if self
                 .polisher
-                .polish(&self.p_dense, &self.q_solver, &self.lo, &self.hi)
+                .polish(&self.p_dense, data.q, data.lo, data.hi)
             {
                 self.polished = true;
                 status = StepStatus::Optimal;
             }
         }
-        if status == StepStatus::Fallback {
-            // the unconstrained optimum stays in `decision`/`inputs`
-            self.qp.first_move_input_into(x, u_prev, reference, u_out)?;
-            self.lambda.iter_mut().for_each(|v| *v = 0.0);
-        } else if self.polished {
-            let v = self.polisher.solution();
-            self.qp
-                .decision_from_solver(f, v, u_prev, &mut self.decision);
-            self.lambda.copy_from_slice(self.polisher.multipliers());
-            self.qp
-                .inputs_into(&self.decision, u_prev, &mut self.inputs)?;
-            u_out.copy_from_slice(&self.inputs[..m]);
+        if self.polished {
+            v.copy_from_slice(self.polisher.solution());
+            lambda.copy_from_slice(self.polisher.multipliers());
         } else {
-            self.qp
-                .decision_from_solver(f, &sol.x, u_prev, &mut self.decision);
+            v.copy_from_slice(&sol.x);
             for i in 0..n {
-                self.lambda[i] = sol.z[i] - sol.z[n + i];
+                lambda[i] = sol.z[i] - sol.z[n + i];
             }
-            self.qp
-                .inputs_into(&self.decision, u_prev, &mut self.inputs)?;
-            u_out.copy_from_slice(&self.inputs[..m]);
         }
-        let bounds = self.qp.bounds();
-        bounds.clip(u_out);
-        Ok(StepInfo {
-            status,
-            iterations,
-            solve_time_us: elapsed_us(start),
-            unconstrained_feasible: false,
-            active_bounds: bounds.count_active(u_out),
-            rebuilt,
-        })
+        Ok(Answer::Solved { status, iterations })
+    }
+
+    fn solver_time_us(&self) -> f64 {
+        self.solver_time_s * 1e6
+    }
+
+    fn solver_status(&self) -> Option<String> {
+        self.last_status.map(|s| format!("{s:?}"))
+    }
+
+    fn polished(&self) -> bool {
+        self.polished
+    }
+}
+
+impl ClarabelLaw {
+    /// Build the law: the Clarabel solver is set up once here (P, A, cones) and kept.
+    pub fn new(qp: ConstrainedQp, settings: ClarabelSettings) -> Result<Self, LawError> {
+        let backend = ClarabelBackend::new(&qp, settings)?;
+        let driver = QpDriver::new(qp, backend.settings.formulation, backend.settings.shortcut);
+        Ok(Self { driver, backend })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &ClarabelSettings {
+        &self.backend.settings
+    }
+
+    /// The last full decision (`U` or `ΔU`): the solver's answer, the unconstrained optimum
+    /// (shortcut), or the unconstrained optimum after a fallback.
+    pub fn decision(&self) -> &[f64] {
+        &self.driver.decision
+    }
+
+    /// The last input sequence `u(0..N−1) = T U + S u_prev` (N·m, before clipping).
+    pub fn inputs(&self) -> &[f64] {
+        &self.driver.inputs
+    }
+
+    /// Signed multipliers of the input rows from the last step (`z_upper − z_lower`; zero after
+    /// the shortcut or a fallback).
+    pub fn multipliers(&self) -> &[f64] {
+        &self.driver.lambda
+    }
+
+    /// The last linear term `q` of the condensed QP.
+    pub fn linear_term(&self) -> &[f64] {
+        &self.driver.q
+    }
+
+    /// Whether the last solver answer was replaced by its exact active-set polish.
+    pub fn polished(&self) -> bool {
+        self.driver.solver_called() && self.backend.polished
+    }
+
+    /// Clarabel's status of the last solver call (None if it was never called).
+    pub fn solver_status(&self) -> Option<SolverStatus> {
+        self.backend.last_status
+    }
+
+    /// How often the solver had to be re-created (pattern change after a schedule rebuild).
+    pub fn recreated(&self) -> usize {
+        self.backend.recreated
+    }
+
+    /// Replace the iteration limit and tolerances (kept solver; Clarabel allows this update).
+    pub fn update_settings(&mut self, settings: ClarabelSettings) -> Result<(), LawError> {
+        let old = &self.backend.settings;
+        if settings.formulation != old.formulation
+            || settings.equilibrate != old.equilibrate
+            || settings.direct_solve_method != old.direct_solve_method
+        {
+            return Err(LawError::Settings(
+                "formulation, equilibration and direct solver are fixed when the law is built"
+                    .into(),
+            ));
+        }
+        self.backend
+            .solver
+            .update_settings(settings.solver_settings()?)
+            .map_err(|e| LawError::Settings(format!("Clarabel: {e}")))?;
+        self.driver.shortcut = settings.shortcut;
+        self.backend.settings = settings;
+        Ok(())
+    }
+}
+
+impl Law for ClarabelLaw {
+    fn name(&self) -> &'static str {
+        "clarabel"
+    }
+
+    fn qp(&self) -> &ConstrainedQp {
+        &self.driver.qp
+    }
+
+    fn last_solve(&self) -> Option<LastSolve<'_>> {
+        self.driver.last_solve(&self.backend)
+    }
+
+    fn step(
+        &mut self,
+        x: &[f64],
+        u_prev: &[f64],
+        reference: &[f64],
+        u_out: &mut [f64],
+    ) -> Result<StepInfo, LawError> {
+        self.driver
+            .step(&mut self.backend, x, u_prev, reference, u_out)
     }
 }

@@ -18,6 +18,7 @@
 
 mod clarabel_law;
 mod condense;
+mod driver;
 mod error;
 mod factor;
 mod gains;
