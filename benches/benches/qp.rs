@@ -14,8 +14,8 @@
 //! - `clarabel_fixed_qp_only`, `osqp_fixed_qp_only`: the QP laws with the nominal `B` (fixed `H`);
 //! - `clarabel_fresh_default_qp_only`: a fresh Clarabel with its default settings on each
 //!   recorded box QP (what a solver without kept state pays);
-//! - `qp_horizon`: the cost against N ∈ {10, 25, 50, 100, 200} (nominal `B`, aggressive run
-//!   recorded at each N).
+//! - `qp_horizon`: the cost against N ∈ {10, 25, 50, 100, 200} (nominal `B`; the first 12 s of
+//!   the aggressive run, recorded at each N).
 //!
 //! `cargo bench -p ltrmpc-benches --bench qp` (add `--features osqp` for OSQP). Besides the
 //! Criterion estimates (means over the replayed sequence) it prints medians and p99 of
@@ -187,42 +187,48 @@ fn quadrotor_n50(c: &mut Criterion) {
             });
         }
         g.finish();
-        println!("per-step times, quadrotor {name} run, N = 50 (individually timed, 3 passes):");
+        println!("per-step times, quadrotor {name} run, N = 50 (individually timed, 2 passes):");
         summary(
             "unconstrained (fixed gains)",
-            &timed_steps(&mut unc, all, 3),
+            &timed_steps(&mut unc, all, 2),
         );
         summary(
             "unconstrained (scheduled B)",
-            &timed_steps(&mut unc_s, all, 3),
+            &timed_steps(&mut unc_s, all, 2),
         );
-        summary("clarabel, all steps", &timed_steps(&mut clar, all, 3));
+        summary("clarabel, all steps", &timed_steps(&mut clar, all, 2));
         if !qp_only.is_empty() {
-            summary("clarabel, QP steps", &timed_steps(&mut clar, &qp_only, 3));
+            summary("clarabel, QP steps", &timed_steps(&mut clar, &qp_only, 2));
             summary(
                 "clarabel fixed H, QP steps",
-                &timed_steps(&mut clar_f, &qp_only, 3),
+                &timed_steps(&mut clar_f, &qp_only, 2),
             );
             summary("clarabel own solve_time (in the loop)", &own);
         }
         #[cfg(feature = "osqp")]
         {
-            summary("osqp, all steps", &timed_steps(&mut osq, all, 3));
+            summary("osqp, all steps", &timed_steps(&mut osq, all, 2));
             if !qp_only.is_empty() {
-                summary("osqp, QP steps", &timed_steps(&mut osq, &qp_only, 3));
+                summary("osqp, QP steps", &timed_steps(&mut osq, &qp_only, 2));
                 summary(
                     "osqp fixed H, QP steps",
-                    &timed_steps(&mut osq_f, &qp_only, 3),
+                    &timed_steps(&mut osq_f, &qp_only, 2),
                 );
             }
         }
     }
 }
 
+/// Duration of the recorded run of the horizon sweep, s.
+const SWEEP_DURATION_S: f64 = 12.0;
+
 fn horizons(c: &mut Criterion) {
     let mut g = c.benchmark_group("qp_horizon");
     group_config(&mut g);
-    let params = quadrotor_params(true);
+    // the first 12 s of the aggressive run (its first two moves, 201 steps): enough QP steps at
+    // every N while keeping the recording at N = 200 short
+    let mut params = quadrotor_params(true);
+    params.duration = Some(SWEEP_DURATION_S);
     for n_h in [10, 25, 50, 100, 200] {
         let ctrl = quadrotor_controller(n_h, false);
         let rec = record(&ctrl, &params, "horizon sweep");
@@ -252,10 +258,10 @@ fn horizons(c: &mut Criterion) {
             qp_only.len(),
             rec.steps.len()
         );
-        summary("unconstrained", &timed_steps(&mut unc, &rec.steps, 2));
-        summary("clarabel, QP steps", &timed_steps(&mut clar, &qp_only, 2));
+        summary("unconstrained", &timed_steps(&mut unc, &rec.steps, 1));
+        summary("clarabel, QP steps", &timed_steps(&mut clar, &qp_only, 1));
         #[cfg(feature = "osqp")]
-        summary("osqp, QP steps", &timed_steps(&mut osq, &qp_only, 2));
+        summary("osqp, QP steps", &timed_steps(&mut osq, &qp_only, 1));
     }
     g.finish();
 }

@@ -1,5 +1,5 @@
 //! Cost against the plant's state dimension: seeded random plants (`ltrmpc_benches::random_plant`;
-//! 4 inputs, 4 measured = controlled outputs, one mildly unstable mode) of n = 6, 12, 24, 36, 60
+//! stable and passive, 4 inputs, 4 measured = controlled outputs y = Bᵀx) of n = 6, 12, 24, 36, 60
 //! states, the `input_disturbance` preset, N = 25 (100 variables, as the quadrotor's N = 50).
 //! Per n: the tuning time (without the loop sweep), and the per-step cost in process of the
 //! unconstrained law and of Clarabel on the plant's recorded closed loop (set-point steps that

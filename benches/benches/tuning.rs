@@ -1,6 +1,6 @@
 //! Tuning cost: the quadrotor (QUADROTOR.md stand-in numbers; design, discretisation, gains,
 //! poles; with and without the frequency sweep) and a seeded random plant with 20 states,
-//! 4 inputs and 4 outputs (`ltrmpc_benches::random_plant`, one mildly unstable mode; the
+//! 4 inputs and 4 outputs (`ltrmpc_benches::random_plant`: stable, passive, y = Bᵀx; the
 //! `input_disturbance` preset, N = 25).
 //!
 //! `cargo bench -p ltrmpc-benches --bench tuning`
@@ -34,7 +34,7 @@ fn bench_tuning(c: &mut Criterion) {
     });
     group.finish();
 
-    let plant = random_plant(20, 4, 4, 20);
+    let plant = random_plant(20, 4, 20);
     let spec = random_spec(4, 25);
     let ctrl = tuning::tune_without_sweep(&plant, &spec).expect("the random plant tunes");
     println!(

@@ -21,8 +21,8 @@ use rand_core::{Rng, SeedableRng};
 use rand_xorshift::XorShiftRng;
 
 /// The W1 preset of every benchmarked controller: `input_disturbance` (integrators where the
-/// inputs enter; works on the quadrotor and on the random plants, which `inverse` refuses when a
-/// cancelled mode is not strictly stable).
+/// inputs enter, so a constant input disturbance is a constant disturbance state; the preset the
+/// studies use on the quadrotor, and it tunes the random plants too).
 pub const PRESET: WeightPreset = WeightPreset::InputDisturbance;
 
 /// The quadrotor spec of QUADROTOR.md (N = 50 unless `horizon` says otherwise).
@@ -115,49 +115,29 @@ impl Normal {
         let (u1, u2) = (self.uniform(), self.uniform());
         (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
     }
-
-    fn between(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.uniform()
-    }
 }
 
-/// A seeded random continuous plant with `n` states, `m` inputs and `l` measured outputs (also
-/// the controlled outputs, p = l). `A = S Λ S⁻¹` with `Λ` block diagonal: damped oscillatory
-/// pairs `σ ± jω` (σ ∈ [−2, −0.3], ω ∈ [0.3, 3] rad/s), a real pole in [−3, −0.3] when `n` is
-/// odd, and one mildly unstable pair `0.05 ± 0.4j`; `S = I + G/√n` with `G` standard normal;
-/// `B`, `C` standard normal (stabilisable and detectable with probability one; the tuning
-/// checks). `B` is scaled so that the static gain `‖C A⁻¹ B‖` is about 2.
-pub fn random_plant(n: usize, m: usize, l: usize, seed: u64) -> Plant {
-    assert!(n >= 2, "random_plant needs at least two states");
+/// A seeded random continuous plant with `n` states and `m` inputs, measured and controlled
+/// outputs `y = z = Bᵀ x` (l = p = m): `A = −(0.3 I + G Gᵀ/n)/2 + 1.5 (K − Kᵀ)/√(2n)` with `G`,
+/// `K` and `B` standard normal. `A + Aᵀ < 0`, so the plant is stable and, with `C = Bᵀ`,
+/// passive: its transmission zeros lie in the closed left half plane (a random square plant with
+/// a dense `C` generically has right-half-plane zeros, which the cheap-control tracking MPC tries
+/// to invert: its unconstrained closed loop was unstable on every seed tried). Real parts of the
+/// poles about −0.15 … −2.2, imaginary parts up to about ±3 rad/s. `B` is scaled so that the
+/// static gain `‖Bᵀ(−A)⁻¹B‖_F / m` is 2.
+pub fn random_plant(n: usize, m: usize, seed: u64) -> Plant {
+    assert!(n >= 1 && m >= 1, "random_plant needs states and inputs");
     let mut g = Normal::new(seed);
-    let mut lambda = Mat::zeros(n, n);
-    let mut i = 0;
-    let mut first = true;
-    while i + 1 < n {
-        let (sigma, omega) = if first {
-            (0.05, 0.4)
-        } else {
-            (g.between(-2.0, -0.3), g.between(0.3, 3.0))
-        };
-        first = false;
-        lambda[(i, i)] = sigma;
-        lambda[(i + 1, i + 1)] = sigma;
-        lambda[(i, i + 1)] = omega;
-        lambda[(i + 1, i)] = -omega;
-        i += 2;
-    }
-    if i < n {
-        lambda[(i, i)] = g.between(-3.0, -0.3);
-    }
-    let scale = 1.0 / (n as f64).sqrt();
-    let s = Mat::identity(n, n) + Mat::from_fn(n, n, |_, _| scale * g.sample());
-    let s_inv = s.clone().try_inverse().expect("S invertible");
-    let a = &s * lambda * s_inv;
+    let gm = Mat::from_fn(n, n, |_, _| g.sample());
+    let km = Mat::from_fn(n, n, |_, _| g.sample());
+    let sym = (Mat::identity(n, n) * 0.3 + &gm * gm.transpose() / n as f64) * 0.5;
+    let skew = (&km - km.transpose()) * (1.5 / (2.0 * n as f64).sqrt());
+    let a = skew - sym;
     let mut b = Mat::from_fn(n, m, |_, _| g.sample());
-    let c = Mat::from_fn(l, n, |_, _| g.sample());
-    let dc = &c * a.clone().try_inverse().expect("A invertible") * &b;
-    let gain = dc.norm() / ((l * m) as f64).sqrt();
-    b *= 2.0 / gain.max(1e-12);
+    let dc = b.transpose() * (-a.clone()).try_inverse().expect("A invertible") * &b;
+    let gain = dc.norm() / m as f64;
+    b *= (2.0 / gain.max(1e-12)).sqrt();
+    let c = b.transpose();
     Plant {
         a,
         b,
@@ -237,7 +217,7 @@ pub fn random_reference(plant: &Plant) -> ReferenceSpec {
 /// A random plant of order `n` (4 inputs, 4 outputs, seed `1000 + n`), its controller at
 /// `horizon` and its recorded Clarabel run on [`random_reference`].
 pub fn random_case(n: usize, horizon: usize) -> (Plant, Arc<TunedController>, Recording) {
-    let plant = random_plant(n, 4, 4, 1000 + n as u64);
+    let plant = random_plant(n, 4, 1000 + n as u64);
     let ctrl = Arc::new(
         tuning::tune_without_sweep(&plant, &random_spec(4, horizon)).expect("random plant tunes"),
     );

@@ -39,8 +39,10 @@ not installed are listed and skipped (exit status unaffected unless --require-al
 """
 
 import argparse
+import contextlib
 import json
 import math
+import os
 import sys
 import time
 
@@ -62,6 +64,21 @@ def load(path):
         full = upper + sp.triu(upper, k=1).T
         hess.append({"upper": sp.csc_matrix(upper), "dense": full.toarray()})
     return seq, hess
+
+
+@contextlib.contextmanager
+def quiet_c_stdout():
+    """Silence what C libraries print on the process's stdout (OSQP's polish notices)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(devnull)
+        os.close(saved)
 
 
 def percentile(v, q):
@@ -102,6 +119,10 @@ def solver_osqp():
     def solve(hd, hu, q, lo, hi):
         n = len(q)
         prob = osqp.OSQP()
+        with quiet_c_stdout():
+            return _solve(prob, hu, q, lo, hi, n)
+
+    def _solve(prob, hu, q, lo, hi, n):
         prob.setup(
             hu,
             q,

@@ -339,8 +339,9 @@ impl QpBackend for ClarabelBackend {
             lambda.copy_from_slice(self.polisher.multipliers());
         } else {
             v.copy_from_slice(&sol.x);
-            for i in 0..n {
-                lambda[i] = sol.z[i] - sol.z[n + i];
+            let (z_upper, z_lower) = sol.z.split_at(n);
+            for ((l, zu), zl) in lambda.iter_mut().zip(z_upper).zip(z_lower) {
+                *l = zu - zl;
             }
         }
         Ok(Answer::Solved { status, iterations })

@@ -16,7 +16,8 @@ pub(crate) struct SolverQp<'a> {
     pub lo: &'a [f64],
     /// Row upper limits.
     pub hi: &'a [f64],
-    /// `u(k−1)` of the step.
+    /// `u(k−1)` of the step (the OSQP warm start maps its shifted sequence with it).
+    #[cfg_attr(not(feature = "osqp"), allow(dead_code))]
     pub u_prev: &'a [f64],
 }
 
