@@ -14,13 +14,16 @@ with the scheduled input gain), no warm start. Times are the solver's OWN report
 where it reports one (setup excluded), otherwise the wall time of the call:
 
     solver     interface          time reported                       tolerances
-    clarabel   clarabel (Python)  solution.solve_time                 tol_gap_abs = tol_gap_rel = tol_feas = 1e-12, max_iter 200
+    clarabel   clarabel (Python)  solution.solve_time (incl. setup*)  tol_gap_abs = tol_gap_rel = tol_feas = 1e-12, max_iter 200
     osqp       osqp 1.x           info.solve_time + info.polish_time  eps_abs = eps_rel = 1e-8, polish on, max_iter 200000
     piqp       piqp.DenseSolver   result.info.solve_time              eps_abs = eps_rel = eps_duality_gap_abs/rel = 1e-10
     proxqp     proxsuite dense    results.info.solve_time (µs)        eps_abs = 1e-10, eps_rel = 0, native box constraints
     daqp       daqp.solve         info["solve_time"]                  primal_tol = 1e-9 (active set: exact up to round-off)
     quadprog   quadprog.solve_qp  wall time of the call               none (dual active set, exact up to round-off)
     highs      qpsolvers 'highs'  wall time of qpsolvers.solve_qp     primal/dual feasibility 1e-10
+
+* Clarabel's solve_time is the total of its timers, setup included (for a fresh solver per step,
+  setup + solve); ltrmpc's in-loop figure subtracts the one-time setup of its kept solver.
 
 The tolerances are tighter than each solver's default because the problem is ill-conditioned
 (cond(H) about 2e5 for the quadrotor at N = 50): the late-horizon entries of w are poorly determined,
@@ -30,7 +33,7 @@ decades) at which each solver met the 1e-4 agreement on the aggressive quadrotor
 could: PIQP (down to 1e-12) and HiGHS (down to 1e-10) did not.
 
 ltrmpc's reference row uses the file's `solver_time_us` (Clarabel's own `info.solve_time` in the
-loop: kept solver, data updated per step) and `step_time_us` (the whole law step, wall time).
+loop, less the one-time setup: kept solver, data updated per step) and `step_time_us` (the whole law step, wall time).
 
 The table: median and p99 per-step time, the ratio of each median to ltrmpc's own solver-time
 median, the largest |w - x_ours|_inf over the steps (and over the first move u(k) alone), and

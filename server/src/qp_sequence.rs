@@ -209,8 +209,8 @@ pub struct QpStep {
     pub iterations: u32,
     /// The answer is the law's active-set polish of the solver's answer (an exact KKT point).
     pub polished: bool,
-    /// The solver's own reported solve time, µs (Clarabel `info.solve_time`; OSQP solve + polish
-    /// time); `null` without a solver call.
+    /// The solver's own reported solve time, µs (Clarabel `info.solve_time` less its one-time
+    /// setup; OSQP solve + polish time); `null` without a solver call.
     pub solver_time_us: Option<f64>,
     /// Our wall time of the whole law step, µs (schedule update, linear term, shortcut test,
     /// solve, polish, mapping back).

@@ -235,19 +235,22 @@ fn aggressive_waypoint_run_every_clarabel_answer_is_a_kkt_point_and_agrees_with_
             }
         }
     }
+    let osqp_note = if cfg!(feature = "osqp") {
+        format!(
+            "worst OSQP difference |Δu(k)|∞ {worst_u:.1e}, |Δw|∞ {worst_w:.1e}; median QP step \
+             OSQP {:.0} µs",
+            median(osqp_times)
+        )
+    } else {
+        "OSQP not built (feature osqp)".to_string()
+    };
     println!(
         "aggressive waypoint run ({} steps, true plant, Clarabel in the loop): {solved} QP steps \
          ({polished} polished), {horizon_active} steps with a bound active over the horizon, \
          {u_at_bound} with u(k) at a bound, {distinct_h} distinct H; worst box KKT {worst:?}; \
-         worst OSQP difference |Δu(k)|∞ {worst_u:.1e}, |Δw|∞ {worst_w:.1e}; median QP step \
-         Clarabel {:.0} µs, OSQP {:.0} µs (test profile, shared machine)",
+         {osqp_note}; median QP step Clarabel {:.0} µs (test profile, shared machine)",
         seq.steps.len(),
         median(times),
-        if osqp_times.is_empty() {
-            f64::NAN
-        } else {
-            median(osqp_times)
-        }
     );
 }
 

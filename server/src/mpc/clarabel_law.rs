@@ -194,7 +194,18 @@ struct ClarabelBackend {
     b: Vec<f64>,
     last_status: Option<SolverStatus>,
     solver_time_s: f64,
+    setup_time_s: f64,
     recreated: usize,
+}
+
+/// The solver's setup time, s. Clarabel's `info.solve_time` is the total of its timers, and the
+/// `setup` timer of the constructor is never reset: a kept solver's `solve_time` includes it on
+/// every call, so the law subtracts it.
+fn setup_time_s(solver: &DefaultSolver<f64>) -> f64 {
+    solver
+        .timers
+        .as_ref()
+        .map_or(0.0, |t| t.total_time().as_secs_f64())
 }
 
 impl std::fmt::Debug for ClarabelLaw {
@@ -213,7 +224,9 @@ impl ClarabelBackend {
         let p_dense = qp.solver_hessian(settings.formulation);
         let p_pattern = Csc::from_dense(&p_dense, true);
         let solver = Self::build_solver(qp, &settings, &p_pattern)?;
+        let setup_time_s = setup_time_s(&solver);
         Ok(Self {
+            setup_time_s,
             p_values: p_pattern.nzval.clone(),
             p_pattern,
             p_dense,
@@ -279,6 +292,7 @@ impl QpBackend for ClarabelBackend {
         self.p_pattern = Csc::from_dense(&self.p_dense, true);
         self.p_values = self.p_pattern.nzval.clone();
         self.solver = Self::build_solver(qp, &self.settings, &self.p_pattern)?;
+        self.setup_time_s = setup_time_s(&self.solver);
         self.recreated += 1;
         Ok(())
     }
@@ -305,7 +319,7 @@ impl QpBackend for ClarabelBackend {
             .update_b(&self.b)
             .map_err(|e| solver_error(format!("b update failed: {e}")))?;
         self.solver.solve();
-        self.solver_time_s = self.solver.info.solve_time;
+        self.solver_time_s = (self.solver.info.solve_time - self.setup_time_s).max(0.0);
         let sol = &self.solver.solution;
         self.last_status = Some(sol.status);
         let iterations = sol.iterations;

@@ -123,8 +123,9 @@ pub struct LastSolve<'a> {
     pub multipliers: &'a [f64],
     /// Whether the QP solver was called (false: the shortcut, or a fallback before any solve).
     pub solver_called: bool,
-    /// The solver's own reported time of that call, µs (Clarabel `info.solve_time`; OSQP
-    /// `solve_time + polish_time`); `None` when the solver was not called.
+    /// The solver's own reported time of that call, µs (Clarabel `info.solve_time` less its
+    /// one-time setup, which Clarabel includes in every call; OSQP `solve_time + polish_time`);
+    /// `None` when the solver was not called.
     pub solver_time_us: Option<f64>,
     /// The solver's status name (e.g. Clarabel `Solved`, OSQP `Solved`).
     pub solver_status: Option<String>,
