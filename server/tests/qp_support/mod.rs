@@ -1,4 +1,4 @@
-//! Shared set-up of the constrained-law tests (and the `qp` benchmark, which includes this file):
+//! Shared set-up of the constrained-law tests:
 //! the quadrotor nominal model of QUADROTOR.md (illustrative stand-in numbers), ZOH at
 //! Ts = 0.06 s with an input-disturbance augmentation (`X_k = B_nk`, `A_dk = I`), the tracking
 //! form, and a closed loop with the true state fed back following large reference steps.
