@@ -1,1 +1,227 @@
-//! Criterion benchmarks of ltrmpc live in `benches/benches/`.
+//! Shared set-up of the criterion benchmarks in `benches/benches/` and of the `export-qp` tool:
+//! the quadrotor controller and its recorded closed-loop runs (QUADROTOR.md, illustrative
+//! stand-in numbers), seeded random plants for the scaling benchmarks, and replay helpers.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use ltrmpc::lti::Mat;
+use ltrmpc::mpc::Law;
+use ltrmpc::qp_sequence::{record_tracking, LoopStep, Recording};
+use ltrmpc::quadrotor;
+use ltrmpc::reference::{quadrotor_reference, ReferenceSpec, StepChange};
+use ltrmpc::session::SolverKind;
+use ltrmpc::sim::{quadrotor_truth, TruePlant};
+use ltrmpc::study::TrackingParams;
+use ltrmpc::tuning::{
+    self, Discretization, EstimateForm, Formulation, InputBounds, ObserverSpec, Plant,
+    TunedController, TuningSpec, WeightPreset,
+};
+use rand_core::{Rng, SeedableRng};
+use rand_xorshift::XorShiftRng;
+
+/// The W1 preset of every benchmarked controller: `input_disturbance` (integrators where the
+/// inputs enter, so a constant input disturbance is a constant disturbance state; the preset the
+/// studies use on the quadrotor, and it tunes the random plants too).
+pub const PRESET: WeightPreset = WeightPreset::InputDisturbance;
+
+/// The quadrotor spec of QUADROTOR.md (N = 50 unless `horizon` says otherwise).
+pub fn quadrotor_spec(horizon: usize) -> TuningSpec {
+    TuningSpec {
+        horizon,
+        ..quadrotor::spec(PRESET)
+    }
+}
+
+/// The paper's quadrotor controller at horizon `horizon` (tuned without the loop sweep); with
+/// `scheduled` false the plant's input-gain tables are dropped, so the controller predicts with
+/// the nominal `B` (fixed gains, fixed `H`).
+pub fn quadrotor_controller(horizon: usize, scheduled: bool) -> Arc<TunedController> {
+    let mut plant = quadrotor::plant();
+    if !scheduled {
+        plant.input_gain.clear();
+    }
+    Arc::new(tuning::tune_without_sweep(&plant, &quadrotor_spec(horizon)).expect("quadrotor tunes"))
+}
+
+/// The tracking-study parameters of a quadrotor run: the true plant of QUADROTOR.md and the
+/// normal or aggressive waypoint reference (over its whole duration).
+pub fn quadrotor_params(aggressive: bool) -> TrackingParams {
+    TrackingParams::new(quadrotor_truth(), quadrotor_reference(aggressive))
+}
+
+/// The closed-loop run of the tracking study with Clarabel in the loop, recorded.
+pub fn record(ctrl: &Arc<TunedController>, params: &TrackingParams, what: &str) -> Recording {
+    record_tracking(Arc::clone(ctrl), params, SolverKind::ClarabelQp, what).expect("recorded run")
+}
+
+/// The steps of a recording at which the QP solver was called.
+pub fn solver_steps(rec: &Recording) -> Vec<LoopStep> {
+    rec.steps
+        .iter()
+        .filter(|s| s.solver_called)
+        .cloned()
+        .collect()
+}
+
+/// One step of a replay: step `law` on `steps[*k % len]` and advance `k`.
+pub fn replay_step<L: Law + ?Sized>(law: &mut L, steps: &[LoopStep], k: &mut usize, u: &mut [f64]) {
+    let s = &steps[*k % steps.len()];
+    *k += 1;
+    std::hint::black_box(law.step(&s.x, &s.u_prev, &s.reference, u).expect("step"));
+}
+
+/// Per-step wall times (µs) of `passes` replays of `steps` through `law`, each step timed on its
+/// own.
+pub fn timed_steps<L: Law + ?Sized>(law: &mut L, steps: &[LoopStep], passes: usize) -> Vec<f64> {
+    let mut u = vec![0.0; law.qp().n_inputs()];
+    let mut t = Vec::with_capacity(passes * steps.len());
+    for _ in 0..passes {
+        for s in steps {
+            let start = Instant::now();
+            std::hint::black_box(
+                law.step(&s.x, &s.u_prev, &s.reference, &mut u)
+                    .expect("step"),
+            );
+            t.push(start.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    t
+}
+
+/// Nearest-rank percentile `q ∈ (0, 1]` of `v` (NaN when empty).
+pub fn percentile(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1]
+}
+
+/// Standard normal samples from a seeded xorshift generator (Box–Muller).
+struct Normal(XorShiftRng);
+
+impl Normal {
+    fn new(seed: u64) -> Self {
+        Self(XorShiftRng::seed_from_u64(seed))
+    }
+
+    fn uniform(&mut self) -> f64 {
+        ((self.0.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+
+    fn sample(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform(), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    }
+}
+
+/// A seeded random continuous plant with `n` states and `m` inputs, measured and controlled
+/// outputs `y = z = Bᵀ x` (l = p = m): `A = −(0.3 I + G Gᵀ/n)/2 + 1.5 (K − Kᵀ)/√(2n)` with `G`,
+/// `K` and `B` standard normal. `A + Aᵀ < 0`, so the plant is stable and, with `C = Bᵀ`,
+/// passive: its transmission zeros lie in the closed left half plane (a random square plant with
+/// a dense `C` generically has right-half-plane zeros, which the cheap-control tracking MPC tries
+/// to invert: its unconstrained closed loop was unstable on every seed tried). Real parts of the
+/// poles about −0.15 … −2.2, imaginary parts up to about ±3 rad/s. `B` is scaled so that the
+/// static gain `‖Bᵀ(−A)⁻¹B‖_F / m` is 2.
+pub fn random_plant(n: usize, m: usize, seed: u64) -> Plant {
+    assert!(n >= 1 && m >= 1, "random_plant needs states and inputs");
+    let mut g = Normal::new(seed);
+    let gm = Mat::from_fn(n, n, |_, _| g.sample());
+    let km = Mat::from_fn(n, n, |_, _| g.sample());
+    let sym = (Mat::identity(n, n) * 0.3 + &gm * gm.transpose() / n as f64) * 0.5;
+    let skew = (&km - km.transpose()) * (1.5 / (2.0 * n as f64).sqrt());
+    let a = skew - sym;
+    let mut b = Mat::from_fn(n, m, |_, _| g.sample());
+    let dc = b.transpose() * (-a.clone()).try_inverse().expect("A invertible") * &b;
+    let gain = dc.norm() / m as f64;
+    b *= (2.0 / gain.max(1e-12)).sqrt();
+    let c = b.transpose();
+    Plant {
+        a,
+        b,
+        c_meas: c.clone(),
+        c_control: c,
+        input_gain: Vec::new(),
+    }
+}
+
+/// The spec of the random plants: Ts = 60 ms, N = `horizon`, ω_B = 1 rad/s, ρ = 1e-3, tracking,
+/// filtered estimate, ZOH, ±1 bounds, [`PRESET`].
+pub fn random_spec(m: usize, horizon: usize) -> TuningSpec {
+    TuningSpec {
+        sample_time: 0.06,
+        horizon,
+        rho: 1e-3,
+        observer: ObserverSpec::LoopShaping {
+            bandwidth: 1.0,
+            preset: PRESET,
+            integral_bandwidth: 0.5,
+            gamma_factor: 1.1,
+            w1: None,
+            w2: None,
+        },
+        discretization: Discretization::Zoh,
+        formulation: Formulation::Tracking,
+        estimate: EstimateForm::Filtered,
+        bounds: InputBounds::unit(m),
+    }
+}
+
+/// The random plant as the true plant of a study: no mismatch or disturbance, noise σ = 0.01 on
+/// every output (seed 1), ±1 actuator bounds.
+pub fn random_truth(plant: &Plant) -> TruePlant {
+    let (n, m, l) = (plant.n(), plant.m(), plant.l());
+    TruePlant {
+        a: plant.a.clone(),
+        b: plant.b.clone(),
+        coupling: Mat::zeros(n, m),
+        c_meas: plant.c_meas.clone(),
+        c_control: plant.c_control.clone(),
+        input_gain: Vec::new(),
+        gain_factor: vec![1.0; m],
+        disturbance: vec![0.0; m],
+        lower: vec![-1.0; m],
+        upper: vec![1.0; m],
+        noise_std: vec![0.01; l],
+        seed: 1,
+        x0: Vec::new(),
+    }
+}
+
+/// Set-point steps for a random plant that the ±1 bounds allow in steady state but not in the
+/// transient: `r = G(0) u_ss` with `u_ss = ±0.6` alternating per input, at 0.6 s, then `−r` at
+/// 6 s; 12 s in all.
+pub fn random_reference(plant: &Plant) -> ReferenceSpec {
+    let m = plant.m();
+    let u_ss = nalgebra::DVector::from_fn(m, |i, _| if i % 2 == 0 { 0.6 } else { -0.6 });
+    let dc = -(&plant.c_control * plant.a.clone().try_inverse().expect("A invertible") * &plant.b);
+    let r: Vec<f64> = (dc * u_ss).iter().copied().collect();
+    ReferenceSpec::Steps {
+        initial: vec![0.0; plant.p()],
+        steps: vec![
+            StepChange {
+                time: 0.6,
+                value: r.clone(),
+            },
+            StepChange {
+                time: 6.0,
+                value: r.iter().map(|v| -v).collect(),
+            },
+        ],
+        duration: 12.0,
+    }
+}
+
+/// A random plant of order `n` (4 inputs, 4 outputs, seed `1000 + n`), its controller at
+/// `horizon` and its recorded Clarabel run on [`random_reference`].
+pub fn random_case(n: usize, horizon: usize) -> (Plant, Arc<TunedController>, Recording) {
+    let plant = random_plant(n, 4, 1000 + n as u64);
+    let ctrl = Arc::new(
+        tuning::tune_without_sweep(&plant, &random_spec(4, horizon)).expect("random plant tunes"),
+    );
+    let params = TrackingParams::new(random_truth(&plant), random_reference(&plant));
+    let rec = record(&ctrl, &params, &format!("random plant n = {n}"));
+    (plant, ctrl, rec)
+}
