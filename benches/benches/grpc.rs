@@ -1,5 +1,6 @@
 //! Per-step cost over loopback gRPC (quadrotor, unconstrained law): unary `Step` and the
-//! streaming `Control` (one request and its response per step, as a control loop does).
+//! streaming `Control` (one request and its response per step, as a control loop does), for the
+//! quadrotor with fixed gains and with its scheduled input gain.
 //!
 //! The server runs on its own multi-threaded runtime with one worker per core (what
 //! `ltrmpc-server` uses); the client is a single-threaded runtime on the bench thread, as a
@@ -51,7 +52,15 @@ fn bench_grpc(c: &mut Criterion) {
         (format!("http://{addr}"), tx)
     });
     let mut client = rt.block_on(Client::connect(&url, None)).expect("connect");
-    let id = rt
+    // The quadrotor with fixed gains (no input-gain tables, so no B(u(k−1)) schedule): the law is
+    // the precomputed first-move gain and the rows measure the service. The scheduled quadrotor
+    // (`_scheduled` rows) adds the law's rebuild of H whenever u(k−1) changes.
+    let mut fixed = quadrotor_request(pb::WeightPreset::Inverse);
+    if let Some(p) = fixed.plant.as_mut() {
+        p.input_gain.clear();
+    }
+    let id = rt.block_on(client.tune(fixed)).expect("tune").controller_id;
+    let id_scheduled = rt
         .block_on(client.tune(quadrotor_request(pb::WeightPreset::Inverse)))
         .expect("tune")
         .controller_id;
@@ -78,12 +87,21 @@ fn bench_grpc(c: &mut Criterion) {
         })
     });
     // streaming Control: one request in flight at a time (a control loop's pattern)
-    for (name, solver) in [
-        ("streaming_control_step", pb::Solver::UnconstrainedLs),
-        ("streaming_control_step_clarabel", pb::Solver::ClarabelQp),
+    for (name, controller, solver) in [
+        ("streaming_control_step", &id, pb::Solver::UnconstrainedLs),
+        (
+            "streaming_control_step_scheduled",
+            &id_scheduled,
+            pb::Solver::UnconstrainedLs,
+        ),
+        (
+            "streaming_control_step_clarabel_scheduled",
+            &id_scheduled,
+            pb::Solver::ClarabelQp,
+        ),
     ] {
         let sid = rt
-            .block_on(client.open_session(&id, solver, vec![], vec![]))
+            .block_on(client.open_session(controller, solver, vec![], vec![]))
             .expect("open");
         let (tx, mut rx) = rt.block_on(client.control(4)).expect("stream");
         let mut seq = 0u64;
