@@ -332,10 +332,7 @@ async fn tls_round_trip_works_and_plaintext_fails() {
             // Which transport error the plaintext client sees depends on timing (the TLS side
             // may close before or after the HTTP/2 preface is read); any error will do, an
             // answer will not.
-            assert!(
-                !matches!(r, Ok(_)),
-                "plaintext call to a TLS server must fail"
-            );
+            assert!(r.is_err(), "plaintext call to a TLS server must fail");
         }
     }
     // a client that does not trust the certificate fails the handshake
