@@ -4,9 +4,10 @@
 
 mod qp_support;
 
+use ltrmpc::lti::Mat;
 use ltrmpc::mpc::{
-    ClarabelLaw, ClarabelSettings, ConstrainedQp, GainSchedule, InputBounds, Law, LawError, QpForm,
-    StepStatus, TrackingWeights, UnconstrainedLaw,
+    ClarabelLaw, ClarabelSettings, Condensed, ConstrainedQp, GainSchedule, InputBounds, Law,
+    LawError, QpForm, RegulatorWeights, StepStatus, TrackingWeights, UnconstrainedLaw,
 };
 use qp_support::*;
 
@@ -70,10 +71,11 @@ fn scheduled_laws_predict_with_the_previous_inputs_gain() {
         let d = max_abs_diff(&rec.u, &want.u);
         assert!(d <= 1e-9, "step {k}: scheduled Clarabel differs by {d:e}");
         worst_c = worst_c.max(d);
-        assert_eq!(
-            law.qp().hessian(),
-            fresh.qp().hessian(),
-            "step {k}: H must be the rebuilt one"
+        let (h, hf) = (law.qp().hessian(), fresh.qp().hessian());
+        let dh = (h - hf).amax() / hf.amax();
+        assert!(
+            dh <= 1e-13,
+            "step {k}: H differs from the rebuilt one by {dh:e} (relative)"
         );
         // the unconstrained law too
         let got = unc.step_owned(&rec.x, &rec.u_prev, &rec.reference).unwrap();
@@ -82,7 +84,7 @@ fn scheduled_laws_predict_with_the_previous_inputs_gain() {
             .step_owned(&rec.x, &rec.u_prev, &rec.reference)
             .unwrap();
         let d = max_abs_diff(&got.u, &want_u.u);
-        assert!(d <= 1e-12, "step {k}: scheduled LS law differs by {d:e}");
+        assert!(d <= 1e-9, "step {k}: scheduled LS law differs by {d:e}");
         worst_u = worst_u.max(d);
     });
     // rebuilt whenever |u(k−1)| moved inside the table; skipped while saturated (constant gain)
@@ -94,6 +96,8 @@ fn scheduled_laws_predict_with_the_previous_inputs_gain() {
     );
     // the P update path was used, never a re-creation (the pattern is scale-invariant)
     assert_eq!(clar.recreated(), 0);
+    // every rebuild rescaled the nominal problem (κ(H) ≈ 3e5 here: no QR re-condensation)
+    assert_eq!(clar.qp().rebuild_counts(), (rebuilt as u64, 0));
     println!(
         "scheduled: {rebuilt} rebuilds, {constrained} QP steps, worst vs rebuilt-from-scratch: \
          Clarabel {worst_c:.1e}, LS {worst_u:.1e}, smallest factor {min_factor}"
@@ -167,4 +171,111 @@ fn schedule_must_fit_the_model() {
     assert!(law
         .step_owned(&[0.0; 8], &[f64::NAN, 0.0], &[0.0, 0.0])
         .is_err());
+}
+
+/// Largest entry of `a − b` relative to the largest entry of `b`.
+fn rel(a: &Mat, b: &Mat) -> f64 {
+    assert_eq!(a.shape(), b.shape());
+    (a - b).amax() / b.amax().max(f64::MIN_POSITIVE)
+}
+
+/// The condensed problem of `form` condensed from scratch for `B_nk · diag(d)`.
+fn condensed_for(form: &QpForm, n_h: usize, d: &[f64]) -> Condensed {
+    let model = quadrotor_model();
+    let b = GainSchedule::scaled_input_matrix(model.b_nk(), d).unwrap();
+    Condensed::build(&model.with_input_matrix(b).unwrap(), form, n_h).unwrap()
+}
+
+/// `Condensed::scaled` (rescaling `H`, `F` and one Cholesky factorisation) gives the problem that
+/// condensing the scaled model and QR-factoring it gives, in both forms and for factors well
+/// outside the quadrotor table's range.
+#[test]
+fn rescaled_problem_is_the_recondensed_one() {
+    let n_h = 25;
+    let (cm, _) = quadrotor_outputs();
+    let forms = [
+        QpForm::Tracking(TrackingWeights::paper(2, 2, 1e-3).unwrap()),
+        QpForm::Regulator(
+            RegulatorWeights::from_output(&cm, 2, 1e-2, Mat::identity(6, 6) * 10.0).unwrap(),
+        ),
+    ];
+    let factors = [[0.65, 0.65], [0.9125, 0.7], [1.0, 0.3], [1.4, 0.8]];
+    for form in &forms {
+        let nominal = Condensed::build(&quadrotor_model(), form, n_h).unwrap();
+        for d in &factors {
+            let fresh = condensed_for(form, n_h, d);
+            let got = nominal.scaled(d).unwrap().expect("well conditioned");
+            let what = format!(
+                "{} at {d:?}",
+                if matches!(form, QpForm::Tracking(_)) {
+                    "tracking"
+                } else {
+                    "regulator"
+                }
+            );
+            assert!(rel(got.hessian(), fresh.hessian()) <= 1e-13, "{what}: H");
+            let (g, f) = (got.gains(), fresh.gains());
+            for (name, a, b) in [
+                ("G_x", g.g_x(), f.g_x()),
+                ("G_u", g.g_u(), f.g_u()),
+                ("G_r", g.g_r(), f.g_r()),
+                ("G_r held", g.g_r_held(), f.g_r_held()),
+            ] {
+                if b.is_empty() {
+                    assert!(a.is_empty(), "{what}: {name}");
+                    continue;
+                }
+                let e = rel(a, b);
+                assert!(e <= 1e-9, "{what}: {name} differs by {e:e} (relative)");
+            }
+            if let (Condensed::Tracking(a), Condensed::Tracking(b)) = (&got, &fresh) {
+                assert!(rel(a.f_x(), b.f_x()) <= 1e-13, "{what}: F_x");
+                assert!(rel(a.f_u(), b.f_u()) <= 1e-13, "{what}: F_u");
+                assert!(rel(a.f_r(), b.f_r()) <= 1e-13, "{what}: F_r");
+            }
+            // the factor solves with the rescaled H
+            let q: Vec<f64> = (0..got.hessian().nrows())
+                .map(|i| (i as f64 * 0.37).sin())
+                .collect();
+            let mut w = vec![0.0; q.len()];
+            got.factor().solve_into(&q, &mut w).unwrap();
+            let hw = got.hessian() * Mat::from_column_slice(q.len(), 1, &w);
+            let res = hw
+                .iter()
+                .zip(&q)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(res <= 1e-9, "{what}: residual {res:e}");
+        }
+    }
+}
+
+/// Too ill-conditioned for a Cholesky factor of the formed `H` (ρ = 1e-9, κ(H) ≈ 1e12): the
+/// rebuild re-condenses the scaled model and QR-factors it instead, so the gains stay accurate.
+#[test]
+fn ill_conditioned_rescaling_falls_back_to_the_qr() {
+    let n_h = 25;
+    let form = QpForm::Tracking(TrackingWeights::paper(2, 2, 1e-9).unwrap());
+    let d = [0.8, 0.7];
+    let nominal = Condensed::build(&quadrotor_model(), &form, n_h).unwrap();
+    assert!(
+        nominal.factor().condition_estimate() > 1e8,
+        "κ(H) {:e}: the case must be ill-conditioned",
+        nominal.factor().condition_estimate()
+    );
+    assert!(nominal.scaled(&d).unwrap().is_none());
+    let mut qp = quadrotor_qp(n_h, 1e-9)
+        .with_schedule(quadrotor_schedule())
+        .unwrap();
+    qp.rebuild_for(&d).unwrap();
+    assert_eq!(qp.rebuild_counts(), (0, 1));
+    let fresh = condensed_for(&form, n_h, &d);
+    assert_eq!(
+        qp.condensed(),
+        &fresh,
+        "the fallback is the re-condensed problem"
+    );
+    // back to the nominal factors: the QR-factored nominal problem itself
+    qp.rebuild_for(&[1.0, 1.0]).unwrap();
+    assert_eq!(qp.condensed(), &nominal);
 }

@@ -356,6 +356,34 @@ pub(crate) fn structured_qr(ls: &StackedLs<'_>) -> StackedQr {
     StackedQr { r, c }
 }
 
+/// The Hessian of the same cost after the input matrix is scaled to `B·diag(d)` (every Markov
+/// block `Ψ_t → Ψ_t D`): `H(D) = D̄ (H − 2 I⊗R) D̄ + 2 I⊗R`, `D̄ = I_N ⊗ diag(d)`, `m = d.len()`.
+pub(crate) fn scaled_hessian(h: &Mat, r: &Mat, d: &[f64]) -> Mat {
+    let m = d.len();
+    let dim = h.nrows();
+    Mat::from_fn(dim, dim, |i, j| {
+        let (bi, bj) = (i / m, j / m);
+        let (si, sj) = (i % m, j % m);
+        let ridge = if bi == bj { 2.0 * r[(si, sj)] } else { 0.0 };
+        d[si] * d[sj] * (h[(i, j)] - ridge) + ridge
+    })
+}
+
+/// `D̄ F` for `D̄ = I_N ⊗ diag(d)` (row `i` scaled by `d[i mod m]`), then every column `c` of the
+/// last `tail_cols` columns scaled by `d[c mod m]` as well (`F_u → D̄ F_u D`).
+pub(crate) fn scaled_rows(f: &Mat, d: &[f64], tail_cols: usize) -> Mat {
+    let m = d.len();
+    let first_tail = f.ncols() - tail_cols;
+    Mat::from_fn(f.nrows(), f.ncols(), |i, j| {
+        let col = if j >= first_tail {
+            d[(j - first_tail) % m]
+        } else {
+            1.0
+        };
+        d[i % m] * col * f[(i, j)]
+    })
+}
+
 /// `out += G v` for a column-major `G` (no allocation).
 pub(crate) fn gemv_acc(out: &mut [f64], g: &Mat, v: &[f64]) {
     let rows = g.nrows();

@@ -25,6 +25,10 @@ use serde::{Deserialize, Serialize};
 /// Iterations of the power / inverse-power condition estimate.
 const COND_ITERS: usize = 4;
 
+/// Largest estimated `κ₂(H)·ε` at which a Cholesky factor of an explicitly formed `H` is accepted
+/// ([`HessianFactor::from_hessian`]): a solve then has a relative error of about `κ₂(H)·ε ≤ 1e-8`.
+const CHOLESKY_MAX_KAPPA_EPS: f64 = 1e-8;
+
 /// How the unconstrained minimiser is obtained from `H`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum SolveMethod {
@@ -113,6 +117,35 @@ impl HessianFactor {
             return Self::minimum_norm(StackedQr { r, c: qr.c }, m);
         }
         Self::minimum_norm(qr, m)
+    }
+
+    /// Cholesky factor of an explicitly formed `H` (the rescaled Hessian of a scheduled `B(u)`):
+    /// `Π H Π = 2 RᵀR` with `R` upper triangular, the same representation as the QR's. Forming `H`
+    /// squares the condition number, so the factor is accepted only when the estimated `κ₂(H)`
+    /// satisfies `κ₂(H)·ε ≤ 1e-8`; `None` otherwise (or when `H` is not positive definite), and
+    /// the caller falls back to the structured QR of the least-squares form.
+    pub(crate) fn from_hessian(h: &Mat) -> Option<Self> {
+        let n = h.nrows();
+        if n == 0 || h.ncols() != n || !h.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let half_reversed = Mat::from_fn(n, n, |i, j| 0.5 * h[(n - 1 - i, n - 1 - j)]);
+        let l = nalgebra::Cholesky::new(half_reversed)?.unpack();
+        let r = l.transpose();
+        if (0..n).any(|i| r[(i, i)] <= 0.0 || !r[(i, i)].is_finite()) {
+            return None;
+        }
+        let mut f = Self {
+            dim: n,
+            condition_estimate: f64::INFINITY,
+            data: FactorData::Triangular { r },
+        };
+        let kappa = f.estimate_condition();
+        if !(kappa.is_finite() && kappa * f64::EPSILON <= CHOLESKY_MAX_KAPPA_EPS) {
+            return None;
+        }
+        f.condition_estimate = kappa.max(1.0);
+        Some(f)
     }
 
     /// The rank-revealing fallback: SVD of `R`, truncated at `dim·ε·σ_max`.
@@ -392,5 +425,40 @@ mod tests {
             hr[(3 - i, 3 - j)]
         });
         assert!((&h - &want).amax() < 1e-12);
+    }
+
+    #[test]
+    fn cholesky_of_a_formed_hessian() {
+        let r = upper(7);
+        let h = {
+            let hr = r.transpose() * &r * 2.0;
+            Mat::from_fn(7, 7, |i, j| hr[(6 - i, 6 - j)])
+        };
+        let f = HessianFactor::from_hessian(&h).expect("positive definite, well conditioned");
+        assert_eq!(f.method(), SolveMethod::Cholesky);
+        assert!((f.reconstruct() - &h).amax() <= 1e-13 * h.amax());
+        let b: Vec<f64> = (0..7).map(|i| 1.0 - i as f64 * 0.4).collect();
+        let mut x = vec![0.0; 7];
+        f.solve_into(&b, &mut x).unwrap();
+        let want = h
+            .clone()
+            .lu()
+            .solve(&Mat::from_column_slice(7, 1, &b))
+            .unwrap();
+        for i in 0..7 {
+            assert!((x[i] - want[(i, 0)]).abs() <= 1e-12 * want.amax());
+        }
+        // indefinite, singular and too ill-conditioned matrices are refused
+        let mut indefinite = h.clone();
+        indefinite[(3, 3)] = -1.0;
+        assert!(HessianFactor::from_hessian(&indefinite).is_none());
+        assert!(HessianFactor::from_hessian(&Mat::zeros(3, 3)).is_none());
+        let ill = Mat::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, 1e-9, 1.0]));
+        assert!(
+            HessianFactor::from_hessian(&ill).is_none(),
+            "κ = 1e9 is beyond 1e-8/ε"
+        );
+        let fine = Mat::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, 1e-6, 1.0]));
+        assert!(HessianFactor::from_hessian(&fine).is_some());
     }
 }

@@ -28,6 +28,15 @@ pub struct FirstMoveGains {
     packed: Vec<f64>,
 }
 
+/// `−(H⁻¹ E₀)ᵀ` (m × N·m), `E₀` selecting `u(0)`'s entries: the first `m` rows of `−H⁻¹`.
+fn first_rows_of_inverse(factor: &HessianFactor, m: usize) -> Result<Mat, MpcError> {
+    let mut e0 = Mat::zeros(factor.dim(), m);
+    for i in 0..m.min(factor.dim()) {
+        e0[(i, i)] = 1.0;
+    }
+    Ok(-factor.solve_matrix(&e0)?.transpose())
+}
+
 impl FirstMoveGains {
     /// Assemble the gains: `first_fixed = [G_x | G_u]` comes from the least-squares QR (accurate
     /// first rows of `−A⁺B`); `G_r = −(H⁻¹ E₀ᵀ)ᵀ F_r` with `E₀` selecting `u(0)`'s entries (`H`
@@ -47,15 +56,47 @@ impl FirstMoveGains {
             .columns(n_x, first_fixed.ncols() - n_x)
             .into_owned();
         let (g_r, g_r_held) = if f_r.ncols() > 0 {
-            let mut e0 = Mat::zeros(factor.dim(), m);
-            for i in 0..m {
-                e0[(i, i)] = 1.0;
-            }
-            let yt = -factor.solve_matrix(&e0)?.transpose();
+            let yt = first_rows_of_inverse(factor, m)?;
             (&yt * f_r, &yt * f_r_held)
         } else {
             (Mat::zeros(m, 0), Mat::zeros(m, 0))
         };
+        Self::pack(kind, factor.method(), g_x, g_u, g_r, g_r_held)
+    }
+
+    /// All gains from the factor of `H` alone: with `Yᵀ = −(H⁻¹ E₀)ᵀ` (`m` solves),
+    /// `[G_x | G_u] = Yᵀ F_xu`, `G_r = Yᵀ F_r` (used for the rescaled problems of a scheduled
+    /// `B(u)`, whose factor comes from [`HessianFactor::from_hessian`]). `f_xu` is `[F_x | F_u]`.
+    pub(crate) fn from_factor(
+        kind: MoveKind,
+        factor: &HessianFactor,
+        m: usize,
+        f_xu: &Mat,
+        n_x: usize,
+        f_r: &Mat,
+        f_r_held: &Mat,
+    ) -> Result<Self, MpcError> {
+        let yt = first_rows_of_inverse(factor, m)?;
+        let first = &yt * f_xu;
+        let g_x = first.columns(0, n_x).into_owned();
+        let g_u = first.columns(n_x, first.ncols() - n_x).into_owned();
+        let (g_r, g_r_held) = if f_r.ncols() > 0 {
+            (&yt * f_r, &yt * f_r_held)
+        } else {
+            (Mat::zeros(m, 0), Mat::zeros(m, 0))
+        };
+        Self::pack(kind, factor.method(), g_x, g_u, g_r, g_r_held)
+    }
+
+    /// Check the gains and keep a row-major copy for the per-step products.
+    fn pack(
+        kind: MoveKind,
+        method: SolveMethod,
+        g_x: Mat,
+        g_u: Mat,
+        g_r: Mat,
+        g_r_held: Mat,
+    ) -> Result<Self, MpcError> {
         for (what, g) in [("G_x", &g_x), ("G_u", &g_u), ("G_r", &g_r)] {
             if !g.iter().all(|v| v.is_finite()) {
                 return Err(MpcError::Numerical(format!(
@@ -63,6 +104,7 @@ impl FirstMoveGains {
                 )));
             }
         }
+        let m = g_x.nrows();
         let mut packed = Vec::with_capacity(m * (g_x.ncols() + g_u.ncols() + 2 * g_r.ncols()));
         for i in 0..m {
             for g in [&g_x, &g_u, &g_r, &g_r_held] {
@@ -71,7 +113,7 @@ impl FirstMoveGains {
         }
         Ok(Self {
             kind,
-            method: factor.method(),
+            method,
             g_x,
             g_u,
             g_r,

@@ -16,6 +16,7 @@ use super::{
 };
 use crate::lti::Mat;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// An input is counted as at its bound within this fraction of its bound range `ub − lb`.
 pub const ACTIVE_TOL: f64 = 1e-6;
@@ -169,6 +170,16 @@ impl Condensed {
             Self::Tracking(p) => p.factor(),
         }
     }
+
+    /// The same problem for the input matrix `B_nk·diag(d)` by rescaling (see
+    /// [`TrackingQp::scaled`]); `Ok(None)` when the rescaled Hessian is too ill-conditioned for
+    /// its Cholesky factor.
+    pub fn scaled(&self, d: &[f64]) -> Result<Option<Self>, MpcError> {
+        Ok(match self {
+            Self::Regulator(p) => p.scaled(d)?.map(Self::Regulator),
+            Self::Tracking(p) => p.scaled(d)?.map(Self::Tracking),
+        })
+    }
 }
 
 /// How the QP is handed to a solver.
@@ -303,7 +314,11 @@ pub struct ConstrainedQp {
     schedule: Option<GainSchedule>,
     factors: Vec<f64>,
     scratch: Vec<f64>,
+    /// The problem for the nominal `B_nk` (factored by the QR), shared by clones.
+    nominal: Arc<Condensed>,
     condensed: Condensed,
+    rescaled: u64,
+    refactored: u64,
 }
 
 impl ConstrainedQp {
@@ -323,6 +338,7 @@ impl ConstrainedQp {
             )));
         }
         let condensed = Condensed::build(&model, &form, horizon)?;
+        let nominal = Arc::new(condensed.clone());
         let lower_rep = bounds.lower().repeat(horizon);
         let upper_rep = bounds.upper().repeat(horizon);
         Ok(Self {
@@ -335,7 +351,10 @@ impl ConstrainedQp {
             schedule: None,
             factors: vec![1.0; m],
             scratch: vec![1.0; m],
+            nominal,
             condensed,
+            rescaled: 0,
+            refactored: 0,
         })
     }
 
@@ -491,13 +510,36 @@ impl ConstrainedQp {
         Ok(true)
     }
 
-    /// Rebuild the condensed problem for the given gain factors (`B_nk · diag(factors)`).
+    /// Rebuild the condensed problem for the given gain factors (`B_nk · diag(factors)`): by
+    /// rescaling the nominal problem ([`Condensed::scaled`], one Cholesky factorisation), or, when
+    /// that factor would not be accurate enough, by condensing and QR-factoring the scaled model.
     pub fn rebuild_for(&mut self, factors: &[f64]) -> Result<(), LawError> {
-        let b = GainSchedule::scaled_input_matrix(self.model.b_nk(), factors)?;
-        let scheduled = self.model.with_input_matrix(b)?;
-        self.condensed = Condensed::build(&scheduled, &self.form, self.horizon)?;
+        if factors.len() != self.n_inputs() {
+            return Err(LawError::Length {
+                what: "gain factors",
+                expected: self.n_inputs(),
+                got: factors.len(),
+            });
+        }
+        if factors.iter().all(|f| *f == 1.0) {
+            self.condensed = (*self.nominal).clone();
+        } else if let Some(c) = self.nominal.scaled(factors)? {
+            self.condensed = c;
+            self.rescaled += 1;
+        } else {
+            let b = GainSchedule::scaled_input_matrix(self.model.b_nk(), factors)?;
+            let scheduled = self.model.with_input_matrix(b)?;
+            self.condensed = Condensed::build(&scheduled, &self.form, self.horizon)?;
+            self.refactored += 1;
+        }
         self.factors.copy_from_slice(factors);
         Ok(())
+    }
+
+    /// How many schedule rebuilds were done by rescaling (`.0`) and by a full QR re-condensation
+    /// because the rescaled Hessian was too ill-conditioned for its Cholesky factor (`.1`).
+    pub fn rebuild_counts(&self) -> (u64, u64) {
+        (self.rescaled, self.refactored)
     }
 
     /// `q` of the condensed QP into `out` (N·m) without allocation (inputs as for

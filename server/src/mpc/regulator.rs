@@ -3,7 +3,8 @@
 
 use super::condense::{
     adjoint_stack, check_out, check_vec, check_weight, free_response_nominal, gemv_acc,
-    markov_nominal, mul, quadratic_value, structured_qr, toeplitz_gram, StackedLs,
+    markov_nominal, mul, quadratic_value, scaled_hessian, scaled_rows, structured_qr,
+    toeplitz_gram, StackedLs,
 };
 use super::gains::{FirstMoveGains, MoveKind};
 use super::input_map::{InputMap, InputMapKind};
@@ -126,6 +127,40 @@ impl RegulatorQp {
             gains,
             input_map: InputMap::new(InputMapKind::Identity, m, horizon),
         })
+    }
+
+    /// The same problem for the input matrix `B_nk·diag(d)` (the scheduled `B(u)`, Sec. 4.2):
+    /// every Markov block becomes `Ψ_t D`, so with `D̄ = I_N ⊗ D`
+    /// `H(D) = D̄ (H − 2 I⊗R) D̄ + 2 I⊗R` and `F_x → D̄ F_x`, in `O((N·m)²)` plus one Cholesky
+    /// factorisation of `H(D)`. `Ok(None)` when that factor is not accurate enough (see
+    /// `HessianFactor::from_hessian`): build the problem from the scaled model instead.
+    pub fn scaled(&self, d: &[f64]) -> Result<Option<Self>, MpcError> {
+        let m = self.n_inputs();
+        check_vec("gain factors", d, m)?;
+        let h = scaled_hessian(&self.h, &self.weights.r, d);
+        let Some(factor) = HessianFactor::from_hessian(&h) else {
+            return Ok(None);
+        };
+        let f_x = scaled_rows(&self.f_x, d, 0);
+        let empty = Mat::zeros(h.nrows(), 0);
+        let gains = FirstMoveGains::from_factor(
+            MoveKind::Input,
+            &factor,
+            m,
+            &f_x,
+            self.n_states(),
+            &empty,
+            &empty,
+        )?;
+        Ok(Some(Self {
+            h,
+            f_x,
+            factor,
+            gains,
+            weights: self.weights.clone(),
+            input_map: self.input_map.clone(),
+            ..*self
+        }))
     }
 
     /// Horizon N.

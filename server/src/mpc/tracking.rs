@@ -5,7 +5,8 @@
 
 use super::condense::{
     adjoint_stack, check_out, check_vec, check_weight, free_response_nominal, gemv_acc,
-    markov_nominal, mul, quadratic_value, structured_qr, toeplitz_gram, StackedLs,
+    markov_nominal, mul, quadratic_value, scaled_hessian, scaled_rows, structured_qr,
+    toeplitz_gram, StackedLs,
 };
 use super::gains::{FirstMoveGains, MoveKind};
 use super::input_map::{InputMap, InputMapKind};
@@ -212,6 +213,49 @@ impl TrackingQp {
             gains,
             input_map: InputMap::new(InputMapKind::CumulativeSum, m, horizon),
         })
+    }
+
+    /// The same problem for the input matrix `B_nk·diag(d)` (the scheduled `B(u)`, Sec. 4.2):
+    /// every step-response block becomes `Ψ_t D`, so with `D̄ = I_N ⊗ D`
+    /// `H(D) = D̄ (H − 2 I⊗R) D̄ + 2 I⊗R`, `F_x → D̄ F_x`, `F_u → D̄ F_u D`, `F_r → D̄ F_r`,
+    /// in `O((N·m)²)` plus one Cholesky factorisation of `H(D)` and the gains from it.
+    /// `Ok(None)` when that factor is not accurate enough (see
+    /// `HessianFactor::from_hessian`): build the problem from the scaled model instead.
+    pub fn scaled(&self, d: &[f64]) -> Result<Option<Self>, MpcError> {
+        let m = self.n_inputs();
+        check_vec("gain factors", d, m)?;
+        let h = scaled_hessian(&self.h, &self.weights.r, d);
+        let Some(factor) = HessianFactor::from_hessian(&h) else {
+            return Ok(None);
+        };
+        let f_x = scaled_rows(&self.f_x, d, 0);
+        let f_u = scaled_rows(&self.f_u, d, m);
+        let f_r = scaled_rows(&self.f_r, d, 0);
+        let f_r_held = scaled_rows(&self.f_r_held, d, 0);
+        let mut f_xu = Mat::zeros(h.nrows(), f_x.ncols() + m);
+        f_xu.columns_mut(0, f_x.ncols()).copy_from(&f_x);
+        f_xu.columns_mut(f_x.ncols(), m).copy_from(&f_u);
+        let gains = FirstMoveGains::from_factor(
+            MoveKind::Increment,
+            &factor,
+            m,
+            &f_xu,
+            self.n_states(),
+            &f_r,
+            &f_r_held,
+        )?;
+        Ok(Some(Self {
+            h,
+            f_x,
+            f_u,
+            f_r,
+            f_r_held,
+            factor,
+            gains,
+            weights: self.weights.clone(),
+            input_map: self.input_map.clone(),
+            ..*self
+        }))
     }
 
     /// Horizon N.
