@@ -158,7 +158,6 @@ impl RegulatorQp {
             factor,
             gains,
             weights: self.weights.clone(),
-            input_map: self.input_map.clone(),
             ..*self
         }))
     }

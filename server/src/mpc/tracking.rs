@@ -253,7 +253,6 @@ impl TrackingQp {
             factor,
             gains,
             weights: self.weights.clone(),
-            input_map: self.input_map.clone(),
             ..*self
         }))
     }
