@@ -357,31 +357,71 @@ pub(crate) fn structured_qr(ls: &StackedLs<'_>) -> StackedQr {
 }
 
 /// The Hessian of the same cost after the input matrix is scaled to `B·diag(d)` (every Markov
-/// block `Ψ_t → Ψ_t D`): `H(D) = D̄ (H − 2 I⊗R) D̄ + 2 I⊗R`, `D̄ = I_N ⊗ diag(d)`, `m = d.len()`.
-pub(crate) fn scaled_hessian(h: &Mat, r: &Mat, d: &[f64]) -> Mat {
+/// block `Ψ_t → Ψ_t D`): `H(D) = D̄ (H − 2 I⊗R) D̄ + 2 I⊗R`, `D̄ = I_N ⊗ diag(d)`, `m = d.len()`;
+/// with it `‖D̄ (H − 2 I⊗R) D̄‖_∞` (largest absolute column sum of the scaled Gram part).
+pub(crate) fn scaled_hessian(h: &Mat, r: &Mat, d: &[f64]) -> (Mat, f64) {
     let m = d.len();
     let dim = h.nrows();
-    Mat::from_fn(dim, dim, |i, j| {
-        let (bi, bj) = (i / m, j / m);
-        let (si, sj) = (i % m, j % m);
-        let ridge = if bi == bj { 2.0 * r[(si, sj)] } else { 0.0 };
-        d[si] * d[sj] * (h[(i, j)] - ridge) + ridge
-    })
+    let dd: Vec<f64> = (0..dim).map(|i| d[i % m]).collect();
+    let mut out = h.clone();
+    let mut gram_norm = 0.0f64;
+    if dim == 0 {
+        return (out, gram_norm);
+    }
+    for (j, col) in out.as_mut_slice().chunks_exact_mut(dim).enumerate() {
+        let dj = dd[j];
+        for (o, di) in col.iter_mut().zip(&dd) {
+            *o *= di * dj;
+        }
+        // the diagonal block: the ridge 2R is not scaled
+        let (first, sj) = (j - j % m, j % m);
+        let mut sum = 0.0;
+        for si in 0..m {
+            let i = first + si;
+            let ridge = 2.0 * r[(si, sj)];
+            let gram = dd[i] * dj * (h[(i, j)] - ridge);
+            col[i] = gram + ridge;
+            sum += gram.abs() - col[i].abs();
+        }
+        sum += col.iter().map(|v| v.abs()).sum::<f64>();
+        gram_norm = gram_norm.max(sum);
+    }
+    (out, gram_norm)
 }
 
-/// `D̄ F` for `D̄ = I_N ⊗ diag(d)` (row `i` scaled by `d[i mod m]`), then every column `c` of the
-/// last `tail_cols` columns scaled by `d[c mod m]` as well (`F_u → D̄ F_u D`).
+/// `D̄ F` for `D̄ = I_N ⊗ diag(d)` (row `i` scaled by `d[i mod m]`), with each of the last
+/// `tail_cols` columns `c` scaled by `d[c mod m]` as well (`F_u → D̄ F_u D`).
 pub(crate) fn scaled_rows(f: &Mat, d: &[f64], tail_cols: usize) -> Mat {
     let m = d.len();
+    let rows = f.nrows();
     let first_tail = f.ncols() - tail_cols;
-    Mat::from_fn(f.nrows(), f.ncols(), |i, j| {
-        let col = if j >= first_tail {
+    let dd: Vec<f64> = (0..rows).map(|i| d[i % m]).collect();
+    let mut out = f.clone();
+    if rows == 0 {
+        return out;
+    }
+    for (j, col) in out.as_mut_slice().chunks_exact_mut(rows).enumerate() {
+        let cj = if j >= first_tail {
             d[(j - first_tail) % m]
         } else {
             1.0
         };
-        d[i % m] * col * f[(i, j)]
-    })
+        for (o, di) in col.iter_mut().zip(&dd) {
+            *o *= di * cj;
+        }
+    }
+    out
+}
+
+/// An upper bound on `κ₂(H)` for `H = G + 2 I⊗R` with `G ⪰ 0`: `(‖G‖_∞ + 2λ_max(R)) /
+/// (2λ_min(R))` (`λ_min(H) ≥ 2λ_min(R)`, `λ_max(G) ≤ ‖G‖_∞`); infinite if `R` is singular.
+pub(crate) fn ridge_condition_bound(gram_norm: f64, r: &Mat) -> f64 {
+    let eig = nalgebra::SymmetricEigen::new(r.clone()).eigenvalues;
+    let (r_min, r_max) = (eig.min(), eig.max());
+    if r_min.is_nan() || r_min <= 0.0 || !gram_norm.is_finite() {
+        return f64::INFINITY;
+    }
+    (gram_norm + 2.0 * r_max) / (2.0 * r_min)
 }
 
 /// `out += G v` for a column-major `G` (no allocation).

@@ -25,8 +25,8 @@ use serde::{Deserialize, Serialize};
 /// Iterations of the power / inverse-power condition estimate.
 const COND_ITERS: usize = 4;
 
-/// Largest estimated `κ₂(H)·ε` at which a Cholesky factor of an explicitly formed `H` is accepted
-/// ([`HessianFactor::from_hessian`]): a solve then has a relative error of about `κ₂(H)·ε ≤ 1e-8`.
+/// Largest `κ₂(H)·ε` (from an upper bound of `κ₂(H)`) at which a Cholesky factor of an explicitly
+/// formed `H` is accepted ([`HessianFactor::from_hessian`]).
 const CHOLESKY_MAX_KAPPA_EPS: f64 = 1e-8;
 
 /// How the unconstrained minimiser is obtained from `H`.
@@ -121,31 +121,39 @@ impl HessianFactor {
 
     /// Cholesky factor of an explicitly formed `H` (the rescaled Hessian of a scheduled `B(u)`):
     /// `Π H Π = 2 RᵀR` with `R` upper triangular, the same representation as the QR's. Forming `H`
-    /// squares the condition number, so the factor is accepted only when the estimated `κ₂(H)`
-    /// satisfies `κ₂(H)·ε ≤ 1e-8`; `None` otherwise (or when `H` is not positive definite), and
-    /// the caller falls back to the structured QR of the least-squares form.
-    pub(crate) fn from_hessian(h: &Mat) -> Option<Self> {
+    /// squares the condition number, so the factor is accepted only when the caller's upper bound
+    /// `kappa_bound ≥ κ₂(H)` satisfies `κ·ε ≤ 1e-8` (a solve then errs by at most about 1e-8,
+    /// relative); `None` otherwise or when `H` is not positive definite, and the caller falls
+    /// back to the structured QR of the least-squares form. The bound is kept as the condition
+    /// estimate.
+    pub(crate) fn from_hessian(h: &Mat, kappa_bound: f64) -> Option<Self> {
         let n = h.nrows();
+        if !(kappa_bound.is_finite() && kappa_bound * f64::EPSILON <= CHOLESKY_MAX_KAPPA_EPS) {
+            return None;
+        }
         if n == 0 || h.ncols() != n || !h.iter().all(|v| v.is_finite()) {
             return None;
         }
-        let half_reversed = Mat::from_fn(n, n, |i, j| 0.5 * h[(n - 1 - i, n - 1 - j)]);
+        let mut half_reversed = Mat::zeros(n, n);
+        for (dst, src) in half_reversed
+            .as_mut_slice()
+            .chunks_exact_mut(n)
+            .zip(h.as_slice().chunks_exact(n).rev())
+        {
+            for (d, s) in dst.iter_mut().zip(src.iter().rev()) {
+                *d = 0.5 * s;
+            }
+        }
         let l = nalgebra::Cholesky::new(half_reversed)?.unpack();
         let r = l.transpose();
-        if (0..n).any(|i| r[(i, i)] <= 0.0 || !r[(i, i)].is_finite()) {
+        if (0..n).any(|i| !(r[(i, i)] > 0.0 && r[(i, i)].is_finite())) {
             return None;
         }
-        let mut f = Self {
+        Some(Self {
             dim: n,
-            condition_estimate: f64::INFINITY,
+            condition_estimate: kappa_bound.max(1.0),
             data: FactorData::Triangular { r },
-        };
-        let kappa = f.estimate_condition();
-        if !(kappa.is_finite() && kappa * f64::EPSILON <= CHOLESKY_MAX_KAPPA_EPS) {
-            return None;
-        }
-        f.condition_estimate = kappa.max(1.0);
-        Some(f)
+        })
     }
 
     /// The rank-revealing fallback: SVD of `R`, truncated at `dim·ε·σ_max`.
@@ -434,7 +442,11 @@ mod tests {
             let hr = r.transpose() * &r * 2.0;
             Mat::from_fn(7, 7, |i, j| hr[(6 - i, 6 - j)])
         };
-        let f = HessianFactor::from_hessian(&h).expect("positive definite, well conditioned");
+        let eig = nalgebra::SymmetricEigen::new(h.clone()).eigenvalues;
+        let kappa = eig.max() / eig.min();
+        let f =
+            HessianFactor::from_hessian(&h, kappa).expect("positive definite, well conditioned");
+        assert_eq!(f.condition_estimate(), kappa);
         assert_eq!(f.method(), SolveMethod::Cholesky);
         assert!((f.reconstruct() - &h).amax() <= 1e-13 * h.amax());
         let b: Vec<f64> = (0..7).map(|i| 1.0 - i as f64 * 0.4).collect();
@@ -448,17 +460,14 @@ mod tests {
         for i in 0..7 {
             assert!((x[i] - want[(i, 0)]).abs() <= 1e-12 * want.amax());
         }
-        // indefinite, singular and too ill-conditioned matrices are refused
+        // indefinite and singular matrices are refused whatever the bound says, and so is any
+        // matrix whose condition bound is beyond 1e-8/ε ≈ 4.5e7
         let mut indefinite = h.clone();
         indefinite[(3, 3)] = -1.0;
-        assert!(HessianFactor::from_hessian(&indefinite).is_none());
-        assert!(HessianFactor::from_hessian(&Mat::zeros(3, 3)).is_none());
-        let ill = Mat::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, 1e-9, 1.0]));
-        assert!(
-            HessianFactor::from_hessian(&ill).is_none(),
-            "κ = 1e9 is beyond 1e-8/ε"
-        );
-        let fine = Mat::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, 1e-6, 1.0]));
-        assert!(HessianFactor::from_hessian(&fine).is_some());
+        assert!(HessianFactor::from_hessian(&indefinite, 10.0).is_none());
+        assert!(HessianFactor::from_hessian(&Mat::zeros(3, 3), 10.0).is_none());
+        assert!(HessianFactor::from_hessian(&h, 1e8).is_none());
+        assert!(HessianFactor::from_hessian(&h, f64::NAN).is_none());
+        assert!(HessianFactor::from_hessian(&h, 4e7).is_some());
     }
 }
