@@ -1,44 +1,68 @@
 #!/usr/bin/env python3
-"""Solve every step of an `ltrmpc-qp-sequence/1` file (docs/qp-sequence.md) with the QP solvers
-that pip-install here and compare them with ltrmpc's own answers and times.
+"""Solve every step of `ltrmpc-qp-sequence/1` files (docs/qp-sequence.md) with the QP solvers that
+pip-install here, compare them with ltrmpc's own answers and times, and judge every disagreement by
+a measure that trusts no solver.
 
     pip install -r scripts/bench/requirements.txt
-    python3 scripts/bench/qp_compare.py target/qp/aggressive.json
+    python3 scripts/bench/qp_compare.py target/qp/aggressive.json target/qp/normal.json
 
-Every step is the box QP  min 0.5 w'Hw + q'w  s.t.  lower <= w <= upper.  By default only the steps
-ltrmpc's solver solved (`method == "solver"`) are compared; `--all` adds the shortcut steps (where
-the unconstrained optimum is feasible and ltrmpc called no solver).
+Every step is the box QP  min f(w) = 0.5 w'Hw + q'w  s.t.  lower <= w <= upper,  H positive
+definite.  By default the steps ltrmpc's solver solved (`method == "solver"`) are compared; a file
+with none (the normal run: the bounds never bind) is compared on all its steps, the shortcut steps
+where the unconstrained optimum is feasible and ltrmpc called no solver; `--all` always compares
+all steps.  `fallback` steps are never compared (their `x_ours` is not a solution).
 
 Each solver gets every step cold: a fresh setup per step (the Hessian may change from step to step
-with the scheduled input gain), no warm start. Times are the solver's OWN reported solve time
-where it reports one (setup excluded), otherwise the wall time of the call:
+with the scheduled input gain), no warm start.  Times are the solver's OWN reported time where it
+reports one, and the wall time of the Python call (setup included) for every solver:
 
-    solver     interface          time reported                       tolerances
+    solver     interface          own time                            settings
     clarabel   clarabel (Python)  solution.solve_time (incl. setup*)  tol_gap_abs = tol_gap_rel = tol_feas = 1e-12, max_iter 200
     osqp       osqp 1.x           info.solve_time + info.polish_time  eps_abs = eps_rel = 1e-8, polish on, max_iter 200000
-    piqp       piqp.DenseSolver   result.info.solve_time              eps_abs = eps_rel = eps_duality_gap_abs/rel = 1e-10
+    piqp       piqp.DenseSolver   result.info.solve_time              eps_abs = eps_rel = 1e-8, duality gap abs 1e-12, rel 0 (**)
     proxqp     proxsuite dense    results.info.solve_time (µs)        eps_abs = 1e-10, eps_rel = 0, native box constraints
     daqp       daqp.solve         info["solve_time"]                  primal_tol = 1e-9 (active set: exact up to round-off)
-    quadprog   quadprog.solve_qp  wall time of the call               none (dual active set, exact up to round-off)
-    highs      qpsolvers 'highs'  wall time of qpsolvers.solve_qp     primal/dual feasibility 1e-10
+    quadprog   quadprog.solve_qp  none (wall only)                    none (dual active set, exact up to round-off)
+    highs      highspy.Highs      getRunTime() of run()               qp_regularization_value = 0 (***)
 
-* Clarabel's solve_time is the total of its timers, setup included (for a fresh solver per step,
-  setup + solve); ltrmpc's in-loop figure subtracts the one-time setup of its kept solver.
+*   Clarabel's solve_time is the total of its timers, setup included (for a fresh solver per step,
+    setup + solve); ltrmpc's in-loop figure subtracts the one-time setup of its kept solver.
+**  PIQP's default duality-gap test is relative to the objective (|f| is about 150 here), so it
+    stops with an absolute gap near 1e-8, and f(w) - f* <= gap leaves |w - w*| up to
+    sqrt(2 gap / lambda_min(H)), about 1e-2 (lambda_min about 1e-4): it disagreed with ours by 1e-3
+    at any eps_abs / eps_rel.  An absolute gap test 1e-12 (rel 0) brings it within 4e-5.
+*** HiGHS's active-set QP solver adds qp_regularization_value * I to H (default 1e-7), so it solves
+    a different QP; with lambda_min(H) about 1e-4 that moved w by up to 1e-3.  H is positive
+    definite, so no regularisation is needed.
 
-The tolerances are tighter than each solver's default because the problem is ill-conditioned
-(cond(H) about 2e5 for the quadrotor at N = 50): the late-horizon entries of w are poorly determined,
-and an interior-point or ADMM answer at its default 1e-8 differs from the exact optimum by 1e-3 to
-1e-2 there (while its first move u(k) is much closer). These are the loosest settings (tried in
-decades) at which each solver met the 1e-4 agreement on the aggressive quadrotor sequence, where it
-could: PIQP (down to 1e-12) and HiGHS (down to 1e-10) did not.
+The other tolerances are tighter than the defaults because the problem is ill-conditioned
+(cond(H) about 1e5 for the quadrotor at N = 50): the late-horizon entries of w are poorly determined.
 
-ltrmpc's reference row uses the file's `solver_time_us` (Clarabel's own `info.solve_time` in the
-loop, less the one-time setup: kept solver, data updated per step) and `step_time_us` (the whole law step, wall time).
+THE CHECK.  For every compared w (ltrmpc's and each solver's) the script computes, from H, q and the
+bounds alone:
+  * the KKT residual  r(w) = |w - P(w - g)|_inf,  g = Hw + q,  P the projection on the box.  It is
+    zero exactly at the optimum; componentwise it is |g_i| where the bound g_i pushes towards is not
+    reached (stationarity with multiplier 0) and the slack to that bound where it is (the
+    complementarity gap of the multiplier lambda_i = -g_i), and it includes any bound violation.
+    The breakdown (stationarity |g + lambda|, complementarity |lambda_i| * slack_i with lambda from
+    the bounds as just said, bound violation) is printed in the KKT table;
+  * the error bound  e(w) = (1 + lambda_max(H)) / lambda_min(H) * |r(w)|_2 >= |w - w*|_2,  which
+    holds for any w (strong convexity and the projection's variational inequality);
+  * the objective f(P(w)) at w projected on the box, against f(x_ours).
+A solver that disagrees with ours by more than --tol on a step is held against OURS only if its
+answer is at least as good there: a KKT residual no larger than ours, or an objective lower than
+ours by more than round-off (1e-12 |f|).  Otherwise the disagreement is reported as the solver's
+("no (its KKT residual X)") and does not fail the run; the e-bounds must then explain the gap
+(|w - x_ours| <= e(w) + e(x_ours)), which is checked as a consistency test of the measure itself.
 
-The table: median and p99 per-step time, the ratio of each median to ltrmpc's own solver-time
-median, the largest |w - x_ours|_inf over the steps (and over the first move u(k) alone), and
-whether w agrees within --tol (default 1e-4) on every step. Exit status 1 if any installed solver fails a step or disagrees; solvers that are
-not installed are listed and skipped (exit status unaffected unless --require-all).
+Exit status 1 if ours is held to be worse than a more accurate solver's on some step, if a solver
+errors or reports a status other than solved, or if a gap is not explained; solvers that are not
+installed are listed and skipped (exit status unaffected unless --require-all).
+
+ltrmpc's reference rows use the file's `solver_time_us` (Clarabel's own `info.solve_time` in the
+loop, less the one-time setup: kept solver, data updated per step) and `step_time_us` (the whole law
+step, wall time).  "ratio" is a solver's median time (own where reported, else wall) over ltrmpc's
+in-loop solver median.
 """
 
 import argparse
@@ -65,13 +89,21 @@ def load(path):
             sys.exit(f"{path}: hessians[{i}] is not {n}x{n}")
         upper = sp.csc_matrix((h["nzval"], h["rowval"], h["colptr"]), shape=(n, n))
         full = upper + sp.triu(upper, k=1).T
-        hess.append({"upper": sp.csc_matrix(upper), "dense": full.toarray()})
+        hess.append({"upper": sp.csc_matrix(upper), "dense": full.toarray(), "eig": None})
     return seq, hess
+
+
+def eig_range(h):
+    """(lambda_min, lambda_max) of a Hessian, computed once."""
+    if h["eig"] is None:
+        ev = np.linalg.eigvalsh(h["dense"])
+        h["eig"] = (float(ev[0]), float(ev[-1]))
+    return h["eig"]
 
 
 @contextlib.contextmanager
 def quiet_c_stdout():
-    """Silence what C libraries print on the process's stdout (OSQP's polish notices)."""
+    """Silence what C libraries print on the process's stdout (OSQP's notices, HiGHS's banner)."""
     sys.stdout.flush()
     saved = os.dup(1)
     devnull = os.open(os.devnull, os.O_WRONLY)
@@ -93,14 +125,47 @@ def percentile(v, q):
 
 
 # ------------------------------------------------------------------------------------------------
-# Solvers: each takes (H_dense, H_upper_csc, q, lo, hi) and returns (w, own_time_s or None, ok)
+# The measure that trusts no solver
+# ------------------------------------------------------------------------------------------------
+
+
+def objective(hd, q, w):
+    return float(0.5 * w @ hd @ w + q @ w)
+
+
+def kkt(h, q, lo, hi, w):
+    """KKT residual, its breakdown, error bound and objective of w for the box QP (module doc)."""
+    hd = h["dense"]
+    g = hd @ w + q
+    step = w - g
+    p = np.clip(step, lo, hi)
+    res = w - p
+    # lambda from the bounds: -g_i on the components whose bound the gradient step reaches, else 0
+    at_bound = (step < lo) | (step > hi)
+    lam = np.where(at_bound, -g, 0.0)
+    slack = np.where(lam >= 0.0, hi - w, w - lo)
+    viol = float(max(np.max(lo - w), np.max(w - hi), 0.0))
+    mu, big = eig_range(h)
+    wp = np.clip(w, lo, hi)
+    return {
+        "res": float(np.max(np.abs(res))),
+        "stat": float(np.max(np.abs(g + lam))),
+        "comp": float(np.max(np.abs(lam) * np.abs(slack))),
+        "viol": viol,
+        "bound": (1.0 + big) / mu * float(np.linalg.norm(res)),
+        "obj": objective(hd, q, wp),
+    }
+
+
+# ------------------------------------------------------------------------------------------------
+# Solvers: each takes (h, q, lo, hi) with h = {"dense", "upper"} and returns (w, own_time_s or None, ok)
 # ------------------------------------------------------------------------------------------------
 
 
 def solver_clarabel():
     import clarabel
 
-    def solve(hd, hu, q, lo, hi):
+    def solve(h, q, lo, hi):
         n = len(q)
         a = sp.vstack([sp.identity(n, format="csc"), -sp.identity(n, format="csc")]).tocsc()
         b = np.concatenate([hi, -lo])
@@ -108,124 +173,132 @@ def solver_clarabel():
         s.verbose = False
         s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = 1e-12
         s.max_iter = 200
-        solver = clarabel.DefaultSolver(hu, q, a, b, [clarabel.NonnegativeConeT(2 * n)], s)
+        solver = clarabel.DefaultSolver(h["upper"], q, a, b, [clarabel.NonnegativeConeT(2 * n)], s)
         sol = solver.solve()
         ok = str(sol.status) in ("Solved", "SolverStatus.Solved")
         return np.array(sol.x), sol.solve_time, ok
 
-    return "clarabel", solve, "own"
+    return solve
 
 
 def solver_osqp():
     import osqp
 
-    def solve(hd, hu, q, lo, hi):
+    def solve(h, q, lo, hi):
         n = len(q)
         prob = osqp.OSQP()
         with quiet_c_stdout():
-            return _solve(prob, hu, q, lo, hi, n)
-
-    def _solve(prob, hu, q, lo, hi, n):
-        prob.setup(
-            hu,
-            q,
-            sp.identity(n, format="csc"),
-            lo,
-            hi,
-            verbose=False,
-            eps_abs=1e-8,
-            eps_rel=1e-8,
-            polishing=True,
-            max_iter=200000,
-        )
-        res = prob.solve()
+            prob.setup(
+                h["upper"],
+                q,
+                sp.identity(n, format="csc"),
+                lo,
+                hi,
+                verbose=False,
+                eps_abs=1e-8,
+                eps_rel=1e-8,
+                polishing=True,
+                max_iter=200000,
+            )
+            res = prob.solve()
         status = str(res.info.status).lower()
-        ok = status == "solved" or "solved" == status.split(".")[-1]
+        ok = status.split(".")[-1] == "solved"
         return np.array(res.x), res.info.solve_time + res.info.polish_time, ok
 
-    return "osqp", solve, "own"
+    return solve
 
 
 def solver_piqp():
     import piqp
 
-    def solve(hd, hu, q, lo, hi):
+    def solve(h, q, lo, hi):
         s = piqp.DenseSolver()
-        s.settings.verbose = False
         st = s.settings
-        st.eps_abs = st.eps_rel = 1e-10
-        st.eps_duality_gap_abs = st.eps_duality_gap_rel = 1e-10
+        st.verbose = False
+        st.eps_abs = st.eps_rel = 1e-8
+        # the default gap test is relative to |f|: see the module doc (**)
+        st.eps_duality_gap_abs = 1e-12
+        st.eps_duality_gap_rel = 0.0
         st.compute_timings = True
-        s.setup(np.asfortranarray(hd), q, None, None, None, None, None, lo, hi)
+        s.setup(np.asfortranarray(h["dense"]), q, None, None, None, None, None, lo, hi)
         status = s.solve()
         return np.array(s.result.x), s.result.info.solve_time, status == piqp.PIQP_SOLVED
 
-    return "piqp", solve, "own"
+    return solve
 
 
 def solver_proxqp():
     import proxsuite
 
-    def solve(hd, hu, q, lo, hi):
+    def solve(h, q, lo, hi):
         n = len(q)
         qp = proxsuite.proxqp.dense.QP(n, 0, 0, True)
         qp.settings.eps_abs = 1e-10
         qp.settings.eps_rel = 0.0
         qp.settings.verbose = False
         qp.settings.compute_timings = True
-        qp.init(hd, q, None, None, None, None, None, lo, hi)
+        qp.init(h["dense"], q, None, None, None, None, None, lo, hi)
         qp.solve()
         ok = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
         return np.array(qp.results.x), qp.results.info.solve_time * 1e-6, ok
 
-    return "proxqp", solve, "own"
+    return solve
 
 
 def solver_daqp():
     import daqp
 
-    def solve(hd, hu, q, lo, hi):
+    def solve(h, q, lo, hi):
         n = len(q)
         x, _, flag, info = daqp.solve(
-            hd, q, np.zeros((0, n)), hi, lo, np.zeros(n, dtype=np.int32), primal_tol=1e-9
+            h["dense"], q, np.zeros((0, n)), hi, lo, np.zeros(n, dtype=np.int32), primal_tol=1e-9
         )
         return np.array(x), info["solve_time"], flag == 1
 
-    return "daqp", solve, "own"
+    return solve
 
 
 def solver_quadprog():
     import quadprog
 
-    def solve(hd, hu, q, lo, hi):
+    def solve(h, q, lo, hi):
         n = len(q)
         c = np.hstack([np.identity(n), -np.identity(n)])
         b = np.concatenate([lo, -hi])
-        x = quadprog.solve_qp(hd, -q, c, b, 0)[0]
+        x = quadprog.solve_qp(h["dense"], -q, c, b, 0)[0]
         return np.array(x), None, True
 
-    return "quadprog", solve, "wall"
+    return solve
 
 
 def solver_highs():
-    import qpsolvers
+    import highspy
 
-    def solve(hd, hu, q, lo, hi):
-        x = qpsolvers.solve_qp(
-            sp.csc_matrix(hd),
-            q,
-            lb=lo,
-            ub=hi,
-            solver="highs",
-            dual_feasibility_tolerance=1e-10,
-            primal_feasibility_tolerance=1e-10,
-            output_flag=False,
-        )
-        if x is None:
-            return np.full(len(q), np.nan), None, False
-        return np.array(x), None, True
+    def solve(h, q, lo, hi):
+        n = len(q)
+        lower = sp.tril(h["upper"].T, format="csc")  # HiGHS takes the lower triangle by columns
+        model = highspy.HighsModel()
+        model.hessian_.dim_ = n
+        model.hessian_.start_ = lower.indptr
+        model.hessian_.index_ = lower.indices
+        model.hessian_.value_ = lower.data
+        lp = model.lp_
+        lp.num_col_ = n
+        lp.num_row_ = 0
+        lp.col_cost_ = q
+        lp.col_lower_ = lo
+        lp.col_upper_ = hi
+        with quiet_c_stdout():  # the constructor prints a banner
+            solver = highspy.Highs()
+        solver.setOptionValue("output_flag", False)
+        # HiGHS adds this multiple of I to H unless told not to: see the module doc (***)
+        solver.setOptionValue("qp_regularization_value", 0.0)
+        solver.passModel(model)
+        solver.run()
+        ok = solver.getModelStatus() == highspy.HighsModelStatus.kOptimal
+        return np.array(solver.getSolution().col_value), solver.getRunTime(), ok
 
-    return "highs", solve, "wall"
+    return solve
 
 
 FACTORIES = [
@@ -249,108 +322,165 @@ def version_of(name):
         return "?"
 
 
+def compare_file(path, args, solvers):
+    """Compare one sequence file: (failed, {solver: verdict}); failed when the comparison fails."""
+    seq, hess = load(path)
+    usable = [s for s in seq["steps"] if s["method"] != "fallback"]
+    solver_steps = [s for s in usable if s["method"] == "solver"]
+    steps = usable if args.all or not solver_steps else solver_steps
+    print(
+        f"{path}: {seq['description']}\n"
+        f"{len(steps)} of {len(seq['steps'])} steps compared "
+        f"({'all non-fallback steps' if steps is usable else 'the solver steps'}; "
+        f"{len(solver_steps)} solver steps), n = {seq['n_vars']} variables, "
+        f"{len(seq['hessians'])} distinct H; ltrmpc solver {seq['solver']['name']}"
+    )
+    if not steps:
+        print("  nothing to compare")
+        return False, {}
+    data = []
+    for s in steps:
+        h = hess[s["H"]]
+        q, lo, hi = np.array(s["q"]), np.array(s["lower"]), np.array(s["upper"])
+        x = np.array(s["x_ours"])
+        data.append((h, q, lo, hi, x, kkt(h, q, lo, hi, x)))
+    conds = [b / a for a, b in (eig_range(d[0]) for d in data)]
+    own = [s["solver_time_us"] for s in steps if s.get("solver_time_us") is not None]
+    wall = [s["step_time_us"] for s in steps]
+    ours_med = percentile(own, 0.5) if own else percentile(wall, 0.5)
+    ours_k = [d[5] for d in data]
+    ours_cert = sum(k["bound"] <= args.tol for k in ours_k)
+    print(
+        f"cond(H) {min(conds):.2g} … {max(conds):.2g}; ours: max KKT residual "
+        f"{max(k['res'] for k in ours_k):.1e}, error bound |x_ours - w*|_2 <= "
+        f"{max(k['bound'] for k in ours_k):.1e} (within {args.tol:g} on {ours_cert} of "
+        f"{len(steps)} steps)"
+    )
+    m = seq["n_inputs"]
+    rows, kkt_rows, missing, failed, verdicts = [], [], [], False, {}
+    for name, factory in solvers:
+        try:
+            solve = factory()
+        except ImportError as e:
+            missing.append(f"{name} ({e})")
+            continue
+        own_t, wall_t = [], []
+        worst = worst_u = 0.0
+        st = {"res": 0.0, "stat": 0.0, "comp": 0.0, "viol": 0.0, "bound": 0.0}
+        gap_hi, gap_lo = -math.inf, math.inf
+        errors, disagree, blamed, unexplained, disagree_res = 0, 0, 0, 0, 0.0
+        for h, q, lo, hi, x_ours, ko in data:
+            t0 = time.perf_counter()
+            try:
+                w, t_own, ok = solve(h, q, lo, hi)
+            except Exception as e:  # a solver error fails the run
+                w, t_own, ok = np.full(len(q), np.nan), None, False
+                print(f"  {name}: {type(e).__name__}: {e}", file=sys.stderr)
+            t1 = time.perf_counter()
+            wall_t.append((t1 - t0) * 1e6)
+            if t_own is not None:
+                own_t.append(t_own * 1e6)
+            if not ok or not np.all(np.isfinite(w)):
+                errors += 1
+                continue
+            d = float(np.max(np.abs(w - x_ours)))
+            worst = max(worst, d)
+            worst_u = max(worst_u, float(np.max(np.abs(w[:m] - x_ours[:m]))))
+            k = kkt(h, q, lo, hi, w)
+            for key in st:
+                st[key] = max(st[key], k[key])
+            gap = k["obj"] - ko["obj"]
+            gap_hi, gap_lo = max(gap_hi, gap), min(gap_lo, gap)
+            if d > args.tol:
+                disagree += 1
+                disagree_res = max(disagree_res, k["res"])
+                lower_obj = gap < -1e-12 * max(1.0, abs(ko["obj"]))
+                if k["res"] <= ko["res"] or lower_obj:
+                    blamed += 1  # its answer is at least as good as ours: ours is at fault
+                elif d > k["bound"] + ko["bound"]:
+                    unexplained += 1  # cannot happen if the measure is right
+        if errors:
+            verdict = f"ERROR ({errors} steps)"
+        elif blamed:
+            verdict = f"NO: ours worse ({blamed} steps)"
+        elif unexplained:
+            verdict = f"NO: unexplained ({unexplained})"
+        elif disagree:
+            verdict = f"no ({disagree} steps; its KKT residual {disagree_res:.1e})"
+        else:
+            verdict = "yes"
+        failed |= bool(errors or blamed or unexplained)
+        verdicts[name] = verdict
+        t_med = percentile(own_t, 0.5) if own_t else percentile(wall_t, 0.5)
+        label = f"{name} {version_of(name)}"
+        rows.append(
+            (
+                label,
+                f"{percentile(own_t, 0.5):.1f}" if own_t else "–",
+                f"{percentile(own_t, 0.99):.1f}" if own_t else "–",
+                f"{percentile(wall_t, 0.5):.1f}",
+                f"{t_med / ours_med:.2f}",
+                f"{worst:.1e}",
+                f"{worst_u:.1e}",
+                f"{st['res']:.1e}",
+                f"{gap_lo:+.1e} … {gap_hi:+.1e}" if math.isfinite(gap_hi) else "–",
+                verdict,
+            )
+        )
+        kkt_rows.append(
+            (label, st["res"], st["stat"], st["comp"], st["viol"], st["bound"])
+        )
+    ok_res = max(k["res"] for k in ours_k)
+    ours_rows = []
+    if own:
+        ours_rows.append(
+            (f"ltrmpc {seq['solver']['name']} (in loop)", f"{percentile(own, 0.5):.1f}",
+             f"{percentile(own, 0.99):.1f}", "–", "1.00", "–", "–", f"{ok_res:.1e}", "0", "-")
+        )
+    ours_rows.append(
+        ("ltrmpc law step (in loop)", "–", "–", f"{percentile(wall, 0.5):.1f}",
+         f"{percentile(wall, 0.5) / ours_med:.2f}", "–", "–", f"{ok_res:.1e}", "0", "-")
+    )
+    header = (
+        "solver", "own med µs", "own p99 µs", "wall med µs", "ratio", "max|Δw|∞", "max|Δu(k)|∞",
+        "max KKT res", "f(w) − f(ours)", f"agrees ≤ {args.tol:g}",
+    )
+    fmt = "{:<28} {:>10} {:>10} {:>11} {:>6} {:>9} {:>11} {:>11} {:>21}  {}"
+    print(fmt.format(*header))
+    for r in ours_rows + rows:
+        print(fmt.format(*r))
+    kfmt = "{:<28} {:>11} {:>13} {:>15} {:>10} {:>14}"
+    print(kfmt.format("KKT, max over steps", "residual r", "stationarity", "complementarity",
+                      "violation", "error bound e"))
+    ko_all = [("ltrmpc (x_ours)", *(max(k[key] for k in ours_k)
+                                     for key in ("res", "stat", "comp", "viol", "bound")))]
+    for r in ko_all + kkt_rows:
+        print(kfmt.format(r[0], *(f"{v:.1e}" for v in r[1:])))
+    if missing:
+        print("not installed (skipped): " + "; ".join(missing))
+    if missing and args.require_all:
+        failed = True
+    return failed, verdicts
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("sequence", help="an ltrmpc-qp-sequence/1 JSON file")
+    ap.add_argument("sequence", nargs="+", help="ltrmpc-qp-sequence/1 JSON files")
     ap.add_argument("--all", action="store_true", help="also compare the shortcut steps")
     ap.add_argument("--tol", type=float, default=1e-4, help="agreement tolerance on |w - x_ours|_inf")
     ap.add_argument("--solvers", default="", help="comma-separated subset of solvers")
     ap.add_argument("--require-all", action="store_true", help="fail if a solver is missing")
     args = ap.parse_args()
-
-    seq, hess = load(args.sequence)
-    steps = [s for s in seq["steps"] if args.all or s["method"] == "solver"]
-    if not steps:
-        print(f"{args.sequence}: no steps to compare (no solver steps; try --all)")
-        return 0
-    data = [
-        (
-            hess[s["H"]],
-            np.array(s["q"]),
-            np.array(s["lower"]),
-            np.array(s["upper"]),
-            np.array(s["x_ours"]),
-        )
-        for s in steps
-    ]
-    own = [s["solver_time_us"] for s in steps if s.get("solver_time_us") is not None]
-    wall = [s["step_time_us"] for s in steps]
-    ours_med = percentile(own, 0.5) if own else percentile(wall, 0.5)
-    print(
-        f"{args.sequence}: {seq['description']}\n"
-        f"{len(steps)} of {len(seq['steps'])} steps compared, n = {seq['n_vars']} variables, "
-        f"{len(seq['hessians'])} distinct H; ltrmpc solver {seq['solver']['name']}"
-    )
     wanted = set(filter(None, args.solvers.split(",")))
-    rows = []
-    missing = []
+    unknown = wanted - {n for n, _ in FACTORIES}
+    if unknown:
+        ap.error(f"unknown solvers: {', '.join(sorted(unknown))}")
+    solvers = [(n, f) for n, f in FACTORIES if not wanted or n in wanted]
     failed = False
-    for name, factory in FACTORIES:
-        if wanted and name not in wanted:
-            continue
-        try:
-            label, solve, kind = factory()
-        except ImportError as e:
-            missing.append(f"{name} ({e})")
-            continue
-        m = seq["n_inputs"]
-        times, worst, worst_u, bad = [], 0.0, 0.0, 0
-        for (h, q, lo, hi, x_ours) in data:
-            t0 = time.perf_counter()
-            try:
-                w, own_t, ok = solve(h["dense"], h["upper"], q, lo, hi)
-            except Exception as e:  # a solver error counts as a failed step
-                w, own_t, ok = np.full(len(q), np.nan), None, False
-                print(f"  {label}: {type(e).__name__}: {e}", file=sys.stderr)
-            t1 = time.perf_counter()
-            times.append((own_t if own_t is not None else t1 - t0) * 1e6)
-            d = float(np.max(np.abs(w - x_ours))) if np.all(np.isfinite(w)) else math.inf
-            worst = max(worst, d)
-            du = float(np.max(np.abs(w[:m] - x_ours[:m]))) if np.all(np.isfinite(w)) else math.inf
-            worst_u = max(worst_u, du)
-            if not ok or not d <= args.tol:
-                bad += 1
-        agree = bad == 0
-        failed |= not agree
-        rows.append(
-            (
-                f"{label} {version_of(name)}",
-                kind,
-                percentile(times, 0.5),
-                percentile(times, 0.99),
-                percentile(times, 0.5) / ours_med,
-                worst,
-                worst_u,
-                "yes" if agree else f"NO ({bad} steps)",
-            )
-        )
-    header = (
-        "solver", "time", "median µs", "p99 µs", "ratio", "max|Δw|∞", "max|Δu(k)|∞",
-        f"w agrees ≤ {args.tol:g}",
-    )
-    ours_rows = []
-    if own:
-        ours_rows.append(
-            (f"ltrmpc {seq['solver']['name']} (in loop)", "own", percentile(own, 0.5),
-             percentile(own, 0.99), 1.0, 0.0, 0.0, "-")
-        )
-    ours_rows.append(
-        ("ltrmpc law step (in loop)", "wall", percentile(wall, 0.5), percentile(wall, 0.99),
-         percentile(wall, 0.5) / ours_med, 0.0, 0.0, "-")
-    )
-    fmt = "{:<28} {:>5} {:>10} {:>10} {:>7} {:>10} {:>12} {:>17}"
-    print(fmt.format(*header))
-    for r in ours_rows + rows:
-        print(
-            fmt.format(
-                r[0], r[1], f"{r[2]:.1f}", f"{r[3]:.1f}", f"{r[4]:.2f}", f"{r[5]:.1e}",
-                f"{r[6]:.1e}", r[7],
-            )
-        )
-    if missing:
-        print("not installed (skipped): " + "; ".join(missing))
-    if missing and args.require_all:
-        failed = True
+    for i, path in enumerate(args.sequence):
+        if i:
+            print()
+        failed |= compare_file(path, args, solvers)[0]
     return 1 if failed else 0
 
 
