@@ -14,26 +14,31 @@ all steps.  `fallback` steps are never compared (their `x_ours` is not a solutio
 
 Each solver gets every step cold: a fresh setup per step (the Hessian may change from step to step
 with the scheduled input gain), no warm start.  Times are the solver's OWN reported time where it
-reports one, and the wall time of the Python call (setup included) for every solver:
+reports one, and the wall time of the Python call for every solver.  The own time includes the
+solver's setup (scaling, factorisation of H): H changes at every step, so that is per-step work.
 
-    solver     interface          own time                            settings
-    clarabel   clarabel (Python)  solution.solve_time (incl. setup*)  tol_gap_abs = tol_gap_rel = tol_feas = 1e-12, max_iter 200
-    osqp       osqp 1.x           info.solve_time + info.polish_time  eps_abs = eps_rel = 1e-8, polish on, max_iter 200000
-    piqp       piqp.DenseSolver   result.info.solve_time              eps_abs = eps_rel = 1e-8, duality gap abs 1e-12, rel 0 (**)
-    proxqp     proxsuite dense    results.info.solve_time (µs)        eps_abs = 1e-10, eps_rel = 0, native box constraints
-    daqp       daqp.solve         info["solve_time"]                  primal_tol = 1e-9 (active set: exact up to round-off)
+    solver     interface          own time (setup + solve)            settings
+    clarabel   clarabel (Python)  solution.solve_time (*)             tol_gap_abs = tol_gap_rel = tol_feas = 1e-12, max_iter 200
+    osqp       osqp 1.x           info.run_time (setup+solve+polish)  eps_abs = eps_rel = 1e-8, polish on, max_iter 200000
+    piqp       piqp.DenseSolver   result.info.run_time                eps_abs = eps_rel = 1e-8, duality gap abs 1e-12, rel 0 (**)
+    proxqp     proxsuite dense    results.info.run_time (µs)          eps_abs = 1e-10, eps_rel = 0, native box constraints
+    daqp       daqp.solve         info setup_time + solve_time        primal_tol = 1e-9 (active set: exact up to round-off)
     quadprog   quadprog.solve_qp  none (wall only)                    none (dual active set, exact up to round-off)
-    highs      highspy.Highs      getRunTime() of run()               qp_regularization_value = 0 (***)
+    highs      highspy.Highs      getRunTime() of run()               qp_regularization_value = 0 (***), column bounds
 
-*   Clarabel's solve_time is the total of its timers, setup included (for a fresh solver per step,
-    setup + solve); ltrmpc's in-loop figure subtracts the one-time setup of its kept solver.
-**  PIQP's default duality-gap test is relative to the objective (|f| is about 150 here), so it
-    stops with an absolute gap near 1e-8, and f(w) - f* <= gap leaves |w - w*| up to
-    sqrt(2 gap / lambda_min(H)), about 1e-2 (lambda_min about 1e-4): it disagreed with ours by 1e-3
-    at any eps_abs / eps_rel.  An absolute gap test 1e-12 (rel 0) brings it within 4e-5.
+*   Clarabel's solve_time is the total of its timers, setup included; ltrmpc's in-loop figure
+    subtracts the one-time setup of its kept solver (data updated and H refactored per step).
+**  PIQP's default duality-gap test is relative to the objective (|f| up to 150 here), so it
+    stops with an absolute gap up to about 1e-8, and f(w) - f* <= gap leaves |w - w*| up to
+    sqrt(2 gap / lambda_min(H)), about 1e-2 (lambda_min about 1e-4): it disagreed with ours by
+    1e-3 with eps = 1e-10 on every test.  An absolute gap test 1e-12 (rel 0) brings it within 4e-5.
 *** HiGHS's active-set QP solver adds qp_regularization_value * I to H (default 1e-7), so it solves
     a different QP; with lambda_min(H) about 1e-4 that moved w by up to 1e-3.  H is positive
-    definite, so no regularisation is needed.
+    definite, so no regularisation is needed.  HiGHS is given the bounds as column bounds (no
+    rows); on problems whose optimum is interior (the normal run) it then reports 0 QP iterations
+    and returns w with a KKT residual up to about 1e-4, which the check below attributes to HiGHS.
+    Passing the bounds as rows instead makes it exact but 2x (aggressive) to 19x (normal) slower
+    by its own run time, so the native form is kept.
 
 The other tolerances are tighter than the defaults because the problem is ill-conditioned
 (cond(H) about 1e5 for the quadrotor at N = 50): the late-horizon entries of w are poorly determined.
@@ -203,7 +208,7 @@ def solver_osqp():
             res = prob.solve()
         status = str(res.info.status).lower()
         ok = status.split(".")[-1] == "solved"
-        return np.array(res.x), res.info.solve_time + res.info.polish_time, ok
+        return np.array(res.x), res.info.run_time, ok
 
     return solve
 
@@ -222,7 +227,7 @@ def solver_piqp():
         st.compute_timings = True
         s.setup(np.asfortranarray(h["dense"]), q, None, None, None, None, None, lo, hi)
         status = s.solve()
-        return np.array(s.result.x), s.result.info.solve_time, status == piqp.PIQP_SOLVED
+        return np.array(s.result.x), s.result.info.run_time, status == piqp.PIQP_SOLVED
 
     return solve
 
@@ -240,7 +245,7 @@ def solver_proxqp():
         qp.init(h["dense"], q, None, None, None, None, None, lo, hi)
         qp.solve()
         ok = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-        return np.array(qp.results.x), qp.results.info.solve_time * 1e-6, ok
+        return np.array(qp.results.x), qp.results.info.run_time * 1e-6, ok
 
     return solve
 
@@ -253,7 +258,7 @@ def solver_daqp():
         x, _, flag, info = daqp.solve(
             h["dense"], q, np.zeros((0, n)), hi, lo, np.zeros(n, dtype=np.int32), primal_tol=1e-9
         )
-        return np.array(x), info["solve_time"], flag == 1
+        return np.array(x), info["setup_time"] + info["solve_time"], flag == 1
 
     return solve
 
