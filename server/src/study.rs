@@ -6,9 +6,10 @@
 //! cancels the study, which then returns [`StudyError::Cancelled`]. Reports are plain serde types
 //! laid out for plotting: time series are per channel (`z[i][k]` = output i at sample k).
 //!
-//! The scheduled input gain `B(u)` (METHOD.md §4) is not applied by the controller here (the
-//! session does not schedule yet); the true plant applies its own gains, so the controller sees
-//! that mismatch like any other.
+//! The controller runs as a [`Session`]: when the plant has input-gain tables it predicts and
+//! observes with the scheduled `B(u(k−1))` (METHOD.md §4). The true plant applies its own gains
+//! (QUADROTOR.md: the table's shape with other levels), so the controller sees that mismatch like
+//! any other.
 
 use std::sync::Arc;
 
