@@ -20,9 +20,9 @@
 //! (`H(D) = D̄ (H − 2 I⊗R) D̄ + 2 I⊗R`), so the session forms `H(D)` in `O((N·m)²)` and factors
 //! it by Cholesky ([`HessianFactor::from_hessian`]) instead of re-condensing and re-running the
 //! QR — but only when the rigorous bound `κ₂(H(D)) ≤ (‖D̄(H−2I⊗R)D̄‖_∞ + 2λ_max(R))/(2λ_min(R))`
-//! keeps `κ₂·ε ≤ 1e-8`; otherwise the QR path above is taken. Measured on the quadrotor (N = 50,
-//! ρ = 1e-3, bound 2.4e6): the law's u within 1.6e-11 of the re-condensed QR law's over a scheduled run
-//! (`server/tests/qp_schedule.rs`).
+//! keeps `κ₂·ε ≤ 1e-8`; otherwise the QR path above is taken. Measured on the quadrotor
+//! (N = 50, ρ = 1e-3, bound 2.4e6): the law's `u` within 1.6e-11 of the re-condensed QR law's
+//! over a scheduled run (`server/tests/qp_schedule.rs`).
 
 use super::condense::{check_out, check_vec, StackedQr};
 use super::MpcError;
