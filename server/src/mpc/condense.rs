@@ -5,7 +5,7 @@
 //! through the Markov block `Ψ_{i−1−j}`; outputs `i < N` are weighted by `W`, output `N` by `W_N`.
 
 use super::model::{check_finite, check_shape};
-use super::{MpcError, PredictionModel};
+use super::{HessianFactor, MpcError, PredictionModel};
 use crate::lti::Mat;
 use nalgebra::SymmetricEigen;
 
@@ -422,6 +422,14 @@ pub(crate) fn ridge_condition_bound(gram_norm: f64, r: &Mat) -> f64 {
         return f64::INFINITY;
     }
     (gram_norm + 2.0 * r_max) / (2.0 * r_min)
+}
+
+/// The rescaled Hessian `H(D)` of [`scaled_hessian`] with its Cholesky factor, or `None` when
+/// the factor would not be accurate enough (bound of [`ridge_condition_bound`]).
+pub(crate) fn rescaled_factor(h: &Mat, r: &Mat, d: &[f64]) -> Option<(Mat, HessianFactor)> {
+    let (h_d, gram_norm) = scaled_hessian(h, r, d);
+    let factor = HessianFactor::from_hessian(&h_d, ridge_condition_bound(gram_norm, r))?;
+    Some((h_d, factor))
 }
 
 /// `out += G v` for a column-major `G` (no allocation).

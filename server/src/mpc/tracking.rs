@@ -5,8 +5,8 @@
 
 use super::condense::{
     adjoint_stack, check_out, check_vec, check_weight, free_response_nominal, gemv_acc,
-    markov_nominal, mul, quadratic_value, ridge_condition_bound, scaled_hessian, scaled_rows,
-    structured_qr, toeplitz_gram, StackedLs,
+    markov_nominal, mul, quadratic_value, rescaled_factor, scaled_rows, structured_qr,
+    toeplitz_gram, StackedLs,
 };
 use super::gains::{FirstMoveGains, MoveKind};
 use super::input_map::{InputMap, InputMapKind};
@@ -224,9 +224,7 @@ impl TrackingQp {
     pub fn scaled(&self, d: &[f64]) -> Result<Option<Self>, MpcError> {
         let m = self.n_inputs();
         check_vec("gain factors", d, m)?;
-        let (h, gram_norm) = scaled_hessian(&self.h, &self.weights.r, d);
-        let kappa = ridge_condition_bound(gram_norm, &self.weights.r);
-        let Some(factor) = HessianFactor::from_hessian(&h, kappa) else {
+        let Some((h, factor)) = rescaled_factor(&self.h, &self.weights.r, d) else {
             return Ok(None);
         };
         let f_x = scaled_rows(&self.f_x, d, 0);
