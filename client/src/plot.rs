@@ -12,6 +12,7 @@ use std::str::FromStr;
 use std::sync::OnceLock;
 
 use ltrmpc::study::{LtrReport, PredictionReport, TrackingReport};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
@@ -412,6 +413,61 @@ fn run_dashed(i: usize) -> bool {
     i > 0
 }
 
+/// A linear chart of `f64` against `f64`.
+type LinearChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The mesh of a linear chart with the axis descriptions, in the figures' fonts.
+fn linear_mesh<'a, DB: DrawingBackend + 'a>(
+    chart: &mut LinearChart<'a, DB>,
+    x_desc: &str,
+    y_desc: &str,
+) -> Drawn {
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style(font(14))
+        .axis_desc_style(font(16))
+        .draw()
+        .map_err(de)
+}
+
+/// The reference (black, labelled), each solver run's curve (solid for the first, dashed for the
+/// others, labelled), then the reference again on top so the runs do not hide it.
+fn reference_and_runs<'a, DB: DrawingBackend + 'a>(
+    chart: &mut LinearChart<'a, DB>,
+    reference: Vec<(f64, f64)>,
+    reference_label: String,
+    runs: impl IntoIterator<Item = (Vec<(f64, f64)>, String)>,
+) -> Drawn {
+    let ref_style = stroke(BLACK, 1);
+    chart
+        .draw_series(LineSeries::new(reference.iter().copied(), ref_style))
+        .map_err(de)?
+        .label(reference_label)
+        .legend(line_key(ref_style));
+    for (i, (pts, label)) in runs.into_iter().enumerate() {
+        let st = stroke(color(i), 2);
+        if run_dashed(i) {
+            chart
+                .draw_series(DashedLineSeries::new(pts, 8, 5, st))
+                .map_err(de)?
+                .label(label)
+                .legend(dash_key(st));
+        } else {
+            chart
+                .draw_series(LineSeries::new(pts, st))
+                .map_err(de)?
+                .label(label)
+                .legend(line_key(st));
+        }
+    }
+    chart
+        .draw_series(LineSeries::new(reference, ref_style))
+        .map_err(de)?;
+    Ok(())
+}
+
 struct TrackingXy<'a>(&'a TrackingReport, &'a str);
 
 impl Figure for TrackingXy<'_> {
@@ -448,48 +504,18 @@ impl Figure for TrackingXy<'_> {
             .y_label_area_size(70)
             .build_cartesian_2d(xr, yr)
             .map_err(de)?;
-        chart
-            .configure_mesh()
-            .x_desc("output 0, x (m)")
-            .y_desc("output 1, y (m)")
-            .label_style(font(14))
-            .axis_desc_style(font(16))
-            .draw()
-            .map_err(de)?;
-        let ref_style = stroke(BLACK, 1);
-        chart
-            .draw_series(LineSeries::new(
-                series_points(&r.reference[0], &r.reference[1]),
-                ref_style,
-            ))
-            .map_err(de)?
-            .label("reference r")
-            .legend(line_key(ref_style));
-        for (i, run) in r.runs.iter().enumerate() {
-            let st = stroke(color(i), 2);
-            let pts = series_points(&run.z[0], &run.z[1]);
-            let label = format!("z, {}", run.solver);
-            if run_dashed(i) {
-                chart
-                    .draw_series(DashedLineSeries::new(pts, 8, 5, st))
-                    .map_err(de)?
-                    .label(label)
-                    .legend(dash_key(st));
-            } else {
-                chart
-                    .draw_series(LineSeries::new(pts, st))
-                    .map_err(de)?
-                    .label(label)
-                    .legend(line_key(st));
-            }
-        }
-        // The reference again on top, so the runs do not hide it.
-        chart
-            .draw_series(LineSeries::new(
-                series_points(&r.reference[0], &r.reference[1]),
-                ref_style,
-            ))
-            .map_err(de)?;
+        linear_mesh(&mut chart, "output 0, x (m)", "output 1, y (m)")?;
+        reference_and_runs(
+            &mut chart,
+            series_points(&r.reference[0], &r.reference[1]),
+            "reference r".into(),
+            r.runs.iter().map(|run| {
+                (
+                    series_points(&run.z[0], &run.z[1]),
+                    format!("z, {}", run.solver),
+                )
+            }),
+        )?;
         legend(&mut chart, SeriesLabelPosition::UpperRight)
     }
 }
@@ -533,47 +559,18 @@ impl Figure for TrackingOutputs<'_> {
                 .y_label_area_size(70)
                 .build_cartesian_2d(tr.clone(), headroom(e, 0.3))
                 .map_err(de)?;
-            chart
-                .configure_mesh()
-                .x_desc("time (s)")
-                .y_desc(format!("output {i} (m)"))
-                .label_style(font(14))
-                .axis_desc_style(font(16))
-                .draw()
-                .map_err(de)?;
-            let ref_style = stroke(BLACK, 1);
-            chart
-                .draw_series(LineSeries::new(
-                    series_points(&r.time, &r.reference[i]),
-                    ref_style,
-                ))
-                .map_err(de)?
-                .label(format!("r_{i}, reference"))
-                .legend(line_key(ref_style));
-            for (j, run) in r.runs.iter().enumerate() {
-                let st = stroke(color(j), 2);
-                let pts = series_points(&r.time, &run.z[i]);
-                let label = format!("z_{i}, {}", run.solver);
-                if run_dashed(j) {
-                    chart
-                        .draw_series(DashedLineSeries::new(pts, 8, 5, st))
-                        .map_err(de)?
-                        .label(label)
-                        .legend(dash_key(st));
-                } else {
-                    chart
-                        .draw_series(LineSeries::new(pts, st))
-                        .map_err(de)?
-                        .label(label)
-                        .legend(line_key(st));
-                }
-            }
-            chart
-                .draw_series(LineSeries::new(
-                    series_points(&r.time, &r.reference[i]),
-                    ref_style,
-                ))
-                .map_err(de)?;
+            linear_mesh(&mut chart, "time (s)", &format!("output {i} (m)"))?;
+            reference_and_runs(
+                &mut chart,
+                series_points(&r.time, &r.reference[i]),
+                format!("r_{i}, reference"),
+                r.runs.iter().map(|run| {
+                    (
+                        series_points(&r.time, &run.z[i]),
+                        format!("z_{i}, {}", run.solver),
+                    )
+                }),
+            )?;
             legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
         Ok(())
