@@ -7,6 +7,7 @@ pub mod plot;
 pub mod plot_cmd;
 pub mod report;
 pub mod study;
+pub mod transport;
 
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_proto::v1::ltr_mpc_client::LtrMpcClient;
@@ -125,13 +126,18 @@ impl Client {
                 .map_err(|e| ClientError::Tls(e.to_string()))?;
         }
         let channel = endpoint
-            .tcp_nodelay(true)
-            .connect()
+            .connect_with_connector(transport::Connector)
             .await
             .map_err(|source| ClientError::Connect {
                 url: url.to_string(),
                 source,
             })?;
+        Self::from_channel(channel, token)
+    }
+
+    /// A client on a channel connected by the caller (its own endpoint settings), with an
+    /// optional bearer token.
+    pub fn from_channel(channel: Channel, token: Option<&str>) -> Result<Self, ClientError> {
         let header = match token {
             Some(t) => Some(
                 format!("Bearer {t}")
