@@ -145,3 +145,73 @@ impl tower_service::Service<Uri> for Connector {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tokio::io::AsyncWriteExt;
+
+    /// A frame header: length, type, flags, stream 1.
+    fn frame(kind: u8, flags: u8, payload: usize) -> Vec<u8> {
+        let mut f = vec![
+            (payload >> 16) as u8,
+            (payload >> 8) as u8,
+            payload as u8,
+            kind,
+            flags,
+            0,
+            0,
+            0,
+            1,
+        ];
+        f.resize(9 + payload, 0xab);
+        f
+    }
+
+    #[test]
+    fn only_a_lone_headers_frame_without_end_stream_is_held() {
+        let h = frame(HEADERS, 0x4, 25);
+        assert!(lone_open_headers(&h, h.len()));
+        // END_STREAM: no body follows.
+        let h_eos = frame(HEADERS, 0x4 | END_STREAM, 25);
+        assert!(!lone_open_headers(&h_eos, h_eos.len()));
+        // DATA of a stream.
+        let d = frame(0x0, 0, 94);
+        assert!(!lone_open_headers(&d, d.len()));
+        // HEADERS followed by more bytes (DATA already queued).
+        assert!(!lone_open_headers(&h, h.len() + d.len()));
+        // too short to be a frame
+        assert!(!lone_open_headers(&h[..5], 5));
+    }
+
+    #[tokio::test]
+    async fn a_held_write_is_written_on_the_next_poll_and_nothing_is_lost() {
+        let (a, mut b) = tokio::io::duplex(4096);
+        let mut c = Coalesce::new(a);
+        let h = frame(HEADERS, 0x4, 25);
+        // The first poll of a lone HEADERS write is Pending and wakes the task at once.
+        let waker = std::task::Waker::noop();
+        let mut cx = Context::from_waker(waker);
+        assert!(Pin::new(&mut c).poll_write(&mut cx, &h).is_pending());
+        // The next poll writes it.
+        match Pin::new(&mut c).poll_write(&mut cx, &h) {
+            Poll::Ready(Ok(n)) => assert_eq!(n, h.len()),
+            other => panic!("second poll: {other:?}"),
+        }
+        // DATA goes straight through, as does a second HEADERS-then-DATA write.
+        let d = frame(0x0, END_STREAM, 94);
+        match Pin::new(&mut c).poll_write(&mut cx, &d) {
+            Poll::Ready(Ok(n)) => assert_eq!(n, d.len()),
+            other => panic!("data: {other:?}"),
+        }
+        let both = [h.clone(), d.clone()].concat();
+        c.write_all(&both).await.expect("write");
+        c.flush().await.expect("flush");
+        drop(c);
+        let mut got = Vec::new();
+        tokio::io::AsyncReadExt::read_to_end(&mut b, &mut got)
+            .await
+            .expect("read");
+        assert_eq!(got, [h.clone(), d.clone(), h, d].concat());
+    }
+}
