@@ -233,3 +233,48 @@ impl ControllerCache {
             .insert(id, prep);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tuning::{tune, WeightPreset};
+
+    fn session() -> Session {
+        let q = crate::quadrotor::plant();
+        let ctrl = tune(&q, &crate::quadrotor::spec(WeightPreset::Inverse)).expect("tune");
+        let prep = Arc::new(Prepared::new(Arc::new(ctrl)).expect("prepare"));
+        Session::open(prep, SolverKind::UnconstrainedLs, &[], &[]).expect("open")
+    }
+
+    #[test]
+    fn charges_follow_inserts_charges_removes_and_expiry() {
+        let t = Sessions::default();
+        let a = t.insert(session(), None, 10, 100, 1000).expect("a");
+        let b = t
+            .insert(session(), Some("tok".into()), 10, 300, 1000)
+            .expect("b");
+        assert_eq!(t.bytes(), 400);
+        assert_eq!(t.insert(session(), None, 10, 601, 1000), Err(Full::Memory));
+        assert_eq!(t.insert(session(), None, 2, 1, 1000), Err(Full::Sessions));
+        // another solver on `a`: charged once, refused over the budget
+        let ea = t.get(&a, None).expect("a");
+        assert!(ea.is_charged(SolverKind::UnconstrainedLs));
+        assert!(!t.charge(&ea, SolverKind::ClarabelQp, 700, 1000));
+        assert!(t.charge(&ea, SolverKind::ClarabelQp, 500, 1000));
+        assert!(
+            t.charge(&ea, SolverKind::ClarabelQp, 500, 1000),
+            "already charged"
+        );
+        assert_eq!(t.bytes(), 900);
+        // removal needs the owner, and frees what the session was charged
+        assert!(!t.remove(&b, None));
+        assert!(t.remove(&b, Some("tok")));
+        assert_eq!(t.bytes(), 600);
+        std::thread::sleep(Duration::from_millis(5));
+        assert_eq!(t.expire(Duration::from_millis(1)), 1);
+        assert_eq!((t.len(), t.bytes()), (0, 0));
+        // a removed session is not charged any more
+        assert!(t.charge(&ea, SolverKind::OsqpQp, 100, 1000));
+        assert_eq!(t.bytes(), 0);
+    }
+}
