@@ -14,6 +14,8 @@
 //! - `clarabel_fixed_qp_only`, `osqp_fixed_qp_only`: the QP laws with the nominal `B` (fixed `H`);
 //! - `clarabel_fresh_default_qp_only`: a fresh Clarabel with its default settings on each
 //!   recorded box QP (what a solver without kept state pays);
+//! - `schedule_rebuild`: the schedule's rebuild alone for the recorded steps' `u(k−1)` (rescaled
+//!   `H`, `F`, one Cholesky factorisation and the gains);
 //! - `qp_horizon`: the cost against N ∈ {10, 25, 50, 100, 200} (nominal `B`; the first 12 s of
 //!   the aggressive run, recorded at each N).
 //!
@@ -171,6 +173,27 @@ fn quadrotor_n50(c: &mut Criterion) {
             bench_law(&mut g, "osqp", &mut osq, all);
             bench_law(&mut g, "osqp_qp_only", &mut osq, &qp_only);
             bench_law(&mut g, "osqp_fixed_qp_only", &mut osq_f, &qp_only);
+        }
+        if aggressive {
+            // the schedule's rebuild alone: rescale H, F and factor H(D), for the gain factors
+            // of the recorded steps in turn
+            let schedule = sched.schedule().expect("the quadrotor schedules B(u)").clone();
+            let factors: Vec<Vec<f64>> = all
+                .iter()
+                .map(|s| {
+                    let mut f = vec![0.0; s.u_prev.len()];
+                    schedule.factors(&s.u_prev, &mut f).expect("factors");
+                    f
+                })
+                .collect();
+            let mut qp = sched.clone();
+            let mut k = 0;
+            g.bench_function("schedule_rebuild", |b| {
+                b.iter(|| {
+                    k = (k + 1) % factors.len();
+                    qp.rebuild_for(&factors[k]).expect("rebuild");
+                })
+            });
         }
         let fresh = fresh_problems(seq);
         if aggressive && !fresh.is_empty() {

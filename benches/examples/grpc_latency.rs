@@ -22,7 +22,9 @@ struct Args {
     /// `unary` or `stream`.
     #[arg(long, default_value = "unary")]
     mode: String,
-    /// Comma-separated variant names: `srv1` in a name: one server worker; `old`: tonic's connector.
+    /// Comma-separated variant names (`srv1` in a name: one server worker). Caution: every
+    /// variant's server stays up for the whole run, and idle workers of one server change the
+    /// wake-up latency of the others (measure a single variant per process for absolute numbers).
     #[arg(long, default_value = "shipped")]
     variants: String,
     /// Rounds (each runs every variant once).
@@ -115,26 +117,14 @@ fn main() {
     let mut variants = Vec::new();
     for name in args.variants.split(',') {
         let dir = ltrmpc_tests::temp_dir(&format!("lat-{name}"));
-        // `srv1`: a one-worker server runtime; `old`: tonic's own connector (no write coalescing).
+        // `srv1`: a one-worker server runtime.
         let workers = if name.contains("srv1") {
             1
         } else {
             args.workers
         };
         let (server_rt, url, stop) = start_server(workers, dir);
-        let mut client = if name.contains("old") {
-            let channel = rt
-                .block_on(
-                    tonic::transport::Endpoint::from_shared(url.clone())
-                        .expect("url")
-                        .tcp_nodelay(true)
-                        .connect(),
-                )
-                .expect("connect");
-            Client::from_channel(channel, None).expect("client")
-        } else {
-            rt.block_on(Client::connect(&url, None)).expect("connect")
-        };
+        let mut client = rt.block_on(Client::connect(&url, None)).expect("connect");
         let id = rt
             .block_on(client.tune(fixed.clone()))
             .expect("tune")

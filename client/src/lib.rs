@@ -7,7 +7,6 @@ pub mod plot;
 pub mod plot_cmd;
 pub mod report;
 pub mod study;
-pub mod transport;
 
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_proto::v1::ltr_mpc_client::LtrMpcClient;
@@ -126,7 +125,8 @@ impl Client {
                 .map_err(|e| ClientError::Tls(e.to_string()))?;
         }
         let channel = endpoint
-            .connect_with_connector(transport::Connector)
+            .tcp_nodelay(true)
+            .connect()
             .await
             .map_err(|source| ClientError::Connect {
                 url: url.to_string(),
