@@ -177,7 +177,10 @@ fn quadrotor_n50(c: &mut Criterion) {
         if aggressive {
             // the schedule's rebuild alone: rescale H, F and factor H(D), for the gain factors
             // of the recorded steps in turn
-            let schedule = sched.schedule().expect("the quadrotor schedules B(u)").clone();
+            let schedule = sched
+                .schedule()
+                .expect("the quadrotor schedules B(u)")
+                .clone();
             let factors: Vec<Vec<f64>> = all
                 .iter()
                 .map(|s| {
