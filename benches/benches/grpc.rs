@@ -9,10 +9,10 @@
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use ltrmpc::service::{bind, serve_with_shutdown, ServerConfig};
+use ltrmpc::service::ServerConfig;
 use ltrmpc_client::Client;
 use ltrmpc_proto::v1 as pb;
-use ltrmpc_tests::quadrotor_request;
+use ltrmpc_tests::{quadrotor_request, TestServer};
 
 fn request(sid: &str, k: u64, solver: pb::Solver) -> pb::StepRequest {
     pb::StepRequest {
@@ -34,23 +34,11 @@ fn bench_grpc(c: &mut Criterion) {
         .build()
         .expect("client runtime");
     let dir = ltrmpc_tests::temp_dir("bench-grpc");
-    let (url, _stop) = server_rt.block_on(async {
-        let (listener, addr) = bind("127.0.0.1:0".parse().expect("addr"))
-            .await
-            .expect("bind");
-        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-        let config = ServerConfig {
-            data_dir: dir.clone(),
-            ..ServerConfig::default()
-        };
-        tokio::spawn(async move {
-            let _ = serve_with_shutdown(config, listener, async {
-                let _ = rx.await;
-            })
-            .await;
-        });
-        (format!("http://{addr}"), tx)
-    });
+    let server = server_rt.block_on(TestServer::start(ServerConfig {
+        data_dir: dir.clone(),
+        ..ServerConfig::default()
+    }));
+    let url = server.url();
     let mut client = rt.block_on(Client::connect(&url, None)).expect("connect");
     // The quadrotor with fixed gains (no input-gain tables, so no B(u(k−1)) schedule): the law is
     // the precomputed first-move gain and the rows measure the service. The scheduled quadrotor

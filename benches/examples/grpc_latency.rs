@@ -12,10 +12,10 @@
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use ltrmpc::service::{bind, serve_with_shutdown, ServerConfig};
+use ltrmpc::service::ServerConfig;
 use ltrmpc_client::Client;
 use ltrmpc_proto::v1 as pb;
-use ltrmpc_tests::quadrotor_request;
+use ltrmpc_tests::{quadrotor_request, TestServer};
 
 #[derive(Parser, Debug)]
 struct Args {
@@ -63,40 +63,24 @@ struct Variant {
     /// Wall time per step of the blocks during which other processes used < 5 % of the CPUs.
     quiet: Vec<f64>,
     _server_rt: tokio::runtime::Runtime,
-    _stop: tokio::sync::oneshot::Sender<()>,
+    _server: TestServer,
 }
 
 fn start_server(
     workers: usize,
     dir: std::path::PathBuf,
-) -> (
-    tokio::runtime::Runtime,
-    String,
-    tokio::sync::oneshot::Sender<()>,
-) {
+) -> (tokio::runtime::Runtime, String, TestServer) {
     let mut b = tokio::runtime::Builder::new_multi_thread();
     if workers > 0 {
         b.worker_threads(workers);
     }
     let rt = b.enable_all().build().expect("server runtime");
-    let (url, stop) = rt.block_on(async {
-        let (listener, addr) = bind("127.0.0.1:0".parse().expect("addr"))
-            .await
-            .expect("bind");
-        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-        let config = ServerConfig {
-            data_dir: dir,
-            ..ServerConfig::default()
-        };
-        tokio::spawn(async move {
-            let _ = serve_with_shutdown(config, listener, async {
-                let _ = rx.await;
-            })
-            .await;
-        });
-        (format!("http://{addr}"), tx)
-    });
-    (rt, url, stop)
+    let server = rt.block_on(TestServer::start(ServerConfig {
+        data_dir: dir,
+        ..ServerConfig::default()
+    }));
+    let url = server.url();
+    (rt, url, server)
 }
 
 fn main() {
@@ -123,7 +107,7 @@ fn main() {
         } else {
             args.workers
         };
-        let (server_rt, url, stop) = start_server(workers, dir);
+        let (server_rt, url, server) = start_server(workers, dir);
         let mut client = rt.block_on(Client::connect(&url, None)).expect("connect");
         let id = rt
             .block_on(client.tune(fixed.clone()))
@@ -148,7 +132,7 @@ fn main() {
             switches: Vec::new(),
             quiet: Vec::new(),
             _server_rt: server_rt,
-            _stop: stop,
+            _server: server,
         });
     }
     // warm-up: one block each
