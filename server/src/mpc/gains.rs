@@ -76,12 +76,14 @@ impl FirstMoveGains {
         f_r: &Mat,
         f_r_held: &Mat,
     ) -> Result<Self, MpcError> {
-        let yt = first_rows_of_inverse(factor, m)?;
-        let first = &yt * f_xu;
+        // `Yᵀ F` as column dot products `Y.tr_mul(F)` (`Y = (Yᵀ)ᵀ`, N·m × m, contiguous columns):
+        // measured 30 % of a rescaled rebuild as the general product `Yᵀ * F`
+        let y = first_rows_of_inverse(factor, m)?.transpose();
+        let first = y.tr_mul(f_xu);
         let g_x = first.columns(0, n_x).into_owned();
         let g_u = first.columns(n_x, first.ncols() - n_x).into_owned();
         let (g_r, g_r_held) = if f_r.ncols() > 0 {
-            (&yt * f_r, &yt * f_r_held)
+            (y.tr_mul(f_r), y.tr_mul(f_r_held))
         } else {
             (Mat::zeros(m, 0), Mat::zeros(m, 0))
         };
