@@ -28,13 +28,13 @@ pub struct FirstMoveGains {
     packed: Vec<f64>,
 }
 
-/// `−(H⁻¹ E₀)ᵀ` (m × N·m), `E₀` selecting `u(0)`'s entries: the first `m` rows of `−H⁻¹`.
-fn first_rows_of_inverse(factor: &HessianFactor, m: usize) -> Result<Mat, MpcError> {
+/// `Y = −H⁻¹ E₀` (N·m × m), `E₀` selecting `u(0)`'s entries: `Yᵀ` is the first `m` rows of `−H⁻¹`.
+fn first_columns_of_inverse(factor: &HessianFactor, m: usize) -> Result<Mat, MpcError> {
     let mut e0 = Mat::zeros(factor.dim(), m);
     for i in 0..m.min(factor.dim()) {
         e0[(i, i)] = 1.0;
     }
-    Ok(-factor.solve_matrix(&e0)?.transpose())
+    Ok(-factor.solve_matrix(&e0)?)
 }
 
 impl FirstMoveGains {
@@ -56,7 +56,7 @@ impl FirstMoveGains {
             .columns(n_x, first_fixed.ncols() - n_x)
             .into_owned();
         let (g_r, g_r_held) = if f_r.ncols() > 0 {
-            let yt = first_rows_of_inverse(factor, m)?;
+            let yt = first_columns_of_inverse(factor, m)?.transpose();
             (&yt * f_r, &yt * f_r_held)
         } else {
             (Mat::zeros(m, 0), Mat::zeros(m, 0))
@@ -76,9 +76,9 @@ impl FirstMoveGains {
         f_r: &Mat,
         f_r_held: &Mat,
     ) -> Result<Self, MpcError> {
-        // `Yᵀ F` as column dot products `Y.tr_mul(F)` (`Y = (Yᵀ)ᵀ`, N·m × m, contiguous columns):
-        // measured 30 % of a rescaled rebuild as the general product `Yᵀ * F`
-        let y = first_rows_of_inverse(factor, m)?.transpose();
+        // `Yᵀ F` as column dot products `Y.tr_mul(F)` (contiguous columns of `Y`); the general
+        // product `Yᵀ * F` was 29 % of a rescaled rebuild (BENCHMARKS.md)
+        let y = first_columns_of_inverse(factor, m)?;
         let first = y.tr_mul(f_xu);
         let g_x = first.columns(0, n_x).into_owned();
         let g_u = first.columns(n_x, first.ncols() - n_x).into_owned();
