@@ -18,14 +18,13 @@ use ltrmpc_proto::v1 as pb;
 
 const TOKEN: &str = "fault-token";
 
+/// A fresh, uniquely named directory (created atomically), kept for the child server.
 fn temp_dir(tag: &str) -> PathBuf {
-    let n = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos())
-        .unwrap_or(0);
-    let d = std::env::temp_dir().join(format!("ltrmpc-{tag}-{}-{n}", std::process::id()));
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
+    tempfile::Builder::new()
+        .prefix(&format!("ltrmpc-{tag}-"))
+        .tempdir()
+        .expect("temp dir")
+        .keep()
 }
 
 /// A running `ltrmpc-server` child process.

@@ -65,15 +65,19 @@ impl TestServer {
     }
 }
 
-/// A fresh directory under the system temp dir.
+/// A fresh directory under the system temp dir, kept after the test (a server may reopen it).
+///
+/// Created atomically with a random name, so tests running at once never share one (names made
+/// from the clock did collide: two threads got the same directory and the second store open
+/// failed with "Database already open").
 pub fn temp_dir(tag: &str) -> PathBuf {
-    let n: u64 = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0);
-    let dir = std::env::temp_dir().join(format!("ltrmpc-{tag}-{}-{n}", std::process::id()));
-    let _ = std::fs::create_dir_all(&dir);
-    dir
+    match tempfile::Builder::new()
+        .prefix(&format!("ltrmpc-{tag}-"))
+        .tempdir()
+    {
+        Ok(d) => d.keep(),
+        Err(e) => panic!("temp dir for {tag}: {e}"),
+    }
 }
 
 /// A domain matrix as proto.
