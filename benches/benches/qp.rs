@@ -9,9 +9,13 @@
 //! - `unconstrained_scheduled`: the same with the scheduled `B(u(k−1))` (rebuilds `H`, `F` and
 //!   the gains whenever `u(k−1)` changes);
 //! - `clarabel`, `osqp`: the QP laws as the session runs them (scheduled `B`), over all steps
-//!   (the shortcut included) and over the steps that needed the solver (`*_qp_only`; the
-//!   "Clarabel median ≤ 1 ms" target);
-//! - `clarabel_fixed_qp_only`, `osqp_fixed_qp_only`: the QP laws with the nominal `B` (fixed `H`);
+//!   (the shortcut included) and over the steps at which a bound binds over the horizon
+//!   (`*_qp_only`; the "Clarabel median ≤ 1 ms" target). The Clarabel law first tries the
+//!   previous step's active set (an exact KKT point, or on to the interior-point solve);
+//! - `clarabel_ipm_qp_only`: the Clarabel law without that stage (an interior-point solve at
+//!   every QP step: Clarabel itself);
+//! - `clarabel_fixed_qp_only`, `clarabel_ipm_fixed_qp_only`, `osqp_fixed_qp_only`: the QP laws
+//!   with the nominal `B` (fixed `H`);
 //! - `clarabel_fresh_default_qp_only`: a fresh Clarabel with its default settings on each
 //!   recorded box QP (what a solver without kept state pays);
 //! - `schedule_rebuild`: the schedule's rebuild alone for the recorded steps' `u(k−1)` (rescaled
@@ -49,6 +53,26 @@ fn qps(ctrl: &Arc<ltrmpc::tuning::TunedController>) -> (ConstrainedQp, Constrain
 
 fn clarabel(qp: &ConstrainedQp) -> ClarabelLaw {
     ClarabelLaw::new(qp.clone(), ClarabelSettings::default()).expect("law")
+}
+
+/// The Clarabel law without its warm active-set stage: an interior-point solve at every QP step.
+fn clarabel_ipm(qp: &ConstrainedQp) -> ClarabelLaw {
+    ClarabelLaw::new(qp.clone(), ClarabelSettings::ipm_only()).expect("law")
+}
+
+/// Replay `steps` once through a fresh default Clarabel law; how many answers came from the warm
+/// active-set stage.
+fn warm_hits(qp: &ConstrainedQp, steps: &[LoopStep]) -> usize {
+    let mut law = clarabel(qp);
+    let mut u = vec![0.0; qp.n_inputs()];
+    steps
+        .iter()
+        .filter(|s| {
+            law.step(&s.x, &s.u_prev, &s.reference, &mut u)
+                .expect("step");
+            law.last_solve().is_some_and(|l| l.active_set_warm)
+        })
+        .count()
 }
 
 #[cfg(feature = "osqp")]
@@ -161,11 +185,15 @@ fn quadrotor_n50(c: &mut Criterion) {
         let mut unc_s = UnconstrainedLaw::new(sched.clone(), true);
         let mut clar = clarabel(&sched);
         let mut clar_f = clarabel(&fixed);
+        let mut ipm = clarabel_ipm(&sched);
+        let mut ipm_f = clarabel_ipm(&fixed);
         bench_law(&mut g, "unconstrained", &mut unc, all);
         bench_law(&mut g, "unconstrained_scheduled", &mut unc_s, all);
         bench_law(&mut g, "clarabel", &mut clar, all);
         bench_law(&mut g, "clarabel_qp_only", &mut clar, &qp_only);
         bench_law(&mut g, "clarabel_fixed_qp_only", &mut clar_f, &qp_only);
+        bench_law(&mut g, "clarabel_ipm_qp_only", &mut ipm, &qp_only);
+        bench_law(&mut g, "clarabel_ipm_fixed_qp_only", &mut ipm_f, &qp_only);
         #[cfg(feature = "osqp")]
         let (mut osq, mut osq_f) = (osqp(&sched), osqp(&fixed));
         #[cfg(feature = "osqp")]
@@ -224,10 +252,24 @@ fn quadrotor_n50(c: &mut Criterion) {
         );
         summary("clarabel, all steps", &timed_steps(&mut clar, all, 2));
         if !qp_only.is_empty() {
+            println!(
+                "  warm active-set answers: {} of {} QP steps (scheduled B), {} (fixed H)",
+                warm_hits(&sched, &qp_only),
+                qp_only.len(),
+                warm_hits(&fixed, &qp_only)
+            );
             summary("clarabel, QP steps", &timed_steps(&mut clar, &qp_only, 2));
             summary(
                 "clarabel fixed H, QP steps",
                 &timed_steps(&mut clar_f, &qp_only, 2),
+            );
+            summary(
+                "clarabel IPM only, QP steps",
+                &timed_steps(&mut ipm, &qp_only, 2),
+            );
+            summary(
+                "clarabel IPM only fixed H, QP steps",
+                &timed_steps(&mut ipm_f, &qp_only, 2),
             );
             summary("clarabel own solve_time (in the loop)", &own);
         }
@@ -262,6 +304,7 @@ fn horizons(c: &mut Criterion) {
         let (_, fixed) = qps(&ctrl);
         let mut unc = UnconstrainedLaw::new(fixed.clone(), true);
         let mut clar = clarabel(&fixed);
+        let mut ipm = clarabel_ipm(&fixed);
         bench_law(
             &mut g,
             &format!("unconstrained/N{n_h}"),
@@ -272,6 +315,12 @@ fn horizons(c: &mut Criterion) {
             &mut g,
             &format!("clarabel_qp_only/N{n_h}"),
             &mut clar,
+            &qp_only,
+        );
+        bench_law(
+            &mut g,
+            &format!("clarabel_ipm_qp_only/N{n_h}"),
+            &mut ipm,
             &qp_only,
         );
         #[cfg(feature = "osqp")]
@@ -286,6 +335,10 @@ fn horizons(c: &mut Criterion) {
         );
         summary("unconstrained", &timed_steps(&mut unc, &rec.steps, 1));
         summary("clarabel, QP steps", &timed_steps(&mut clar, &qp_only, 1));
+        summary(
+            "clarabel IPM only, QP steps",
+            &timed_steps(&mut ipm, &qp_only, 1),
+        );
         #[cfg(feature = "osqp")]
         summary("osqp, QP steps", &timed_steps(&mut osq, &qp_only, 1));
     }

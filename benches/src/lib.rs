@@ -6,8 +6,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use ltrmpc::lti::Mat;
+use ltrmpc::mpc::ClarabelSettings;
 use ltrmpc::mpc::Law;
-use ltrmpc::qp_sequence::{record_tracking, LoopStep, Recording};
+use ltrmpc::qp_sequence::{record_tracking_with, LoopStep, Recording};
 use ltrmpc::quadrotor;
 use ltrmpc::reference::{quadrotor_reference, ReferenceSpec, StepChange};
 use ltrmpc::session::SolverKind;
@@ -50,9 +51,18 @@ pub fn quadrotor_params(aggressive: bool) -> TrackingParams {
     TrackingParams::new(quadrotor_truth(), quadrotor_reference(aggressive))
 }
 
-/// The closed-loop run of the tracking study with Clarabel in the loop, recorded.
+/// The closed-loop run of the tracking study with Clarabel in the loop, recorded; every step that
+/// misses the unconstrained shortcut is a Clarabel solve ([`ClarabelSettings::ipm_only`]), so
+/// the recorded QP steps are exactly the steps at which a bound binds over the horizon.
 pub fn record(ctrl: &Arc<TunedController>, params: &TrackingParams, what: &str) -> Recording {
-    record_tracking(Arc::clone(ctrl), params, SolverKind::ClarabelQp, what).expect("recorded run")
+    record_tracking_with(
+        Arc::clone(ctrl),
+        params,
+        SolverKind::ClarabelQp,
+        Some(ClarabelSettings::ipm_only()),
+        what,
+    )
+    .expect("recorded run")
 }
 
 /// The steps of a recording at which the QP solver was called.

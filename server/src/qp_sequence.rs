@@ -175,6 +175,9 @@ pub enum StepMethod {
     Shortcut,
     /// The QP solver was called.
     Solver,
+    /// The previous step's active set, shifted one step, gave an exact KKT point (the optimum)
+    /// before the solver was called (Clarabel's warm active-set stage); no solver call.
+    ActiveSet,
     /// No usable answer: the law applied the clipped least-squares input (`x_ours` is then the
     /// unconstrained optimum, not a solution of the QP).
     Fallback,
@@ -469,6 +472,7 @@ impl SequenceRecorder {
         let method = match (info.status, last.solver_called) {
             (StepStatus::Fallback, _) => StepMethod::Fallback,
             (_, true) => StepMethod::Solver,
+            (_, false) if last.active_set_warm => StepMethod::ActiveSet,
             (_, false) => StepMethod::Shortcut,
         };
         let active = x_ours
@@ -522,7 +526,8 @@ pub struct LoopStep {
     pub reference: Vec<f64>,
     /// The input the law returned.
     pub u: Vec<f64>,
-    /// Whether the QP solver was called (false: the unconstrained shortcut).
+    /// Whether the QP solver was called (false: the unconstrained shortcut, or the warm
+    /// active-set stage answered).
     pub solver_called: bool,
 }
 
@@ -585,7 +590,24 @@ pub fn record_tracking(
     solver: SolverKind,
     description: impl Into<String>,
 ) -> Result<Recording, SequenceError> {
-    let desc = describe(solver)?;
+    record_tracking_with(ctrl, params, solver, None, description)
+}
+
+/// [`record_tracking`] with the Clarabel law's settings given (`None`: the service's defaults);
+/// e.g. [`ClarabelSettings::ipm_only`](crate::mpc::ClarabelSettings::ipm_only) so that every
+/// step that misses the shortcut is a Clarabel solve.
+pub fn record_tracking_with(
+    ctrl: Arc<TunedController>,
+    params: &TrackingParams,
+    solver: SolverKind,
+    clarabel: Option<crate::mpc::ClarabelSettings>,
+    description: impl Into<String>,
+) -> Result<Recording, SequenceError> {
+    let mut desc = describe(solver)?;
+    if let (SolverKind::ClarabelQp, Some(s)) = (solver, &clarabel) {
+        desc.settings = serde_json::to_value(s)
+            .map_err(|e| SequenceError::Numerical(format!("settings: {e}")))?;
+    }
     if ctrl.spec.formulation != tuning::Formulation::Tracking {
         return Err(invalid(
             "controller.spec.formulation",
@@ -635,6 +657,11 @@ pub fn record_tracking(
     );
     let mut session = Session::open(Arc::clone(&prep), solver, &[], &[])
         .map_err(|e| invalid("solver", e.to_string()))?;
+    if let (SolverKind::ClarabelQp, Some(settings)) = (solver, clarabel) {
+        session
+            .use_clarabel_settings(settings)
+            .map_err(|e| SequenceError::Numerical(e.to_string()))?;
+    }
     let mut rec = SequenceRecorder::new(prep.qp(), desc, ts, description);
     let mut loop_steps = Vec::with_capacity(steps);
     let mut u_prev = vec![0.0; ctrl.plant.m()];

@@ -341,6 +341,18 @@ impl Session {
         &self.prep.controller
     }
 
+    /// Set up the Clarabel law with `settings` instead of the defaults (replacing any kept one);
+    /// for recordings and measurements of Clarabel itself.
+    pub fn use_clarabel_settings(
+        &mut self,
+        settings: ClarabelSettings,
+    ) -> Result<(), SessionError> {
+        let law = ClarabelLaw::new(self.prep.qp.clone(), settings)
+            .map_err(|e| SessionError::Numerical(e.to_string()))?;
+        self.laws[law_index(SolverKind::ClarabelQp)] = Some(Box::new(law));
+        Ok(())
+    }
+
     /// The law of `kind` if this session has used it (set up on first use).
     pub fn law(&self, kind: SolverKind) -> Option<&(dyn Law + Send)> {
         self.laws[law_index(kind)].as_deref()

@@ -45,7 +45,7 @@ fn with_bounds_inactive_all_laws_give_the_same_input() {
     let mut unc = UnconstrainedLaw::new(qp.clone(), false);
     let forced = ClarabelSettings {
         shortcut: false,
-        ..Default::default()
+        ..ClarabelSettings::ipm_only()
     };
     let mut clar_forced = ClarabelLaw::new(qp.clone(), forced).unwrap();
     let mut clar = ClarabelLaw::new(qp.clone(), ClarabelSettings::default()).unwrap();
@@ -114,7 +114,7 @@ fn quadrotor_controller() -> std::sync::Arc<ltrmpc::tuning::TunedController> {
 
 #[test]
 fn aggressive_waypoint_run_every_clarabel_answer_is_a_kkt_point_and_agrees_with_osqp() {
-    use ltrmpc::qp_sequence::{record_tracking, StepMethod};
+    use ltrmpc::qp_sequence::{record_tracking_with, StepMethod};
     use ltrmpc::reference::quadrotor_reference;
     use ltrmpc::session::SolverKind;
     use ltrmpc::sim::quadrotor_truth;
@@ -124,10 +124,12 @@ fn aggressive_waypoint_run_every_clarabel_answer_is_a_kkt_point_and_agrees_with_
     // noise, saturation), the session's observer and scheduled B(u(k−1)), Clarabel in the loop.
     let ctrl = quadrotor_controller();
     let params = TrackingParams::new(quadrotor_truth(), quadrotor_reference(true));
-    let rec = record_tracking(
+    // (every step that misses the shortcut is a Clarabel solve: the warm active-set stage off)
+    let rec = record_tracking_with(
         std::sync::Arc::clone(&ctrl),
         &params,
         SolverKind::ClarabelQp,
+        Some(ClarabelSettings::ipm_only()),
         "test",
     )
     .unwrap();
@@ -518,4 +520,111 @@ fn laws_can_move_between_threads() {
     send::<ConstrainedQp>();
     #[cfg(feature = "osqp")]
     send::<ltrmpc::mpc::OsqpLaw>();
+}
+
+/// The warm active-set stage of the default Clarabel law (the previous step's active set, shifted,
+/// polished to an exact KKT point before any Clarabel call) over the aggressive run: every answer
+/// it gives is the optimum the interior-point law reaches, it answers most QP steps, and a guess
+/// from an unrelated step (the QP steps replayed in a scrambled order) is never accepted wrongly.
+#[test]
+fn warm_active_set_answers_are_the_interior_point_optima() {
+    use ltrmpc::qp_sequence::{record_tracking, record_tracking_with, StepMethod};
+    use ltrmpc::reference::quadrotor_reference;
+    use ltrmpc::session::{Prepared, SolverKind};
+    use ltrmpc::sim::quadrotor_truth;
+    use ltrmpc::study::TrackingParams;
+
+    let ctrl = quadrotor_controller();
+    let params = TrackingParams::new(quadrotor_truth(), quadrotor_reference(true));
+    let ipm_rec = record_tracking_with(
+        std::sync::Arc::clone(&ctrl),
+        &params,
+        SolverKind::ClarabelQp,
+        Some(ClarabelSettings::ipm_only()),
+        "ipm",
+    )
+    .unwrap();
+    let qp_steps: Vec<usize> = (0..ipm_rec.steps.len())
+        .filter(|&k| ipm_rec.steps[k].solver_called)
+        .collect();
+    assert!(qp_steps.len() >= 200, "{} QP steps", qp_steps.len());
+    let prep = Prepared::new(std::sync::Arc::clone(&ctrl)).unwrap();
+    for (order, what) in [(false, "in order"), (true, "scrambled")] {
+        let mut idx = qp_steps.clone();
+        if order {
+            // a fixed scramble: stride through the QP steps so neighbours are far apart
+            let n = idx.len();
+            idx = (0..n).map(|i| qp_steps[(i * 97) % n]).collect();
+            assert_eq!(
+                {
+                    let mut s = idx.clone();
+                    s.sort();
+                    s
+                },
+                qp_steps
+            );
+        }
+        let mut warm = ClarabelLaw::new(prep.qp().clone(), ClarabelSettings::default()).unwrap();
+        let mut ipm = ClarabelLaw::new(prep.qp().clone(), ClarabelSettings::ipm_only()).unwrap();
+        let (mut hits, mut worst) = (0usize, 0f64);
+        let mut u = [0.0; 2];
+        let mut v = [0.0; 2];
+        for &k in &idx {
+            let s = &ipm_rec.steps[k];
+            let a = warm.step(&s.x, &s.u_prev, &s.reference, &mut u).unwrap();
+            let b = ipm.step(&s.x, &s.u_prev, &s.reference, &mut v).unwrap();
+            assert_eq!(a.status, StepStatus::Optimal, "{what}, step {k}");
+            assert_eq!(b.status, StepStatus::Optimal, "{what}, step {k}");
+            let last = warm.last_solve().unwrap();
+            if last.active_set_warm {
+                hits += 1;
+                assert!(!last.solver_called && a.iterations == 0 && !a.unconstrained_feasible);
+            } else {
+                assert!(last.solver_called && a.iterations > 0, "{what}, step {k}");
+            }
+            // the same optimum: the first moves agree, and the interior-point law's first move is
+            // the recorded one
+            let d = max_abs_diff(&u, &v);
+            assert!(d <= 1e-6, "{what}, step {k}: |Δu| = {d:e}");
+            assert!(max_abs_diff(&v, &s.u) <= 1e-9, "{what}, step {k}");
+            assert!(u.iter().all(|x| x.abs() <= 1.0), "{what}, step {k}: {u:?}");
+            worst = worst.max(d);
+        }
+        println!(
+            "warm active set, {what}: {hits} of {} QP steps answered, worst |Δu| {worst:.1e}",
+            idx.len()
+        );
+        if order {
+            // unrelated guesses mostly fail (then Clarabel runs); any accepted one was checked
+            assert!(hits < idx.len() / 2, "{what}: {hits}");
+        } else {
+            assert!(
+                hits * 4 >= idx.len() * 3,
+                "{what}: only {hits} of {}",
+                idx.len()
+            );
+        }
+    }
+    // the session's default law records the warm answers as their own method, with exact KKT
+    let rec = record_tracking(
+        std::sync::Arc::clone(&ctrl),
+        &params,
+        SolverKind::ClarabelQp,
+        "warm",
+    )
+    .unwrap();
+    let seq = &rec.sequence;
+    let warm_steps = seq
+        .steps
+        .iter()
+        .filter(|s| s.method == StepMethod::ActiveSet)
+        .count();
+    assert!(warm_steps * 4 >= qp_steps.len() * 3, "{warm_steps}");
+    for (k, s) in seq.steps.iter().enumerate() {
+        if s.method == StepMethod::ActiveSet {
+            assert!(s.solver_time_us.is_none() && s.iterations == 0, "step {k}");
+            let r = seq.kkt_of_step(k).unwrap();
+            assert!(r.max() <= 1e-9, "step {k}: {r:?}");
+        }
+    }
 }

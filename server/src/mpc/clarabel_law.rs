@@ -5,6 +5,18 @@
 //! constrained optimum (the QP is convex and `U*` minimises it over a superset), and the solver
 //! is skipped.
 //!
+//! **Warm active set** (box formulations, [`ClarabelSettings::warm_active_set`], on by default).
+//! An interior-point method cannot be warm-started, but the previous step's answer says which
+//! bounds were active; shifted one step ahead (the receding horizon) it is usually this step's
+//! active set. Before calling Clarabel the law solves the equality-constrained problem on that
+//! set with the [`BoxPolisher`] (a Cholesky of the free block, up to three corrective passes)
+//! and keeps the result only if it is an exact KKT point of the box QP — feasible, multipliers
+//! of the right sign — which for a convex QP *is* the optimum. Otherwise Clarabel solves the
+//! step as before. On the aggressive quadrotor run it answers 327 of the 339 QP steps, each the
+//! same optimum as the interior-point law's polished answer (`server/tests/qp_closed_loop.rs`),
+//! and the median QP step drops from 1.59 ms to 0.21 ms (BENCHMARKS.md). Such a step reports
+//! `iterations = 0` with `unconstrained_feasible = false`, and no solver time.
+//!
 //! Clarabel form: `min ½ vᵀ P v + q_vᵀ v` s.t. `A_c v + s = b`, `s ∈ ℝ₊^{2Nm}` with
 //! `A_c = [A; −A]`, `b = [hi; −lo]` (the bounds `lo ≤ A v ≤ hi` as a pair of non-negative cones),
 //! `P` upper-triangular CSC. Data updating requires presolve off (it would drop rows) and no
@@ -33,6 +45,7 @@
 //! target), the active-set polish (about 40 µs: all 164 answers become exact KKT points),
 //! equilibration on (done once at setup), 50 iterations (at most 12 seen). A fresh solve would
 //! additionally pay about 0.25 ms of setup.
+//! (The table measures Clarabel itself: the warm active-set stage did not exist then.)
 
 use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
 use super::law::{LastSolve, Law, LawError, StepInfo, StepStatus};
@@ -54,6 +67,12 @@ pub struct ClarabelSettings {
     /// Polish the interior-point answer on its active set (box formulations only, see
     /// [`BoxPolisher`]): an exact KKT point, or the interior-point answer if the check fails.
     pub polish: bool,
+    /// Before calling Clarabel, try the previous step's active set shifted one step ahead (with
+    /// the polish's corrective passes, see [`BoxPolisher`]); an exact KKT point found that way is
+    /// the optimum and Clarabel is not called (box formulations only). Off: every step that
+    /// misses the unconstrained shortcut goes to the interior-point method.
+    #[serde(default = "default_true")]
+    pub warm_active_set: bool,
     /// Interior-point iteration limit.
     pub max_iter: u32,
     /// Absolute duality-gap tolerance.
@@ -81,6 +100,7 @@ impl Default for ClarabelSettings {
             formulation: Formulation::Inputs,
             shortcut: true,
             polish: true,
+            warm_active_set: true,
             max_iter: 50,
             tol_gap_abs: 1e-8,
             tol_gap_rel: 1e-8,
@@ -93,7 +113,20 @@ impl Default for ClarabelSettings {
     }
 }
 
+fn default_true() -> bool {
+    true
+}
+
 impl ClarabelSettings {
+    /// The defaults with the warm active-set stage off: every step that misses the unconstrained
+    /// shortcut is an interior-point solve (for measuring and comparing Clarabel itself).
+    pub fn ipm_only() -> Self {
+        Self {
+            warm_active_set: false,
+            ..Self::default()
+        }
+    }
+
     /// The Clarabel settings object (verbose off, presolve off, structural zeros kept).
     pub fn solver_settings(&self) -> Result<DefaultSettings<f64>, LawError> {
         for (what, v) in [
@@ -190,6 +223,13 @@ struct ClarabelBackend {
     p_dense: Mat,
     polisher: BoxPolisher,
     polished: bool,
+    /// The final active set of the last answer (`+1` upper, `−1` lower, `0` free), in solver
+    /// variables; all free after the shortcut or a fallback.
+    prev_side: Vec<i8>,
+    /// The last step was answered in [`solve`](QpBackend::solve) (so `prev_side` is its set).
+    answered: bool,
+    /// The last answer came from the warm active-set stage (Clarabel not called).
+    warm_hit: bool,
     q: Vec<f64>,
     b: Vec<f64>,
     last_status: Option<SolverStatus>,
@@ -232,6 +272,9 @@ impl ClarabelBackend {
             p_dense,
             polisher: BoxPolisher::new(n),
             polished: false,
+            prev_side: vec![0; n],
+            answered: false,
+            warm_hit: false,
             solver,
             settings,
             q: vec![0.0; n],
@@ -240,6 +283,25 @@ impl ClarabelBackend {
             solver_time_s: 0.0,
             recreated: 0,
         })
+    }
+
+    /// The warm active-set stage: polish from the last answer's active set shifted one step
+    /// ahead (block `i` takes block `i + 1`'s sides, the last block repeats); true if that ends
+    /// in an exact KKT point, which is then the optimum (the QP is convex).
+    fn warm_start(&mut self, qp: &ConstrainedQp, data: &SolverQp<'_>) -> bool {
+        let m = qp.n_inputs();
+        let n = self.prev_side.len();
+        if m == 0 || n < m {
+            return false;
+        }
+        let side = self.polisher.side_mut();
+        side[..n - m].copy_from_slice(&self.prev_side[m..]);
+        side[n - m..].copy_from_slice(&self.prev_side[n - m..]);
+        self.warm_hit = self
+            .polisher
+            .polish(&self.p_dense, data.q, data.lo, data.hi);
+        self.polished = self.warm_hit;
+        self.warm_hit
     }
 
     fn build_solver(
@@ -306,6 +368,19 @@ impl QpBackend for ClarabelBackend {
     ) -> Result<Answer, LawError> {
         let n = qp.n_decision();
         self.polished = false;
+        self.warm_hit = false;
+        self.answered = false;
+        let boxed = qp.is_box(self.settings.formulation);
+        if self.settings.warm_active_set && boxed && self.warm_start(qp, data) {
+            v.copy_from_slice(self.polisher.solution());
+            lambda.copy_from_slice(self.polisher.multipliers());
+            self.prev_side.copy_from_slice(self.polisher.side_mut());
+            self.answered = true;
+            return Ok(Answer::Solved {
+                status: StepStatus::Optimal,
+                iterations: 0,
+            });
+        }
         // (Clarabel takes its data updates as `Vec`s)
         self.q.copy_from_slice(data.q);
         for i in 0..n {
@@ -329,7 +404,7 @@ impl QpBackend for ClarabelBackend {
             SolverStatus::AlmostSolved if usable => StepStatus::MaxIterations,
             _ => return Ok(Answer::Unusable { iterations }),
         };
-        if self.settings.polish && qp.is_box(self.settings.formulation) {
+        if self.settings.polish && boxed {
             let side = self.polisher.side_mut();
             for (i, s) in side.iter_mut().enumerate() {
                 *s = if sol.z[i] > sol.s[i] {
@@ -351,14 +426,43 @@ impl QpBackend for ClarabelBackend {
         if self.polished {
             v.copy_from_slice(self.polisher.solution());
             lambda.copy_from_slice(self.polisher.multipliers());
+            self.prev_side.copy_from_slice(self.polisher.side_mut());
         } else {
             v.copy_from_slice(&sol.x);
             let (z_upper, z_lower) = sol.z.split_at(n);
             for ((l, zu), zl) in lambda.iter_mut().zip(z_upper).zip(z_lower) {
                 *l = zu - zl;
             }
+            // the interior-point answer's own active set (dual above slack)
+            for (i, side) in self.prev_side.iter_mut().enumerate() {
+                *side = if sol.z[i] > sol.s[i] {
+                    1
+                } else if sol.z[n + i] > sol.s[n + i] {
+                    -1
+                } else {
+                    0
+                };
+            }
         }
+        self.answered = true;
         Ok(Answer::Solved { status, iterations })
+    }
+
+    fn finished(&mut self, _inputs: &[f64], _multipliers: &[f64]) {
+        if !self.answered {
+            // the shortcut (all bounds inactive) or a fallback
+            self.prev_side.iter_mut().for_each(|s| *s = 0);
+        }
+        self.answered = false;
+    }
+
+    fn aborted(&mut self) {
+        self.prev_side.iter_mut().for_each(|s| *s = 0);
+        self.answered = false;
+    }
+
+    fn answered_without_solver(&self) -> bool {
+        self.warm_hit
     }
 
     fn solver_time_us(&self) -> f64 {

@@ -69,6 +69,12 @@ pub(crate) trait QpBackend {
     fn polished(&self) -> bool {
         false
     }
+
+    /// Whether the last answer of [`solve`](Self::solve) was found without calling the solver
+    /// (the warm active-set stage).
+    fn answered_without_solver(&self) -> bool {
+        false
+    }
 }
 
 /// The buffers and the per-step logic of a QP law.
@@ -87,6 +93,7 @@ pub(crate) struct QpDriver {
     pub lambda: Vec<f64>,
     stepped: bool,
     solver_called: bool,
+    warm_answer: bool,
 }
 
 impl QpDriver {
@@ -107,6 +114,7 @@ impl QpDriver {
             lambda: vec![0.0; n],
             stepped: false,
             solver_called: false,
+            warm_answer: false,
         }
     }
 
@@ -133,6 +141,7 @@ impl QpDriver {
                 None
             },
             polished: called && backend.polished(),
+            active_set_warm: self.warm_answer,
         })
     }
 
@@ -168,6 +177,7 @@ impl QpDriver {
         let m = self.qp.n_inputs();
         self.stepped = true;
         self.solver_called = false;
+        self.warm_answer = false;
         let args = (x, u_prev, reference);
         self.qp
             .linear_term_into(x, u_prev, reference, &mut self.q)?;
@@ -215,7 +225,8 @@ impl QpDriver {
             u_prev,
         };
         let answer = backend.solve(&self.qp, &data, &mut self.v, &mut self.lambda)?;
-        self.solver_called = true;
+        self.warm_answer = backend.answered_without_solver();
+        self.solver_called = !self.warm_answer;
         let (status, iterations) = match answer {
             Answer::Solved { status, iterations } => {
                 self.qp

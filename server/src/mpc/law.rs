@@ -131,6 +131,9 @@ pub struct LastSolve<'a> {
     pub solver_status: Option<String>,
     /// The answer is the law's exact active-set polish of the solver's answer.
     pub polished: bool,
+    /// The answer came from the previous step's active set (an exact KKT point found before the
+    /// solver was called; `solver_called` is then false).
+    pub active_set_warm: bool,
 }
 
 /// A per-step MPC law.
