@@ -2,7 +2,8 @@
 //! stable and passive, 4 inputs, 4 measured = controlled outputs y = Bᵀx) of n = 6, 12, 24, 36, 60
 //! states, the `input_disturbance` preset, N = 25 (100 variables, as the quadrotor's N = 50).
 //! Per n: the tuning time (without the loop sweep), and the per-step cost in process of the
-//! unconstrained law and of Clarabel on the plant's recorded closed loop (set-point steps that
+//! unconstrained law and of Clarabel (the default law, and without its warm active-set stage) on
+//! the plant's recorded closed loop (set-point steps that
 //! saturate the ±1 inputs in the transient, Clarabel in the loop; `ltrmpc_benches::random_case`).
 //!
 //! `cargo bench -p ltrmpc-benches --bench state_dim`
@@ -37,7 +38,8 @@ fn bench_state_dim(c: &mut Criterion) {
             .clone();
         let qp_only = solver_steps(&rec);
         let mut unc = UnconstrainedLaw::new(qp.clone(), true);
-        let mut clar = ClarabelLaw::new(qp, ClarabelSettings::default()).expect("law");
+        let mut clar = ClarabelLaw::new(qp.clone(), ClarabelSettings::default()).expect("law");
+        let mut ipm = ClarabelLaw::new(qp, ClarabelSettings::ipm_only()).expect("law");
         let mut u = vec![0.0; 4];
         let mut k = 0;
         g.bench_function(format!("unconstrained_step/n{n}"), |b| {
@@ -48,18 +50,26 @@ fn bench_state_dim(c: &mut Criterion) {
             g.bench_function(format!("clarabel_step_qp_only/n{n}"), |b| {
                 b.iter(|| replay_step(&mut clar, &qp_only, &mut k, &mut u))
             });
+            let mut k = 0;
+            g.bench_function(format!("clarabel_ipm_step_qp_only/n{n}"), |b| {
+                b.iter(|| replay_step(&mut ipm, &qp_only, &mut k, &mut u))
+            });
         }
         let tu = timed_steps(&mut unc, &rec.steps, 2);
         let tc = timed_steps(&mut clar, &qp_only, 2);
+        let ti = timed_steps(&mut ipm, &qp_only, 2);
         println!(
             "n = {n} (+{} disturbance states), N = {HORIZON}: {} steps, {} QP steps; \
-             unconstrained median {:.2} µs, Clarabel QP step median {:.0} µs p99 {:.0} µs",
+             unconstrained median {:.2} µs, Clarabel QP step median {:.0} µs p99 {:.0} µs \
+             (IPM only: median {:.0} µs p99 {:.0} µs)",
             ctrl.observer.a_dk.nrows(),
             rec.steps.len(),
             qp_only.len(),
             percentile(&tu, 0.5),
             percentile(&tc, 0.5),
-            percentile(&tc, 0.99)
+            percentile(&tc, 0.99),
+            percentile(&ti, 0.5),
+            percentile(&ti, 0.99)
         );
     }
     g.finish();
