@@ -14,7 +14,8 @@
 //! of the right sign — which for a convex QP *is* the optimum. Otherwise Clarabel solves the
 //! step as before. On the aggressive quadrotor run it answers 327 of the 339 QP steps, each the
 //! same optimum as the interior-point law's polished answer (`server/tests/qp_closed_loop.rs`),
-//! and the median QP step drops from 1.59 ms to 0.21 ms (BENCHMARKS.md). Such a step reports
+//! and the per-step median of the QP steps drops from 1.2–2.1 ms to 0.20–0.37 ms (BENCHMARKS.md,
+//! 2026-12-17). Such a step reports
 //! `iterations = 0` with `unconstrained_feasible = false`, and no solver time.
 //!
 //! Clarabel form: `min ½ vᵀ P v + q_vᵀ v` s.t. `A_c v + s = b`, `s ∈ ℝ₊^{2Nm}` with
@@ -195,6 +196,21 @@ fn stacked_constraints(a: &Csc) -> CscMatrix<f64> {
         colptr.push(rowval.len());
     }
     CscMatrix::new(2 * n, a.cols, colptr, rowval, nzval)
+}
+
+/// The active set of an interior-point answer of the stacked rows `[upper; lower]`: a bound is
+/// active where its dual exceeds its slack.
+fn ipm_sides(z: &[f64], slack: &[f64], side: &mut [i8]) {
+    let n = side.len();
+    for (i, s) in side.iter_mut().enumerate() {
+        *s = if z[i] > slack[i] {
+            1
+        } else if z[n + i] > slack[n + i] {
+            -1
+        } else {
+            0
+        };
+    }
 }
 
 fn to_clarabel(c: &Csc) -> CscMatrix<f64> {
@@ -405,16 +421,7 @@ impl QpBackend for ClarabelBackend {
             _ => return Ok(Answer::Unusable { iterations }),
         };
         if self.settings.polish && boxed {
-            let side = self.polisher.side_mut();
-            for (i, s) in side.iter_mut().enumerate() {
-                *s = if sol.z[i] > sol.s[i] {
-                    1
-                } else if sol.z[n + i] > sol.s[n + i] {
-                    -1
-                } else {
-                    0
-                };
-            }
+            ipm_sides(&sol.z, &sol.s, self.polisher.side_mut());
             if self
                 .polisher
                 .polish(&self.p_dense, data.q, data.lo, data.hi)
@@ -433,16 +440,7 @@ impl QpBackend for ClarabelBackend {
             for ((l, zu), zl) in lambda.iter_mut().zip(z_upper).zip(z_lower) {
                 *l = zu - zl;
             }
-            // the interior-point answer's own active set (dual above slack)
-            for (i, side) in self.prev_side.iter_mut().enumerate() {
-                *side = if sol.z[i] > sol.s[i] {
-                    1
-                } else if sol.z[n + i] > sol.s[n + i] {
-                    -1
-                } else {
-                    0
-                };
-            }
+            ipm_sides(&sol.z, &sol.s, &mut self.prev_side);
         }
         self.answered = true;
         Ok(Answer::Solved { status, iterations })
