@@ -158,16 +158,32 @@ fn clarabel_law_matches_the_external_solvers() {
     let mut worst_first = 0f64;
     let mut worst_obj = 0f64;
     let mut worst_kkt = 0f64;
-    for c in &file.cases {
+    // Clarabel itself (the interior-point solve), then the default law (whose warm active-set
+    // stage may answer from its all-free starting guess without calling Clarabel)
+    let variants = [
+        (ClarabelSettings::ipm_only(), true),
+        (ClarabelSettings::default(), false),
+    ];
+    for (c, (settings, ipm)) in file
+        .cases
+        .iter()
+        .flat_map(|c| variants.iter().map(move |v| (c, v)))
+    {
         let qp = build(c);
         let m = qp.n_inputs();
-        let mut law = ClarabelLaw::new(qp.clone(), ClarabelSettings::default()).unwrap();
+        let mut law = ClarabelLaw::new(qp.clone(), settings.clone()).unwrap();
         let mut u = vec![0.0; m];
         let info = law.step(&c.x, &c.u_prev, &c.reference, &mut u).unwrap();
         assert_eq!(info.status, StepStatus::Optimal, "{}", c.name);
         assert_eq!(info.unconstrained_feasible, c.bounds_inactive, "{}", c.name);
         if !c.bounds_inactive {
-            assert!(c.active_rows > 0 && info.iterations > 0, "{}", c.name);
+            assert!(c.active_rows > 0, "{}", c.name);
+            let warm = law.last_solve().is_some_and(|l| l.active_set_warm);
+            if *ipm {
+                assert!(info.iterations > 0 && !warm, "{}", c.name);
+            } else {
+                assert_eq!(info.iterations == 0, warm, "{}", c.name);
+            }
         }
         // against the exact optimum: the whole decision
         let exact = c.exact.as_ref().expect("fixture has the exact optimum");
