@@ -347,8 +347,13 @@ impl Session {
         &mut self,
         settings: ClarabelSettings,
     ) -> Result<(), SessionError> {
-        let law = ClarabelLaw::new(self.prep.qp.clone(), settings)
-            .map_err(|e| SessionError::Numerical(e.to_string()))?;
+        let law = ClarabelLaw::new(self.prep.qp.clone(), settings).map_err(|e| match e {
+            LawError::Settings(reason) => SessionError::Invalid {
+                field: "clarabel_settings",
+                reason,
+            },
+            other => SessionError::Numerical(other.to_string()),
+        })?;
         self.laws[law_index(SolverKind::ClarabelQp)] = Some(Box::new(law));
         Ok(())
     }

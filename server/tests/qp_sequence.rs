@@ -243,4 +243,19 @@ fn only_qp_laws_keep_a_qp_record() {
         field_of(record_tracking(controller(), &p, SolverKind::ClarabelQp, "x").unwrap_err()),
         "duration"
     );
+    // bad Clarabel settings for a recording are named as such
+    let bad = ltrmpc::mpc::ClarabelSettings {
+        tol_feas: -1.0,
+        ..ltrmpc::mpc::ClarabelSettings::ipm_only()
+    };
+    let e = ltrmpc::qp_sequence::record_tracking_with(
+        controller(),
+        &params(1.0),
+        SolverKind::ClarabelQp,
+        Some(bad),
+        "x",
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("tol_feas"), "{e}");
+    assert_eq!(field_of(e), "clarabel_settings");
 }
