@@ -658,12 +658,12 @@ pub fn record_tracking_with(
     let mut session = Session::open(Arc::clone(&prep), solver, &[], &[])
         .map_err(|e| invalid("solver", e.to_string()))?;
     if let (SolverKind::ClarabelQp, Some(settings)) = (solver, clarabel) {
-        session.use_clarabel_settings(settings).map_err(|e| match e {
-            crate::session::SessionError::Invalid { field, reason } => {
-                invalid(field, reason)
-            }
-            other => SequenceError::Numerical(other.to_string()),
-        })?;
+        session
+            .use_clarabel_settings(settings)
+            .map_err(|e| match e {
+                crate::session::SessionError::Invalid { field, reason } => invalid(field, reason),
+                other => SequenceError::Numerical(other.to_string()),
+            })?;
     }
     let mut rec = SequenceRecorder::new(prep.qp(), desc, ts, description);
     let mut loop_steps = Vec::with_capacity(steps);

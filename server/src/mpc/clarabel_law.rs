@@ -9,7 +9,9 @@
 //! An interior-point method cannot be warm-started, but the previous step's answer says which
 //! bounds were active; shifted one step ahead (the receding horizon) it is usually this step's
 //! active set. Before calling Clarabel the law solves the equality-constrained problem on that
-//! set with the [`BoxPolisher`] (a Cholesky of the free block, up to three corrective passes)
+//! set with the [`BoxPolisher`] (a Cholesky of the free block, up to three corrective passes;
+//! a single pass after two failed attempts in a row, so a stage that keeps failing costs one
+//! factorisation per step)
 //! and keeps the result only if it is an exact KKT point of the box QP — feasible, multipliers
 //! of the right sign — which for a convex QP *is* the optimum. Otherwise Clarabel solves the
 //! step as before. On the aggressive quadrotor run it answers 327 of the 339 QP steps, each the
@@ -113,6 +115,9 @@ impl Default for ClarabelSettings {
         }
     }
 }
+
+/// Passes of the warm active-set stage after a success (the guess, then corrective passes).
+const WARM_PASSES: usize = 4;
 
 fn default_true() -> bool {
     true
@@ -246,6 +251,9 @@ struct ClarabelBackend {
     answered: bool,
     /// The last answer came from the warm active-set stage (Clarabel not called).
     warm_hit: bool,
+    /// Consecutive failed attempts of the warm stage (after two, attempts make a single pass,
+    /// one factorisation, so that a stage that keeps failing costs little beside Clarabel).
+    warm_misses: u32,
     q: Vec<f64>,
     b: Vec<f64>,
     last_status: Option<SolverStatus>,
@@ -291,6 +299,7 @@ impl ClarabelBackend {
             prev_side: vec![0; n],
             answered: false,
             warm_hit: false,
+            warm_misses: 0,
             solver,
             settings,
             q: vec![0.0; n],
@@ -303,7 +312,8 @@ impl ClarabelBackend {
 
     /// The warm active-set stage: polish from the last answer's active set shifted one step
     /// ahead (block `i` takes block `i + 1`'s sides, the last block repeats); true if that ends
-    /// in an exact KKT point, which is then the optimum (the QP is convex).
+    /// in an exact KKT point, which is then the optimum (the QP is convex). All the polish's
+    /// passes, or one after two failed attempts in a row.
     fn warm_start(&mut self, qp: &ConstrainedQp, data: &SolverQp<'_>) -> bool {
         let m = qp.n_inputs();
         let n = self.prev_side.len();
@@ -313,9 +323,19 @@ impl ClarabelBackend {
         let side = self.polisher.side_mut();
         side[..n - m].copy_from_slice(&self.prev_side[m..]);
         side[n - m..].copy_from_slice(&self.prev_side[n - m..]);
-        self.warm_hit = self
-            .polisher
-            .polish(&self.p_dense, data.q, data.lo, data.hi);
+        let passes = if self.warm_misses >= 2 {
+            1
+        } else {
+            WARM_PASSES
+        };
+        self.warm_hit =
+            self.polisher
+                .polish_passes(&self.p_dense, data.q, data.lo, data.hi, passes);
+        self.warm_misses = if self.warm_hit {
+            0
+        } else {
+            self.warm_misses.saturating_add(1)
+        };
         self.polished = self.warm_hit;
         self.warm_hit
     }

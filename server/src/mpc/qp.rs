@@ -937,7 +937,19 @@ impl BoxPolisher {
 
     /// Polish from the current guess; true if an exact KKT point was found.
     pub fn polish(&mut self, p: &Mat, c: &[f64], lo: &[f64], hi: &[f64]) -> bool {
-        (0..POLISH_PASSES).any(|_| self.try_once(p, c, lo, hi).is_ok())
+        self.polish_passes(p, c, lo, hi, POLISH_PASSES)
+    }
+
+    /// [`polish`](Self::polish) with at most `passes` passes (each one Cholesky factorisation).
+    pub fn polish_passes(
+        &mut self,
+        p: &Mat,
+        c: &[f64],
+        lo: &[f64],
+        hi: &[f64],
+        passes: usize,
+    ) -> bool {
+        (0..passes).any(|_| self.try_once(p, c, lo, hi).is_ok())
     }
 
     fn try_once(&mut self, p: &Mat, c: &[f64], lo: &[f64], hi: &[f64]) -> Result<(), ()> {
