@@ -14,7 +14,7 @@
 //! factorisation per step)
 //! and keeps the result only if it is an exact KKT point of the box QP — feasible, multipliers
 //! of the right sign — which for a convex QP *is* the optimum. Otherwise Clarabel solves the
-//! step as before. On the aggressive quadrotor run it answers 327 of the 339 QP steps, each the
+//! step as before. On the aggressive quadrotor run it answers 322 of the 339 QP steps, each the
 //! same optimum as the interior-point law's polished answer (`server/tests/qp_closed_loop.rs`),
 //! and the per-step median of the QP steps drops from 1.2–2.1 ms to 0.20–0.37 ms (BENCHMARKS.md,
 //! 2026-12-17). Such a step reports
