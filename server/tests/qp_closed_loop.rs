@@ -112,27 +112,37 @@ fn quadrotor_controller() -> std::sync::Arc<ltrmpc::tuning::TunedController> {
     )
 }
 
+/// The aggressive waypoint run of the tracking study (true plant, the session's observer and
+/// scheduled B(u(k−1)), Clarabel in the loop) with the warm active-set stage off, so that every
+/// step that misses the shortcut is a Clarabel solve; with the controller that ran it.
+fn aggressive_ipm_recording() -> (
+    std::sync::Arc<ltrmpc::tuning::TunedController>,
+    ltrmpc::study::TrackingParams,
+    ltrmpc::qp_sequence::Recording,
+) {
+    let ctrl = quadrotor_controller();
+    let params = ltrmpc::study::TrackingParams::new(
+        ltrmpc::sim::quadrotor_truth(),
+        ltrmpc::reference::quadrotor_reference(true),
+    );
+    let rec = ltrmpc::qp_sequence::record_tracking_with(
+        std::sync::Arc::clone(&ctrl),
+        &params,
+        ltrmpc::session::SolverKind::ClarabelQp,
+        Some(ClarabelSettings::ipm_only()),
+        "ipm",
+    )
+    .unwrap();
+    (ctrl, params, rec)
+}
+
 #[test]
 fn aggressive_waypoint_run_every_clarabel_answer_is_a_kkt_point_and_agrees_with_osqp() {
-    use ltrmpc::qp_sequence::{record_tracking_with, StepMethod};
-    use ltrmpc::reference::quadrotor_reference;
-    use ltrmpc::session::SolverKind;
-    use ltrmpc::sim::quadrotor_truth;
-    use ltrmpc::study::TrackingParams;
+    use ltrmpc::qp_sequence::StepMethod;
 
     // The closed loop of the tracking study: the true plant (gain mismatch, coupling, wind,
     // noise, saturation), the session's observer and scheduled B(u(k−1)), Clarabel in the loop.
-    let ctrl = quadrotor_controller();
-    let params = TrackingParams::new(quadrotor_truth(), quadrotor_reference(true));
-    // (every step that misses the shortcut is a Clarabel solve: the warm active-set stage off)
-    let rec = record_tracking_with(
-        std::sync::Arc::clone(&ctrl),
-        &params,
-        SolverKind::ClarabelQp,
-        Some(ClarabelSettings::ipm_only()),
-        "test",
-    )
-    .unwrap();
+    let (ctrl, _, rec) = aggressive_ipm_recording();
     let seq = &rec.sequence;
     seq.validate().unwrap();
     assert_eq!(seq.n_vars, 100);
@@ -528,22 +538,10 @@ fn laws_can_move_between_threads() {
 /// from an unrelated step (the QP steps replayed in a scrambled order) is never accepted wrongly.
 #[test]
 fn warm_active_set_answers_are_the_interior_point_optima() {
-    use ltrmpc::qp_sequence::{record_tracking, record_tracking_with, StepMethod};
-    use ltrmpc::reference::quadrotor_reference;
+    use ltrmpc::qp_sequence::{record_tracking, StepMethod};
     use ltrmpc::session::{Prepared, SolverKind};
-    use ltrmpc::sim::quadrotor_truth;
-    use ltrmpc::study::TrackingParams;
 
-    let ctrl = quadrotor_controller();
-    let params = TrackingParams::new(quadrotor_truth(), quadrotor_reference(true));
-    let ipm_rec = record_tracking_with(
-        std::sync::Arc::clone(&ctrl),
-        &params,
-        SolverKind::ClarabelQp,
-        Some(ClarabelSettings::ipm_only()),
-        "ipm",
-    )
-    .unwrap();
+    let (ctrl, params, ipm_rec) = aggressive_ipm_recording();
     let qp_steps: Vec<usize> = (0..ipm_rec.steps.len())
         .filter(|&k| ipm_rec.steps[k].solver_called)
         .collect();

@@ -340,6 +340,14 @@ impl ClarabelBackend {
         self.warm_hit
     }
 
+    /// Answer with the polisher's exact KKT point, and keep its active set for the next step.
+    fn take_polish(&mut self, v: &mut [f64], lambda: &mut [f64]) {
+        v.copy_from_slice(self.polisher.solution());
+        lambda.copy_from_slice(self.polisher.multipliers());
+        self.prev_side.copy_from_slice(self.polisher.side());
+        self.answered = true;
+    }
+
     fn build_solver(
         qp: &ConstrainedQp,
         settings: &ClarabelSettings,
@@ -408,10 +416,7 @@ impl QpBackend for ClarabelBackend {
         self.answered = false;
         let boxed = qp.is_box(self.settings.formulation);
         if self.settings.warm_active_set && boxed && self.warm_start(qp, data) {
-            v.copy_from_slice(self.polisher.solution());
-            lambda.copy_from_slice(self.polisher.multipliers());
-            self.prev_side.copy_from_slice(self.polisher.side_mut());
-            self.answered = true;
+            self.take_polish(v, lambda);
             return Ok(Answer::Solved {
                 status: StepStatus::Optimal,
                 iterations: 0,
@@ -451,9 +456,7 @@ impl QpBackend for ClarabelBackend {
             }
         }
         if self.polished {
-            v.copy_from_slice(self.polisher.solution());
-            lambda.copy_from_slice(self.polisher.multipliers());
-            self.prev_side.copy_from_slice(self.polisher.side_mut());
+            self.take_polish(v, lambda);
         } else {
             v.copy_from_slice(&sol.x);
             let (z_upper, z_lower) = sol.z.split_at(n);
@@ -461,8 +464,8 @@ impl QpBackend for ClarabelBackend {
                 *l = zu - zl;
             }
             ipm_sides(&sol.z, &sol.s, &mut self.prev_side);
+            self.answered = true;
         }
-        self.answered = true;
         Ok(Answer::Solved { status, iterations })
     }
 

@@ -925,6 +925,11 @@ impl BoxPolisher {
         &mut self.side
     }
 
+    /// The active set of the last pass (after a successful polish: the optimum's).
+    pub fn side(&self) -> &[i8] {
+        &self.side
+    }
+
     /// The polished solution (valid after `polish` returned true).
     pub fn solution(&self) -> &[f64] {
         &self.v
