@@ -67,6 +67,34 @@ async fn the_generator_reports_failures_and_pipelines() {
         .first_error
         .as_deref()
         .is_some_and(|e| e.contains("ResourceExhausted") || e.contains("resource")));
+    // the first run's sessions end with their streams, which the server sees a little later:
+    // wait until all three session slots are free again (unary opens and closes, at most 5 s)
+    let t0 = std::time::Instant::now();
+    loop {
+        let mut c = client.clone();
+        let mut open = Vec::new();
+        for _ in 0..3 {
+            match c
+                .open_session(&id, pb::Solver::UnconstrainedLs, vec![], vec![])
+                .await
+            {
+                Ok(sid) => open.push(sid),
+                Err(_) => break,
+            }
+        }
+        let all = open.len() == 3;
+        for sid in &open {
+            c.close_session(sid).await.expect("close");
+        }
+        if all {
+            break;
+        }
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(5),
+            "sessions not freed"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+    }
     // a pipelined window of 8 steps in flight: still exact
     let cfg = LoadConfig {
         window: 8,
