@@ -9,9 +9,9 @@
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use ltrmpc::service::ServerConfig;
 use ltrmpc_client::Client;
 use ltrmpc_proto::v1 as pb;
+use ltrmpc_server::service::ServerConfig;
 use ltrmpc_tests::{quadrotor_request, TestServer};
 
 fn request(sid: &str, k: u64, solver: pb::Solver) -> pb::StepRequest {

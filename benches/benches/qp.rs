@@ -1,4 +1,4 @@
-//! Per-step cost of the MPC laws in process on the quadrotor (QUADROTOR.md, illustrative stand-in
+//! Per-step cost of the MPC laws in process on the quadrotor (docs/quadrotor.md, illustrative stand-in
 //! numbers; tracking form, N = 50 → 100 variables, ρ = 1e-3, ±1 bounds, input-disturbance
 //! preset). The closed loop of the tracking study (true plant, Clarabel in the loop, the normal
 //! and the aggressive waypoint reference) is run once and every step's law inputs are recorded
@@ -64,7 +64,7 @@ fn clarabel_ipm(qp: &ConstrainedQp) -> ClarabelLaw {
 /// active-set stage.
 fn warm_hits(qp: &ConstrainedQp, steps: &[LoopStep]) -> usize {
     let mut law = clarabel(qp);
-    let mut u = vec![0.0; qp.n_inputs()];
+    let mut u = vec![0.0; qp.ninputs()];
     steps
         .iter()
         .filter(|s| {
@@ -157,7 +157,7 @@ fn bench_law<L: Law>(
         println!("  {name}: no steps to replay (skipped)");
         return;
     }
-    let mut u = vec![0.0; law.qp().n_inputs()];
+    let mut u = vec![0.0; law.qp().ninputs()];
     let mut k = 0;
     g.bench_function(name, |b| b.iter(|| replay_step(law, steps, &mut k, &mut u)));
 }

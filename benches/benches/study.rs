@@ -1,6 +1,6 @@
 //! Study throughput: steps per second of `ltrmpc::study::tracking` (the whole closed loop: true
 //! plant with noise, session observer, scheduled B(u(k−1)), law, metrics) on the first 10 s
-//! (167 steps) of the quadrotor's normal and aggressive waypoint runs (QUADROTOR.md stand-in
+//! (167 steps) of the quadrotor's normal and aggressive waypoint runs (docs/quadrotor.md stand-in
 //! numbers), for the unconstrained law and Clarabel. Criterion reports the throughput in
 //! elements (= steps) per second.
 //!

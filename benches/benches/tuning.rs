@@ -1,4 +1,4 @@
-//! Tuning cost: the quadrotor (QUADROTOR.md stand-in numbers; design, discretisation, gains,
+//! Tuning cost: the quadrotor (docs/quadrotor.md stand-in numbers; design, discretisation, gains,
 //! poles; with and without the frequency sweep) and a seeded random plant with 20 states,
 //! 4 inputs and 4 outputs (`ltrmpc_benches::random_plant`: stable, passive, y = Bᵀx; the
 //! `input_disturbance` preset, N = 25).

@@ -12,9 +12,9 @@
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use ltrmpc::service::ServerConfig;
 use ltrmpc_client::Client;
 use ltrmpc_proto::v1 as pb;
+use ltrmpc_server::service::ServerConfig;
 use ltrmpc_tests::{quadrotor_request, TestServer};
 
 #[derive(Parser, Debug)]

@@ -1,5 +1,5 @@
 //! Shared set-up of the criterion benchmarks in `benches/benches/` and of the `export-qp` tool:
-//! the quadrotor controller and its recorded closed-loop runs (QUADROTOR.md, illustrative
+//! the quadrotor controller and its recorded closed-loop runs (docs/quadrotor.md, illustrative
 //! stand-in numbers), seeded random plants for the scaling benchmarks, and replay helpers.
 
 use std::sync::Arc;
@@ -26,7 +26,7 @@ use rand_xorshift::XorShiftRng;
 /// studies use on the quadrotor, and it tunes the random plants too).
 pub const PRESET: WeightPreset = WeightPreset::InputDisturbance;
 
-/// The quadrotor spec of QUADROTOR.md (N = 50 unless `horizon` says otherwise).
+/// The quadrotor spec of docs/quadrotor.md (N = 50 unless `horizon` says otherwise).
 pub fn quadrotor_spec(horizon: usize) -> TuningSpec {
     TuningSpec {
         horizon,
@@ -45,7 +45,7 @@ pub fn quadrotor_controller(horizon: usize, scheduled: bool) -> Arc<TunedControl
     Arc::new(tuning::tune_without_sweep(&plant, &quadrotor_spec(horizon)).expect("quadrotor tunes"))
 }
 
-/// The tracking-study parameters of a quadrotor run: the true plant of QUADROTOR.md and the
+/// The tracking-study parameters of a quadrotor run: the true plant of docs/quadrotor.md and the
 /// normal or aggressive waypoint reference (over its whole duration).
 pub fn quadrotor_params(aggressive: bool) -> TrackingParams {
     TrackingParams::new(quadrotor_truth(), quadrotor_reference(aggressive))
@@ -84,7 +84,7 @@ pub fn replay_step<L: Law + ?Sized>(law: &mut L, steps: &[LoopStep], k: &mut usi
 /// Per-step wall times (µs) of `passes` replays of `steps` through `law`, each step timed on its
 /// own.
 pub fn timed_steps<L: Law + ?Sized>(law: &mut L, steps: &[LoopStep], passes: usize) -> Vec<f64> {
-    let mut u = vec![0.0; law.qp().n_inputs()];
+    let mut u = vec![0.0; law.qp().ninputs()];
     let mut t = Vec::with_capacity(passes * steps.len());
     for _ in 0..passes {
         for s in steps {
@@ -182,7 +182,7 @@ pub fn random_spec(m: usize, horizon: usize) -> TuningSpec {
 /// The random plant as the true plant of a study: no mismatch or disturbance, noise σ = 0.01 on
 /// every output (seed 1), ±1 actuator bounds.
 pub fn random_truth(plant: &Plant) -> TruePlant {
-    let (n, m, l) = (plant.n(), plant.m(), plant.l());
+    let (n, m, l) = (plant.nstates(), plant.ninputs(), plant.noutputs());
     TruePlant {
         a: plant.a.clone(),
         b: plant.b.clone(),
@@ -204,12 +204,12 @@ pub fn random_truth(plant: &Plant) -> TruePlant {
 /// transient: `r = G(0) u_ss` with `u_ss = ±0.6` alternating per input, at 0.6 s, then `−r` at
 /// 6 s; 12 s in all.
 pub fn random_reference(plant: &Plant) -> ReferenceSpec {
-    let m = plant.m();
+    let m = plant.ninputs();
     let u_ss = nalgebra::DVector::from_fn(m, |i, _| if i % 2 == 0 { 0.6 } else { -0.6 });
     let dc = -(&plant.c_control * plant.a.clone().try_inverse().expect("A invertible") * &plant.b);
     let r: Vec<f64> = (dc * u_ss).iter().copied().collect();
     ReferenceSpec::Steps {
-        initial: vec![0.0; plant.p()],
+        initial: vec![0.0; plant.ncontrolled()],
         steps: vec![
             StepChange {
                 time: 0.6,

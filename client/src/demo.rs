@@ -275,7 +275,7 @@ struct LocalServer {
 
 impl LocalServer {
     async fn start(dir: PathBuf) -> Result<Self, DemoError> {
-        use ltrmpc::service::{bind, serve_with_shutdown, ServerConfig};
+        use ltrmpc_server::service::{bind, serve_with_shutdown, ServerConfig};
         let addr = "127.0.0.1:0"
             .parse()
             .map_err(|e: std::net::AddrParseError| DemoError::Server(e.to_string()))?;
@@ -339,9 +339,9 @@ fn demo_section(
     let _ = writeln!(
         md,
         "`ltrmpc demo` against {server}: the quadrotor of `examples/quadrotor.toml` (the \
-         illustrative stand-in numbers of QUADROTOR.md, not the paper's identified drone) tuned \
+         illustrative stand-in numbers of docs/quadrotor.md, not the paper's identified drone) tuned \
          with the `input_disturbance` weight (controller `{}`), the tracking study on the normal and \
-         the aggressive reference (the QUADROTOR.md true plant: gain mismatch, coupling, wind, \
+         the aggressive reference (the docs/quadrotor.md true plant: gain mismatch, coupling, wind, \
          noise, actuator saturating at ±1), the prediction study on the normal reference and the \
          LTR study for ρ = {}.",
         facts.controller_id.as_deref().unwrap_or("?"),

@@ -970,7 +970,7 @@ fn ltr_text(md: &mut String, r: &LtrReport) {
              outputs). Over the sweep the desired loop L_DFL = Ψ_k J has numerical rank {1}, but \
              the actual loop L_AFL = G K passes through the plant inputs and has rank at most {2}. \
              The plant is non-square (more measured outputs than inputs), so the LTR theorem's \
-             condition fails (METHOD.md §6): in {3} of the {0} output directions the actual loop \
+             condition fails (docs/method.md §6): in {3} of the {0} output directions the actual loop \
              cannot follow the desired one whatever ρ (for the quadrotor, whose measured outputs \
              are the positions and velocities of both axes, these are the velocity channels). \
              e_LTR measures that unrecoverable part together with what a finite ρ leaves, so it \

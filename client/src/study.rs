@@ -70,7 +70,7 @@ pub struct PlantArgs {
     /// Follow the aggressive quadrotor square (the ±1 bounds bind) instead of the normal one.
     #[arg(long)]
     pub aggressive: bool,
-    /// Simulate the controller's own plant without mismatch or noise instead of the QUADROTOR.md
+    /// Simulate the controller's own plant without mismatch or noise instead of the docs/quadrotor.md
     /// true plant.
     #[arg(long)]
     pub nominal: bool,

@@ -5,7 +5,7 @@
 
 use std::sync::OnceLock;
 
-use ltrmpc::service::{Limits, LtrMpcService, ServerConfig};
+use ltrmpc_server::service::{Limits, LtrMpcService, ServerConfig};
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_proto::v1::ltr_mpc_server::LtrMpc;
 use tonic::{Code, Request, Response, Status};
@@ -25,7 +25,7 @@ pub struct Harness {
 /// The quadrotor `TuneRequest`.
 pub fn quadrotor() -> pb::TuneRequest {
     use ltrmpc::quadrotor as q;
-    use ltrmpc::service::convert::to_matrix;
+    use ltrmpc_server::service::convert::to_matrix;
     let p = q::plant();
     pb::TuneRequest {
         plant: Some(pb::Plant {

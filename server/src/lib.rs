@@ -1,19 +1,8 @@
-//! ltrmpc: frequency-domain tuning of output-feedback MPC after González Burgos, López Martínez,
-//! van de Molengraft and Steinbuch, and the service that runs it.
+//! ltrmpc-server: the gRPC service of ltrmpc and its controller store.
 //!
-//! The numerical modules (`lti`, `riccati`, `loopshape`, `tuning`, `mpc`, `session`) know
-//! nothing of gRPC; `service` is the only module that speaks protobuf.
+//! The method itself is the `ltrmpc` library; this crate only adapts it: `service` translates
+//! protobuf to the library's domain types and back (in one place), `store` keeps the tuned
+//! controllers' requests in redb under content-addressed ids.
 
-pub mod loopshape;
-pub mod lti;
-pub mod mpc;
-pub mod qp_sequence;
-pub mod quadrotor;
-pub mod reference;
-pub mod riccati;
 pub mod service;
-pub mod session;
-pub mod sim;
 pub mod store;
-pub mod study;
-pub mod tuning;

@@ -8,7 +8,7 @@ use redb::{Database, ReadableDatabase, TableDefinition};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::tuning::{Plant, TuningSpec};
+use ltrmpc::tuning::{Plant, TuningSpec};
 
 const CONTROLLERS: TableDefinition<&str, &[u8]> = TableDefinition::new("controllers");
 

@@ -4,8 +4,8 @@
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
-use ltrmpc::service::{bind, serve_with_shutdown, ServerConfig};
 use ltrmpc_proto::v1 as pb;
+use ltrmpc_server::service::{bind, serve_with_shutdown, ServerConfig};
 
 /// A server running in this process until dropped (or `stop`ped).
 pub struct TestServer {
@@ -82,7 +82,7 @@ pub fn temp_dir(tag: &str) -> PathBuf {
 
 /// A domain matrix as proto.
 pub fn pm(m: &ltrmpc::lti::Mat) -> pb::Matrix {
-    ltrmpc::service::convert::to_matrix(m)
+    ltrmpc_server::service::convert::to_matrix(m)
 }
 
 /// The quadrotor `TuneRequest` with the given preset.

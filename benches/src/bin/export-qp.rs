@@ -1,4 +1,4 @@
-//! Write the QP sequences the tracking study solves on the quadrotor (QUADROTOR.md, illustrative
+//! Write the QP sequences the tracking study solves on the quadrotor (docs/quadrotor.md, illustrative
 //! stand-in numbers; true plant, Clarabel in the loop, N = 50 unless `--horizon`) as
 //! `ltrmpc-qp-sequence/1` files (`docs/qp-sequence.md`): `normal.json` and `aggressive.json`.
 //!
@@ -34,7 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ctrl = quadrotor_controller(args.horizon, !args.no_schedule);
     for (name, aggressive) in [("normal", false), ("aggressive", true)] {
         let what = format!(
-            "quadrotor (QUADROTOR.md stand-in numbers), {name} waypoint reference, true plant \
+            "quadrotor (docs/quadrotor.md stand-in numbers), {name} waypoint reference, true plant \
              (sim::quadrotor_truth), tracking study loop, Clarabel in the loop, N = {}, {}",
             args.horizon,
             if args.no_schedule {

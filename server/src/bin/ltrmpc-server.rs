@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use clap::Parser;
 use std::time::Duration;
 
-use ltrmpc::service::{bind, serve_service, Limits, LtrMpcService, ServerConfig, TlsConfig};
+use ltrmpc_server::service::{bind, serve_service, Limits, LtrMpcService, ServerConfig, TlsConfig};
 
 /// Tune output-feedback MPC by the frequency-domain method and run it step by step, over gRPC.
 #[derive(Parser, Debug)]

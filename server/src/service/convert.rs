@@ -6,8 +6,8 @@ use num_complex::Complex64;
 use tonic::Status;
 
 use super::limits::Limits;
-use crate::lti::{Mat, StateSpace};
-use crate::tuning::{
+use ltrmpc::lti::{Mat, StateSpace};
+use ltrmpc::tuning::{
     self, Discretization, DisturbanceModel, EstimateForm, Formulation, GainTable, InputBounds,
     ObserverSpec, Plant, TunedController, TuningSpec, WeightPreset,
 };

@@ -21,9 +21,9 @@ use tonic::{Request, Response, Status, Streaming};
 
 pub use limits::Limits;
 
-use crate::session::{Prepared, Session, SessionError, SolveStatus, SolverKind, StepOutput};
 use crate::store::{controller_id, Store, StoreError};
-use crate::tuning;
+use ltrmpc::session::{Prepared, Session, SessionError, SolveStatus, SolverKind, StepOutput};
+use ltrmpc::tuning;
 use sessions::{ControllerCache, Full, Sessions};
 
 /// TLS of the server: a PEM certificate chain and its PEM private key.

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use crate::session::{Prepared, Session, SolverKind};
+use ltrmpc::session::{Prepared, Session, SolverKind};
 
 /// A session and the token that opened it.
 #[derive(Debug)]
@@ -237,11 +237,11 @@ impl ControllerCache {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tuning::{tune, WeightPreset};
+    use ltrmpc::tuning::{tune, WeightPreset};
 
     fn session() -> Session {
-        let q = crate::quadrotor::plant();
-        let ctrl = tune(&q, &crate::quadrotor::spec(WeightPreset::Inverse)).expect("tune");
+        let q = ltrmpc::quadrotor::plant();
+        let ctrl = tune(&q, &ltrmpc::quadrotor::spec(WeightPreset::Inverse)).expect("tune");
         let prep = Arc::new(Prepared::new(Arc::new(ctrl)).expect("prepare"));
         Session::open(prep, SolverKind::UnconstrainedLs, &[], &[]).expect("open")
     }

@@ -20,18 +20,18 @@ use tonic::Status;
 
 use super::convert::{invalid, matrix};
 use super::limits::Limits;
-use crate::lti::Mat;
-use crate::quadrotor;
-use crate::reference::{
+use ltrmpc::lti::Mat;
+use ltrmpc::quadrotor;
+use ltrmpc::reference::{
     quadrotor_reference, MotionLimits, ReferenceSpec, StepChange, WaypointPath,
 };
-use crate::session::SolverKind;
-use crate::sim::{quadrotor_truth, SimError, TruePlant};
-use crate::study::{
+use ltrmpc::session::SolverKind;
+use ltrmpc::sim::{quadrotor_truth, SimError, TruePlant};
+use ltrmpc::study::{
     self, LtrParams, LtrReport, ObserverDesign, PredictionParams, PredictionReport, StudyError,
     TrackingParams, TrackingReport,
 };
-use crate::tuning::{Formulation, GainTable, ObserverSpec, Plant, TunedController};
+use ltrmpc::tuning::{Formulation, GainTable, ObserverSpec, Plant, TunedController};
 
 /// Bytes a JSON number may take at most (`-2.2250738585072014e-308` and its separator), for the
 /// report size estimate.
@@ -350,12 +350,12 @@ fn reference(
         }
     };
     let quadrotor_fits = |f: &str| -> Result<(), Status> {
-        if p != quadrotor::plant().p() {
+        if p != quadrotor::plant().ncontrolled() {
             Err(invalid(
                 f,
                 format!(
                     "the quadrotor reference needs {} controlled outputs, the controller has {p}",
-                    quadrotor::plant().p()
+                    quadrotor::plant().ncontrolled()
                 ),
             ))
         } else {
@@ -480,9 +480,19 @@ fn absent_matrix(m: &Option<pb::Matrix>) -> bool {
 
 fn dims_fit(field: &str, truth: &TruePlant, plant: &Plant) -> Result<(), Status> {
     let checks = [
-        ("b", "inputs", truth.m(), plant.m()),
-        ("c_meas", "measured outputs", truth.l(), plant.l()),
-        ("c_control", "controlled outputs", truth.p(), plant.p()),
+        ("b", "inputs", truth.ninputs(), plant.ninputs()),
+        (
+            "c_meas",
+            "measured outputs",
+            truth.noutputs(),
+            plant.noutputs(),
+        ),
+        (
+            "c_control",
+            "controlled outputs",
+            truth.ncontrolled(),
+            plant.ncontrolled(),
+        ),
     ];
     for (f, what, got, want) in checks {
         if got != want {
@@ -518,15 +528,15 @@ fn true_plant(
             invalid(
                 &field,
                 format!(
-                    "required: the default (the QUADROTOR.md true plant, {} inputs, {} measured and \
+                    "required: the default (the docs/quadrotor.md true plant, {} inputs, {} measured and \
                      {} controlled outputs) does not fit the controller's plant ({}, {}, {}); \
                      give a true plant or set nominal",
-                    truth.m(),
-                    truth.l(),
-                    truth.p(),
-                    plant.m(),
-                    plant.l(),
-                    plant.p()
+                    truth.ninputs(),
+                    truth.noutputs(),
+                    truth.ncontrolled(),
+                    plant.ninputs(),
+                    plant.noutputs(),
+                    plant.ncontrolled()
                 ),
             )
         })?;
@@ -553,7 +563,7 @@ fn true_plant(
                 ),
             ));
         }
-        let (n, m, l) = (plant.n(), plant.m(), plant.l());
+        let (n, m, l) = (plant.nstates(), plant.ninputs(), plant.noutputs());
         TruePlant {
             a: plant.a.clone(),
             b: plant.b.clone(),
@@ -639,7 +649,7 @@ fn true_plant(
         TruePlant {
             lower: or(&t.lower, &bounds.lower),
             upper: or(&t.upper, &bounds.upper),
-            noise_std: or(&t.noise_std, &vec![0.0; truth.l()]),
+            noise_std: or(&t.noise_std, &vec![0.0; truth.noutputs()]),
             ..truth
         }
     };
@@ -695,7 +705,7 @@ fn tracking(
     let (reference, ref_duration) = reference(
         "tracking.reference",
         t.reference.as_ref(),
-        plant.p(),
+        plant.ncontrolled(),
         ts,
         limits,
     )?;
@@ -722,7 +732,7 @@ fn tracking(
         limits,
     )?;
     let settling_band = finite_positive("tracking.settling_band", t.settling_band.unwrap_or(0.02))?;
-    let (p, m) = (plant.p() as f64, plant.m() as f64);
+    let (p, m) = (plant.ncontrolled() as f64, plant.ninputs() as f64);
     report_fits(
         "tracking.duration",
         steps as f64 * (1.0 + p + solvers.len() as f64 * (p + 2.0 * m + 1.0)),
@@ -755,7 +765,7 @@ fn prediction(
     let (reference, ref_duration) = reference(
         "prediction.reference",
         q.reference.as_ref(),
-        plant.p(),
+        plant.ncontrolled(),
         ts,
         limits,
     )?;
@@ -854,7 +864,7 @@ fn prediction(
             ),
         ));
     }
-    let (l, nd) = (plant.l() as f64, params.designs.len() as f64);
+    let (l, nd) = (plant.noutputs() as f64, params.designs.len() as f64);
     report_fits(
         "prediction.duration",
         steps as f64 * (1.0 + l)
@@ -1091,7 +1101,7 @@ fn deadline_status(kind: &str, timeout: Duration) -> Status {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tuning::{self, WeightPreset};
+    use ltrmpc::tuning::{self, WeightPreset};
 
     fn ctrl() -> Arc<TunedController> {
         Arc::new(
@@ -1360,7 +1370,7 @@ mod tests {
         spec.observer = ObserverSpec::Kalman {
             process_noise: None,
             measurement_noise: None,
-            disturbance: crate::tuning::DisturbanceModel::InputIntegrators,
+            disturbance: ltrmpc::tuning::DisturbanceModel::InputIntegrators,
         };
         let c = Arc::new(tuning::tune_without_sweep(&quadrotor::plant(), &spec).expect("tunes"));
         let pred = |designs: Vec<String>| pb::StudyRequest {

@@ -1,0 +1,19 @@
+//! ltrmpc: frequency-domain tuning of output-feedback MPC after González Burgos, López Martínez,
+//! van de Molengraft and Steinbuch (`docs/method.md`).
+//!
+//! The numerical method alone: linear systems (`lti`), Riccati equations (`riccati`), H∞ loop
+//! shaping (`loopshape`), the tuning (`tuning`), the per-step laws (`mpc`), sessions
+//! (`session`), and the studies (`reference`, `sim`, `study`). No transport lives here: the gRPC
+//! service is the `ltrmpc-server` package, which adapts these types to protobuf.
+
+pub mod loopshape;
+pub mod lti;
+pub mod mpc;
+pub mod qp_sequence;
+pub mod quadrotor;
+pub mod reference;
+pub mod riccati;
+pub mod session;
+pub mod sim;
+pub mod study;
+pub mod tuning;

@@ -1,0 +1,269 @@
+//! Per-step control laws: the common output type, the [`Law`] trait and the unconstrained law.
+//!
+//! A law turns `(x, u(k−1), reference)` into `u(k)`, writing it into a caller-supplied buffer and
+//! returning a [`StepInfo`]. Three backends: [`UnconstrainedLaw`] (precomputed first-move gains of
+//! eq. 6 / eq. 16), [`ClarabelLaw`](super::ClarabelLaw) (the constrained QP by an interior-point
+//! solver kept between steps) and, with the cargo feature `osqp`, `OsqpLaw` (ADMM, warm-started).
+
+use super::qp::ConstrainedQp;
+use super::MpcError;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Errors of the per-step laws, the constrained QP data and the gain schedule.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LawError {
+    /// An error of the condensed prediction data.
+    #[error(transparent)]
+    Mpc(#[from] MpcError),
+    /// A vector has the wrong length.
+    #[error("{what}: expected {expected} entries, got {got}")]
+    Length {
+        /// Which vector.
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Actual length.
+        got: usize,
+    },
+    /// NaN or ±Inf in a per-step vector.
+    #[error("{what}: contains NaN or Inf")]
+    NonFiniteInput {
+        /// Which vector.
+        what: &'static str,
+    },
+    /// The reference has neither the preview length `N·p` nor the held length `p`.
+    #[error(
+        "reference: expected {preview} values (an N·p preview, row i = r(k+i)) or {held} \
+         (held over the horizon), got {got}"
+    )]
+    Reference {
+        /// `N·p`.
+        preview: usize,
+        /// `p`.
+        held: usize,
+        /// Actual length.
+        got: usize,
+    },
+    /// Invalid input bounds.
+    #[error("input bounds: {0}")]
+    Bounds(String),
+    /// Invalid gain schedule.
+    #[error("gain schedule: {0}")]
+    Schedule(String),
+    /// Invalid solver settings.
+    #[error("solver settings: {0}")]
+    Settings(String),
+    /// The QP solver could not be set up or updated.
+    #[error("QP solver {solver}: {message}")]
+    Solver {
+        /// Which solver.
+        solver: &'static str,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// How the input of a step was obtained (the service's `SolveStatus`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum StepStatus {
+    /// `u(k)` is the first move of the optimum: the unconstrained law's, the unconstrained optimum
+    /// when it satisfies the bounds (the shortcut), or the QP solver's converged answer.
+    Optimal,
+    /// The QP solver stopped before full accuracy (iteration or time limit, or lack of progress)
+    /// at a point that meets its reduced-accuracy tolerances (Clarabel `AlmostSolved`, OSQP
+    /// `SolvedInaccurate`); `u(k)` is that point's first move, clipped to the bounds.
+    MaxIterations,
+    /// The solver gave no usable answer (iteration limit far from optimal, numerical trouble,
+    /// infeasibility): `u(k)` is the least-squares (unconstrained) first move clipped to the bounds.
+    Fallback,
+}
+
+/// What a step reports besides `u(k)`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StepInfo {
+    /// How `u(k)` was obtained.
+    pub status: StepStatus,
+    /// Solver iterations (0 for the unconstrained law and the shortcut).
+    pub iterations: u32,
+    /// Wall-clock time of the whole step in µs (schedule update, linear term, solve, mapping).
+    pub solve_time_us: f64,
+    /// The unconstrained optimum satisfied the bounds over the whole horizon, so it was returned
+    /// as the constrained optimum without calling the solver. Always false for the unconstrained
+    /// law, which does not look at the horizon.
+    pub unconstrained_feasible: bool,
+    /// Number of inputs of `u(k)` at a bound (within 1e-6 of the bound range); for the
+    /// unconstrained law, the inputs at or beyond a bound.
+    pub active_bounds: u32,
+    /// The scheduled input gain changed, so the prediction data were rebuilt for `B(u(k−1))`.
+    pub rebuilt: bool,
+}
+
+/// `u(k)` with its [`StepInfo`] (the allocating convenience form of [`Law::step`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StepOutput {
+    /// The input to apply, `m` values.
+    pub u: Vec<f64>,
+    /// How it was obtained.
+    pub info: StepInfo,
+}
+
+/// What a QP backend solved in its last step, in the condensed decision (`U` or `ΔU`): for
+/// diagnostics and for exporting the QP sequence (see `crate::qp_sequence`). Borrowed from the law;
+/// valid until its next step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LastSolve<'a> {
+    /// The condensed linear term `q` of the step.
+    pub linear_term: &'a [f64],
+    /// The condensed decision the law answered with (the solver's answer, its polish, or the
+    /// unconstrained optimum after the shortcut or a fallback).
+    pub decision: &'a [f64],
+    /// Signed multipliers of the input rows (`> 0` upper bound, `< 0` lower; zero after the
+    /// shortcut or a fallback).
+    pub multipliers: &'a [f64],
+    /// Whether the QP solver was called (false: the shortcut, or a fallback before any solve).
+    pub solver_called: bool,
+    /// The solver's own reported time of that call, µs (Clarabel `info.solve_time` less its
+    /// one-time setup, which Clarabel includes in every call; OSQP `solve_time + polish_time`);
+    /// `None` when the solver was not called.
+    pub solver_time_us: Option<f64>,
+    /// The solver's status name (e.g. Clarabel `Solved`, OSQP `Solved`).
+    pub solver_status: Option<String>,
+    /// The answer is the law's exact active-set polish of the solver's answer.
+    pub polished: bool,
+    /// The answer came from the previous step's active set (an exact KKT point found before the
+    /// solver was called; `solver_called` is then false).
+    pub active_set_warm: bool,
+}
+
+/// A per-step MPC law.
+pub trait Law {
+    /// Short name of the backend (e.g. "clarabel").
+    fn name(&self) -> &'static str;
+
+    /// The problem data the law solves (horizon, bounds, schedule, current condensed QP).
+    fn qp(&self) -> &ConstrainedQp;
+
+    /// One step: from the state estimate `x` (n_n + n_d), the previous input `u_prev` (m; for
+    /// the regulator only used by the gain schedule) and the reference (tracking: `N·p` preview
+    /// or `p` held values; regulator: empty), write `u(k)` into `u_out` (m) and report how.
+    /// NaN/Inf or wrong lengths give an error; a solver failure never does (see
+    /// [`StepStatus::Fallback`]).
+    fn step(
+        &mut self,
+        x: &[f64],
+        u_prev: &[f64],
+        reference: &[f64],
+        u_out: &mut [f64],
+    ) -> Result<StepInfo, LawError>;
+
+    /// [`step`](Law::step) returning an owned `u(k)` (allocates).
+    fn step_owned(
+        &mut self,
+        x: &[f64],
+        u_prev: &[f64],
+        reference: &[f64],
+    ) -> Result<StepOutput, LawError> {
+        let mut u = vec![0.0; self.qp().ninputs()];
+        let info = self.step(x, u_prev, reference, &mut u)?;
+        Ok(StepOutput { u, info })
+    }
+
+    /// The QP of the last step and its answer (QP backends; `None` for the unconstrained law or
+    /// before the first step).
+    fn last_solve(&self) -> Option<LastSolve<'_>> {
+        None
+    }
+}
+
+/// The least-squares (unconstrained) first move clipped to the bounds, flagged
+/// [`StepStatus::Fallback`]: the safe input of a QP backend that has no usable answer.
+pub(crate) fn clipped_fallback(
+    qp: &ConstrainedQp,
+    start: Instant,
+    x: &[f64],
+    u_prev: &[f64],
+    reference: &[f64],
+    u_out: &mut [f64],
+    rebuilt: bool,
+) -> Result<StepInfo, LawError> {
+    qp.first_move_input_into(x, u_prev, reference, u_out)?;
+    let bounds = qp.bounds();
+    bounds.clip(u_out);
+    Ok(StepInfo {
+        status: StepStatus::Fallback,
+        iterations: 0,
+        solve_time_us: elapsed_us(start),
+        unconstrained_feasible: false,
+        active_bounds: bounds.count_active(u_out),
+        rebuilt,
+    })
+}
+
+/// Microseconds since `start`.
+pub(crate) fn elapsed_us(start: Instant) -> f64 {
+    start.elapsed().as_secs_f64() * 1e6
+}
+
+/// The unconstrained law: `u(k)` from the precomputed first-move gains (eq. 6 / eq. 14–16 without
+/// constraints, `u(k) = u(k−1) + Δu(0)` for tracking). No factorisation per step unless the input
+/// gain is scheduled (then `H`/`F` are rebuilt when `B(u(k−1))` changes).
+#[derive(Clone, Debug)]
+pub struct UnconstrainedLaw {
+    qp: ConstrainedQp,
+    clip: bool,
+}
+
+impl UnconstrainedLaw {
+    /// The law for `qp`; with `clip` the output is clipped to the bounds (as the actuator would).
+    pub fn new(qp: ConstrainedQp, clip: bool) -> Self {
+        Self { qp, clip }
+    }
+
+    /// Whether the output is clipped to the bounds.
+    pub fn clips(&self) -> bool {
+        self.clip
+    }
+}
+
+impl Law for UnconstrainedLaw {
+    fn name(&self) -> &'static str {
+        "unconstrained"
+    }
+
+    fn qp(&self) -> &ConstrainedQp {
+        &self.qp
+    }
+
+    fn step(
+        &mut self,
+        x: &[f64],
+        u_prev: &[f64],
+        reference: &[f64],
+        u_out: &mut [f64],
+    ) -> Result<StepInfo, LawError> {
+        let start = Instant::now();
+        self.qp.check_step(x, u_prev, reference, u_out)?;
+        let rebuilt = self.qp.apply_schedule(u_prev)?;
+        self.qp.first_move_input_into(x, u_prev, reference, u_out)?;
+        let bounds = self.qp.bounds();
+        // finite inputs can still overflow (a huge state): then clip whatever the setting
+        let finite = u_out.iter().all(|v| v.is_finite());
+        if self.clip || !finite {
+            bounds.clip(u_out);
+        }
+        let active = bounds.count_active(u_out);
+        Ok(StepInfo {
+            status: if finite {
+                StepStatus::Optimal
+            } else {
+                StepStatus::Fallback
+            },
+            iterations: 0,
+            solve_time_us: elapsed_us(start),
+            unconstrained_feasible: false,
+            active_bounds: active,
+            rebuilt,
+        })
+    }
+}

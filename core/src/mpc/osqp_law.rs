@@ -1,0 +1,356 @@
+//! The constrained law by OSQP (ADMM; cargo feature `osqp`): the solver is set up once per law
+//! (`P` upper-triangular, rows `lo ≤ A v ≤ hi`), each step updates `q` and the row limits and
+//! warm-starts from the previous solution shifted one step (`u(1..N−1)` then `u(N−1)` again, the
+//! multipliers likewise with a zero at the end). The same exact unconstrained shortcut and
+//! clipped least-squares fallback as the Clarabel law.
+
+use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
+use super::law::{LastSolve, Law, LawError, StepInfo, StepStatus};
+use super::qp::{ConstrainedQp, Csc, Formulation};
+use osqp::{CscMatrix, Problem, Settings, Status};
+use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
+
+/// Settings of the OSQP law.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OsqpSettings {
+    /// How the QP is handed to OSQP.
+    pub formulation: Formulation,
+    /// Take the exact unconstrained shortcut when it is feasible.
+    pub shortcut: bool,
+    /// Warm-start from the previous solution shifted one step.
+    pub warm_start: bool,
+    /// ADMM iteration limit.
+    pub max_iter: u32,
+    /// Absolute tolerance.
+    pub eps_abs: f64,
+    /// Relative tolerance.
+    pub eps_rel: f64,
+    /// Polish the ADMM answer on its active set.
+    pub polish: bool,
+    /// Iterative-refinement steps of the polish.
+    pub polish_refine_iter: u32,
+}
+
+impl Default for OsqpSettings {
+    /// `eps_abs = eps_rel = 1e-8`, polishing with 10 refinement steps, 20 000 iterations, the
+    /// `Inputs` (box) formulation, shifted warm start. Measured on the aggressive waypoint run
+    /// of the tracking study (docs/quadrotor.md, N = 50, 339 QP steps; `qp_closed_loop` test): at
+    /// 1e-6 the first move differs from the exact (KKT-checked) optimum by up to 7.9e-4 and the
+    /// planned sequence by 3e-2 (OSQP's polish fails on ill-conditioned steps); at 1e-7 by 4.6e-6
+    /// and 2.7e-3; at 1e-8 the polish succeeds on every step (6e-13 and 4e-12) with at most
+    /// 6 675 iterations, for about 1.8× the median step time of 1e-6.
+    fn default() -> Self {
+        Self {
+            formulation: Formulation::Inputs,
+            shortcut: true,
+            warm_start: true,
+            max_iter: 20_000,
+            eps_abs: 1e-8,
+            eps_rel: 1e-8,
+            polish: true,
+            polish_refine_iter: 10,
+        }
+    }
+}
+
+impl OsqpSettings {
+    /// The OSQP settings object (verbose off).
+    pub fn solver_settings(&self) -> Result<Settings, LawError> {
+        for (what, v) in [("eps_abs", self.eps_abs), ("eps_rel", self.eps_rel)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(LawError::Settings(format!(
+                    "OSQP {what} must be finite and non-negative, got {v}"
+                )));
+            }
+        }
+        if self.eps_abs == 0.0 && self.eps_rel == 0.0 {
+            return Err(LawError::Settings(
+                "OSQP needs eps_abs or eps_rel positive".into(),
+            ));
+        }
+        if self.max_iter == 0 {
+            return Err(LawError::Settings(
+                "OSQP max_iter must be at least 1".into(),
+            ));
+        }
+        Ok(Settings::default()
+            .verbose(false)
+            .max_iter(self.max_iter)
+            .eps_abs(self.eps_abs)
+            .eps_rel(self.eps_rel)
+            .polishing(self.polish)
+            .polish_refine_iter(self.polish_refine_iter)
+            .warm_starting(self.warm_start))
+    }
+}
+
+fn solver_error(message: String) -> LawError {
+    LawError::Solver {
+        solver: "OSQP",
+        message,
+    }
+}
+
+fn borrowed(c: &Csc) -> CscMatrix<'_> {
+    CscMatrix {
+        nrows: c.rows,
+        ncols: c.cols,
+        indptr: Cow::Borrowed(&c.colptr),
+        indices: Cow::Borrowed(&c.rowval),
+        data: Cow::Borrowed(&c.nzval),
+    }
+}
+
+/// The constrained MPC law solved by OSQP, warm-started.
+pub struct OsqpLaw {
+    driver: QpDriver,
+    backend: OsqpBackend,
+}
+
+/// The kept OSQP problem and the warm-start memory.
+struct OsqpBackend {
+    settings: OsqpSettings,
+    problem: Problem,
+    p_pattern: Csc,
+    prev_inputs: Vec<f64>,
+    shifted: Vec<f64>,
+    x_warm: Vec<f64>,
+    y_warm: Vec<f64>,
+    y_last: Vec<f64>,
+    have_previous: bool,
+    recreated: usize,
+    solver_time_s: f64,
+    solver_status: &'static str,
+}
+
+impl std::fmt::Debug for OsqpLaw {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OsqpLaw")
+            .field("settings", &self.backend.settings)
+            .field("n_decision", &self.driver.qp.ndecision())
+            .finish()
+    }
+}
+
+/// OSQP's status as its name.
+fn status_name(s: &Status<'_>) -> &'static str {
+    match s {
+        Status::Solved(_) => "Solved",
+        Status::SolvedInaccurate(_) => "SolvedInaccurate",
+        Status::MaxIterationsReached(_) => "MaxIterationsReached",
+        Status::TimeLimitReached(_) => "TimeLimitReached",
+        Status::PrimalInfeasible(_) => "PrimalInfeasible",
+        Status::PrimalInfeasibleInaccurate(_) => "PrimalInfeasibleInaccurate",
+        Status::DualInfeasible(_) => "DualInfeasible",
+        Status::DualInfeasibleInaccurate(_) => "DualInfeasibleInaccurate",
+        Status::NonConvex(_) => "NonConvex",
+        _ => "Unknown",
+    }
+}
+
+impl OsqpBackend {
+    fn new(qp: &ConstrainedQp, settings: OsqpSettings) -> Result<Self, LawError> {
+        let n = qp.ndecision();
+        let p_pattern = Csc::from_dense(&qp.solver_hessian(settings.formulation), true);
+        let problem = Self::build_problem(qp, &settings, &p_pattern)?;
+        Ok(Self {
+            problem,
+            p_pattern,
+            settings,
+            prev_inputs: vec![0.0; n],
+            shifted: vec![0.0; n],
+            x_warm: vec![0.0; n],
+            y_warm: vec![0.0; n],
+            y_last: vec![0.0; n],
+            have_previous: false,
+            recreated: 0,
+            solver_time_s: 0.0,
+            solver_status: "",
+        })
+    }
+
+    fn build_problem(
+        qp: &ConstrainedQp,
+        settings: &OsqpSettings,
+        p_pattern: &Csc,
+    ) -> Result<Problem, LawError> {
+        let n = qp.ndecision();
+        let a = qp.solver_constraints(settings.formulation);
+        let (mut lo, mut hi) = (vec![0.0; n], vec![0.0; n]);
+        qp.solver_bounds_into(
+            settings.formulation,
+            &vec![0.0; qp.ninputs()],
+            &mut lo,
+            &mut hi,
+        );
+        Problem::new(
+            borrowed(p_pattern),
+            &vec![0.0; n],
+            borrowed(&a),
+            &lo,
+            &hi,
+            &settings.solver_settings()?,
+        )
+        .map_err(|e| solver_error(format!("setup failed: {e}")))
+    }
+
+    /// Shifted warm start from the previous input sequence and multipliers.
+    fn warm_start(&mut self, qp: &ConstrainedQp, u_prev: &[f64]) -> Result<(), LawError> {
+        let (n, m) = (qp.ndecision(), qp.ninputs());
+        for i in 0..n {
+            let src = if i + m < n { i + m } else { i };
+            self.shifted[i] = self.prev_inputs[src];
+            self.y_warm[i] = if i + m < n { self.y_last[i + m] } else { 0.0 };
+        }
+        // shifted inputs → condensed decision → solver variable (for this step's u_prev)
+        qp.decision_from_solver(Formulation::Inputs, &self.shifted, u_prev, &mut self.x_warm);
+        self.shifted.copy_from_slice(&self.x_warm);
+        qp.solver_from_decision(
+            self.settings.formulation,
+            &self.shifted,
+            u_prev,
+            &mut self.x_warm,
+        )?;
+        if self
+            .x_warm
+            .iter()
+            .chain(&self.y_warm)
+            .all(|v| v.is_finite())
+        {
+            self.problem.warm_start(&self.x_warm, &self.y_warm);
+        }
+        Ok(())
+    }
+}
+
+impl QpBackend for OsqpBackend {
+    fn refresh_hessian(&mut self, qp: &ConstrainedQp) -> Result<(), LawError> {
+        let p = qp.solver_hessian(self.settings.formulation);
+        let mut values = std::mem::take(&mut self.p_pattern.nzval);
+        let same = self.p_pattern.values_from_dense(&p, &mut values);
+        self.p_pattern.nzval = values;
+        if same {
+            self.problem.update_P(borrowed(&self.p_pattern));
+            return Ok(());
+        }
+        self.p_pattern = Csc::from_dense(&p, true);
+        self.problem = Self::build_problem(qp, &self.settings, &self.p_pattern)?;
+        self.have_previous = false;
+        self.recreated += 1;
+        Ok(())
+    }
+
+    fn solve(
+        &mut self,
+        qp: &ConstrainedQp,
+        data: &SolverQp<'_>,
+        v: &mut [f64],
+        lambda: &mut [f64],
+    ) -> Result<Answer, LawError> {
+        if self.settings.warm_start && self.have_previous {
+            self.warm_start(qp, data.u_prev)?;
+        }
+        self.problem.update_lin_cost(data.q);
+        self.problem.update_bounds(data.lo, data.hi);
+        let status = self.problem.solve();
+        let iterations = status.iter();
+        self.solver_time_s = (status.solve_time() + status.polish_time()).as_secs_f64();
+        self.solver_status = status_name(&status);
+        let (step_status, solution) = match &status {
+            Status::Solved(s) => (StepStatus::Optimal, Some(s.clone())),
+            Status::SolvedInaccurate(s) => (StepStatus::MaxIterations, Some(s.clone())),
+            _ => (StepStatus::Fallback, None),
+        };
+        // (`polish_status()` of osqp 1.0.1 panics on OSQP's "no active set" code: unused)
+        match solution.filter(|s| s.x().iter().chain(s.y()).all(|v| v.is_finite())) {
+            Some(s) => {
+                v.copy_from_slice(s.x());
+                lambda.copy_from_slice(s.y());
+                Ok(Answer::Solved {
+                    status: step_status,
+                    iterations,
+                })
+            }
+            None => Ok(Answer::Unusable { iterations }),
+        }
+    }
+
+    /// Keep the planned sequence and multipliers for the next warm start.
+    fn finished(&mut self, inputs: &[f64], multipliers: &[f64]) {
+        self.prev_inputs.copy_from_slice(inputs);
+        self.y_last.copy_from_slice(multipliers);
+        self.have_previous = true;
+    }
+
+    fn aborted(&mut self) {
+        self.have_previous = false;
+    }
+
+    fn solver_time_us(&self) -> f64 {
+        self.solver_time_s * 1e6
+    }
+
+    fn solver_status(&self) -> Option<String> {
+        Some(self.solver_status.to_string())
+    }
+}
+
+impl OsqpLaw {
+    /// Build the law: OSQP is set up (and its KKT matrix factored) once here and kept.
+    pub fn new(qp: ConstrainedQp, settings: OsqpSettings) -> Result<Self, LawError> {
+        let backend = OsqpBackend::new(&qp, settings)?;
+        let driver = QpDriver::new(qp, backend.settings.formulation, backend.settings.shortcut);
+        Ok(Self { driver, backend })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &OsqpSettings {
+        &self.backend.settings
+    }
+
+    /// The last full decision (`U` or `ΔU`).
+    pub fn decision(&self) -> &[f64] {
+        &self.driver.decision
+    }
+
+    /// The last input sequence `u(0..N−1)` (N·m, before clipping).
+    pub fn inputs(&self) -> &[f64] {
+        &self.driver.inputs
+    }
+
+    /// Signed multipliers of the input rows from the last step (`> 0` upper, `< 0` lower).
+    pub fn multipliers(&self) -> &[f64] {
+        &self.driver.lambda
+    }
+
+    /// How often the solver had to be re-created (pattern change after a schedule rebuild).
+    pub fn recreated(&self) -> usize {
+        self.backend.recreated
+    }
+}
+
+impl Law for OsqpLaw {
+    fn name(&self) -> &'static str {
+        "osqp"
+    }
+
+    fn qp(&self) -> &ConstrainedQp {
+        &self.driver.qp
+    }
+
+    fn last_solve(&self) -> Option<LastSolve<'_>> {
+        self.driver.last_solve(&self.backend)
+    }
+
+    fn step(
+        &mut self,
+        x: &[f64],
+        u_prev: &[f64],
+        reference: &[f64],
+        u_out: &mut [f64],
+    ) -> Result<StepInfo, LawError> {
+        self.driver
+            .step(&mut self.backend, x, u_prev, reference, u_out)
+    }
+}

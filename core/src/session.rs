@@ -1,0 +1,492 @@
+//! A control session: the estimator state of one running loop and the per-step law (docs/method.md §4–§5).
+//! No gRPC here; `service` maps requests onto [`Session::step`].
+//!
+//! Per step, with `ξ = x̂(k|k−1)`: `e = y − C ξ`; the MPC sees `x̂ = ξ + M e` (filtered) or `ξ`
+//! (predicted); the law (unconstrained first-move gains, or the Clarabel/OSQP QP with the input
+//! bounds) gives `u(k)`; then `ξ ← A ξ + B(u(k−1)) u(k) + L e` (eq. 8, with the scheduled input
+//! gain of Sec. 4.2 when the plant has one). The QP data are prepared once per controller; a
+//! solver is set up the first time a session uses it and kept.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use crate::lti::Mat;
+use crate::mpc::{
+    ClarabelLaw, ClarabelSettings, ConstrainedQp, GainSchedule, InputBounds, Law, LawError,
+    PredictionModel, QpForm, StepStatus, UnconstrainedLaw,
+};
+use crate::tuning::{ControlLaw, EstimateForm, TunedController};
+
+/// Which per-step law computes u.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolverKind {
+    /// The unconstrained least-squares law (precomputed first-move gains).
+    UnconstrainedLs,
+    /// The constrained QP by Clarabel.
+    ClarabelQp,
+    /// The constrained QP by OSQP (feature `osqp`).
+    OsqpQp,
+}
+
+/// Outcome of a step's solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolveStatus {
+    /// Optimal (or the exact unconstrained law).
+    Optimal,
+    /// The QP solver hit its iteration limit.
+    MaxIterations,
+    /// No optimal answer: the clipped least-squares input was returned.
+    Fallback,
+}
+
+/// Errors of a step or of opening a session.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SessionError {
+    /// Malformed per-step input (field and reason).
+    #[error("{field}: {reason}")]
+    Invalid {
+        /// Field name as in the API.
+        field: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// The sequence number is not the next one; nothing changed.
+    #[error("sequence {got} is not the next step of this session (expected {expected}); nothing changed")]
+    Sequence {
+        /// Expected sequence.
+        expected: u64,
+        /// Received.
+        got: u64,
+    },
+    /// The requested solver is not available in this build or version.
+    #[error("{0}")]
+    Unavailable(String),
+    /// Numerical trouble.
+    #[error("numerical failure: {0}")]
+    Numerical(String),
+}
+
+/// What a step returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutput {
+    /// The sequence number answered.
+    pub sequence: u64,
+    /// The input u(k).
+    pub u: Vec<f64>,
+    /// Solve status.
+    pub status: SolveStatus,
+    /// Solver iterations (0 for the unconstrained law).
+    pub iterations: u32,
+    /// Wall time of the solve, µs.
+    pub solve_time_us: f64,
+    /// The unconstrained optimum lay inside the bounds.
+    pub unconstrained_feasible: bool,
+    /// Number of input bounds active in u(k).
+    pub active_bounds: u32,
+    /// `x̂(k+1|k)` after this step.
+    pub state_estimate: Vec<f64>,
+}
+
+/// Dense `out = m · x` (column-major nalgebra storage), no allocation.
+fn matvec(m: &Mat, x: &[f64], out: &mut [f64]) {
+    out.iter_mut().for_each(|v| *v = 0.0);
+    matvec_acc(m, x, out);
+}
+
+/// Dense `out += m · x`.
+fn matvec_acc(m: &Mat, x: &[f64], out: &mut [f64]) {
+    let rows = m.nrows();
+    let data = m.as_slice();
+    for (j, &xj) in x.iter().enumerate() {
+        if xj == 0.0 {
+            continue;
+        }
+        let col = &data[j * rows..(j + 1) * rows];
+        for (o, &a) in out.iter_mut().zip(col) {
+            *o += a * xj;
+        }
+    }
+}
+
+/// Matrices a step needs, prepared once per controller.
+#[derive(Debug)]
+pub struct Prepared {
+    /// The controller.
+    pub controller: Arc<TunedController>,
+    a: Mat,
+    b: Mat,
+    c: Mat,
+    l: Mat,
+    m_gain: Mat,
+    nx: usize,
+    ny: usize,
+    nu: usize,
+    np: usize,
+    horizon: usize,
+    qp: ConstrainedQp,
+}
+
+/// The constrained QP data of a tuned controller (with its gain schedule, if any).
+fn constrained_qp(ctrl: &TunedController) -> Result<ConstrainedQp, LawError> {
+    let obs = &ctrl.observer;
+    let model = PredictionModel::new(
+        obs.a_nk.clone(),
+        obs.b_nk.clone(),
+        obs.x_k.clone(),
+        obs.a_dk.clone(),
+        ctrl.plant.c_meas.clone(),
+        ctrl.plant.c_control.clone(),
+    )?;
+    let form = match &ctrl.law {
+        ControlLaw::Regulator(q) => QpForm::Regulator(q.weights().clone()),
+        ControlLaw::Tracking(q) => QpForm::Tracking(q.weights().clone()),
+    };
+    let bounds = InputBounds::new(
+        ctrl.spec.bounds.lower.clone(),
+        ctrl.spec.bounds.upper.clone(),
+    )?;
+    let qp = ConstrainedQp::new(model, form, ctrl.spec.horizon, bounds)?;
+    if ctrl.plant.input_gain.is_empty() {
+        Ok(qp)
+    } else {
+        let tables = ctrl
+            .plant
+            .input_gain
+            .iter()
+            .map(|t| (t.abs_input.clone(), t.relative_gain.clone()))
+            .collect();
+        qp.with_schedule(GainSchedule::new(tables)?)
+    }
+}
+
+impl Prepared {
+    /// Prepare the per-step matrices and the QP data of a tuned controller.
+    pub fn new(controller: Arc<TunedController>) -> Result<Self, SessionError> {
+        let qp = constrained_qp(&controller).map_err(|e| SessionError::Numerical(e.to_string()))?;
+        let obs = &controller.observer;
+        let (a, b, c, l) = (obs.a_aug(), obs.b_aug(), obs.c_aug(), obs.l_aug());
+        let m_gain = obs.filter_gain.clone();
+        let (nx, ny, nu) = (a.nrows(), c.nrows(), b.ncols());
+        let np = controller.plant.c_control.nrows();
+        let horizon = controller.spec.horizon;
+        Ok(Self {
+            controller,
+            a,
+            b,
+            c,
+            l,
+            m_gain,
+            nx,
+            ny,
+            nu,
+            np,
+            horizon,
+            qp,
+        })
+    }
+
+    /// Augmented state dimension n + d.
+    pub fn nstates(&self) -> usize {
+        self.nx
+    }
+    /// Measured outputs l.
+    pub fn noutputs(&self) -> usize {
+        self.ny
+    }
+    /// Inputs m.
+    pub fn ninputs(&self) -> usize {
+        self.nu
+    }
+    /// The constrained QP data the session laws are built from (nominal `B_nk`, with the gain
+    /// schedule if the plant has one).
+    pub fn qp(&self) -> &ConstrainedQp {
+        &self.qp
+    }
+    fn is_tracking(&self) -> bool {
+        matches!(self.controller.law, ControlLaw::Tracking(_))
+    }
+}
+
+/// One running control loop.
+pub struct Session {
+    prep: Arc<Prepared>,
+    solver: SolverKind,
+    xi: Vec<f64>,
+    u_prev: Vec<f64>,
+    next_sequence: u64,
+    last_used: Instant,
+    /// Laws by solver, set up on first use: unconstrained, Clarabel, OSQP.
+    laws: [Option<Box<dyn Law + Send>>; 3],
+    // work buffers
+    e: Vec<f64>,
+    x_used: Vec<f64>,
+    u_scaled: Vec<f64>,
+    factors: Vec<f64>,
+    x_next: Vec<f64>,
+}
+
+impl std::fmt::Debug for Session {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Session")
+            .field("solver", &self.solver)
+            .field("next_sequence", &self.next_sequence)
+            .finish_non_exhaustive()
+    }
+}
+
+fn law_index(kind: SolverKind) -> usize {
+    match kind {
+        SolverKind::UnconstrainedLs => 0,
+        SolverKind::ClarabelQp => 1,
+        SolverKind::OsqpQp => 2,
+    }
+}
+
+fn make_law(kind: SolverKind, qp: &ConstrainedQp) -> Result<Box<dyn Law + Send>, SessionError> {
+    let qp = qp.clone();
+    match kind {
+        SolverKind::UnconstrainedLs => Ok(Box::new(UnconstrainedLaw::new(qp, false))),
+        SolverKind::ClarabelQp => ClarabelLaw::new(qp, ClarabelSettings::default())
+            .map(|l| Box::new(l) as Box<dyn Law + Send>)
+            .map_err(|e| SessionError::Numerical(e.to_string())),
+        #[cfg(feature = "osqp")]
+        SolverKind::OsqpQp => crate::mpc::OsqpLaw::new(qp, crate::mpc::OsqpSettings::default())
+            .map(|l| Box::new(l) as Box<dyn Law + Send>)
+            .map_err(|e| SessionError::Numerical(e.to_string())),
+        #[cfg(not(feature = "osqp"))]
+        SolverKind::OsqpQp => Err(osqp_unavailable()),
+    }
+}
+
+/// The refusal of OSQP by a server built without the `osqp` feature.
+#[cfg(not(feature = "osqp"))]
+fn osqp_unavailable() -> SessionError {
+    SessionError::Unavailable(
+        "this server was built without the osqp feature; use SOLVER_CLARABEL_QP".into(),
+    )
+}
+
+fn check_values(field: &'static str, v: &[f64], len: usize) -> Result<(), SessionError> {
+    if v.len() != len {
+        return Err(SessionError::Invalid {
+            field,
+            reason: format!("expected {len} values, got {}", v.len()),
+        });
+    }
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(SessionError::Invalid {
+            field,
+            reason: format!("value {i} is {}", v[i]),
+        });
+    }
+    Ok(())
+}
+
+impl Session {
+    /// Open a session; `initial_state` (a previous `state_estimate`) and `previous_input` resume one
+    /// (empty = zeros).
+    pub fn open(
+        prep: Arc<Prepared>,
+        solver: SolverKind,
+        initial_state: &[f64],
+        previous_input: &[f64],
+    ) -> Result<Self, SessionError> {
+        let (nx, nu, ny) = (prep.nx, prep.nu, prep.ny);
+        let xi = if initial_state.is_empty() {
+            vec![0.0; nx]
+        } else {
+            check_values("initial_state", initial_state, nx)?;
+            initial_state.to_vec()
+        };
+        let u_prev = if previous_input.is_empty() {
+            vec![0.0; nu]
+        } else {
+            check_values("previous_input", previous_input, nu)?;
+            previous_input.to_vec()
+        };
+        check_solver(solver)?;
+        Ok(Self {
+            prep,
+            solver,
+            xi,
+            u_prev,
+            next_sequence: 1,
+            last_used: Instant::now(),
+            laws: [None, None, None],
+            e: vec![0.0; ny],
+            x_used: vec![0.0; nx],
+            u_scaled: vec![0.0; nu],
+            factors: vec![1.0; nu],
+            x_next: vec![0.0; nx],
+        })
+    }
+
+    /// The session's default solver.
+    pub fn solver(&self) -> SolverKind {
+        self.solver
+    }
+
+    /// When the session was last used.
+    pub fn last_used(&self) -> Instant {
+        self.last_used
+    }
+
+    /// The next expected sequence number.
+    pub fn next_sequence(&self) -> u64 {
+        self.next_sequence
+    }
+
+    /// The controller this session runs.
+    pub fn controller(&self) -> &Arc<TunedController> {
+        &self.prep.controller
+    }
+
+    /// Set up the Clarabel law with `settings` instead of the defaults (replacing any kept one);
+    /// for recordings and measurements of Clarabel itself.
+    pub fn use_clarabel_settings(
+        &mut self,
+        settings: ClarabelSettings,
+    ) -> Result<(), SessionError> {
+        let law = ClarabelLaw::new(self.prep.qp.clone(), settings).map_err(|e| match e {
+            LawError::Settings(reason) => SessionError::Invalid {
+                field: "clarabel_settings",
+                reason,
+            },
+            other => SessionError::Numerical(other.to_string()),
+        })?;
+        self.laws[law_index(SolverKind::ClarabelQp)] = Some(Box::new(law));
+        Ok(())
+    }
+
+    /// The law of `kind` if this session has used it (set up on first use).
+    pub fn law(&self, kind: SolverKind) -> Option<&(dyn Law + Send)> {
+        self.laws[law_index(kind)].as_deref()
+    }
+
+    /// The estimate `x̂` the MPC used in the last step (`x̂(k|k)` filtered or `x̂(k|k−1)`
+    /// predicted; zeros before the first step).
+    pub fn mpc_state(&self) -> &[f64] {
+        &self.x_used
+    }
+
+    /// One control step: measurement `y` (l values) and `reference` (p values held, or N·p preview;
+    /// tracking form only), with `solver` overriding the session's. Errors change nothing.
+    pub fn step(
+        &mut self,
+        sequence: u64,
+        y: &[f64],
+        reference: &[f64],
+        solver: Option<SolverKind>,
+    ) -> Result<StepOutput, SessionError> {
+        if sequence != self.next_sequence {
+            return Err(SessionError::Sequence {
+                expected: self.next_sequence,
+                got: sequence,
+            });
+        }
+        let solver = solver.unwrap_or(self.solver);
+        check_solver(solver)?;
+        let prep = Arc::clone(&self.prep);
+        let p = &*prep;
+        check_values("y_measured", y, p.ny)?;
+        if p.is_tracking() {
+            if reference.len() != p.np && reference.len() != p.np * p.horizon {
+                return Err(SessionError::Invalid {
+                    field: "reference",
+                    reason: format!(
+                        "expected {} values (held) or {} (N·p preview, row i = r(k+i)), got {}",
+                        p.np,
+                        p.np * p.horizon,
+                        reference.len()
+                    ),
+                });
+            }
+            check_values("reference", reference, reference.len())?;
+        } else if !reference.is_empty() {
+            return Err(SessionError::Invalid {
+                field: "reference",
+                reason: "the regulator form takes no reference".into(),
+            });
+        }
+        let idx = law_index(solver);
+        if self.laws[idx].is_none() {
+            self.laws[idx] = Some(make_law(solver, &p.qp)?);
+        }
+        // e = y − C ξ
+        matvec(&p.c, &self.xi, &mut self.e);
+        for (e, &yv) in self.e.iter_mut().zip(y) {
+            *e = yv - *e;
+        }
+        // x̂ used by the MPC
+        self.x_used.copy_from_slice(&self.xi);
+        if p.controller.spec.estimate == EstimateForm::Filtered {
+            matvec_acc(&p.m_gain, &self.e, &mut self.x_used);
+        }
+        let mut u = vec![0.0; p.nu];
+        let law = self.laws[idx]
+            .as_mut()
+            .ok_or_else(|| SessionError::Numerical("solver not set up".into()))?;
+        let info = law
+            .step(&self.x_used, &self.u_prev, reference, &mut u)
+            .map_err(|e| match e {
+                LawError::NonFiniteInput { .. } | LawError::Length { .. } => {
+                    SessionError::Numerical(format!(
+                        "the state estimate is not usable ({e}); reopen the session"
+                    ))
+                }
+                other => SessionError::Numerical(other.to_string()),
+            })?;
+        if u.iter().any(|v| !v.is_finite()) {
+            return Err(SessionError::Numerical(
+                "the computed input is not finite (the estimate diverged)".into(),
+            ));
+        }
+        // Observer with the scheduled input gain B(u(k−1)) (docs/method.md §4)
+        match p.qp.schedule() {
+            Some(schedule) => schedule
+                .factors(&self.u_prev, &mut self.factors)
+                .map_err(|e| SessionError::Numerical(e.to_string()))?,
+            None => self.factors.iter_mut().for_each(|f| *f = 1.0),
+        }
+        for ((us, &ui), &f) in self.u_scaled.iter_mut().zip(&u).zip(&self.factors) {
+            *us = ui * f;
+        }
+        // ξ ← A ξ + B(u(k−1)) u + L e
+        matvec(&p.a, &self.xi, &mut self.x_next);
+        matvec_acc(&p.b, &self.u_scaled, &mut self.x_next);
+        matvec_acc(&p.l, &self.e, &mut self.x_next);
+        if self.x_next.iter().any(|v| !v.is_finite()) {
+            return Err(SessionError::Numerical(
+                "the state estimate overflowed; nothing changed".into(),
+            ));
+        }
+        std::mem::swap(&mut self.xi, &mut self.x_next);
+        self.u_prev.copy_from_slice(&u);
+        self.next_sequence += 1;
+        self.last_used = Instant::now();
+        let status = match info.status {
+            StepStatus::Optimal => SolveStatus::Optimal,
+            StepStatus::MaxIterations => SolveStatus::MaxIterations,
+            StepStatus::Fallback => SolveStatus::Fallback,
+        };
+        Ok(StepOutput {
+            sequence,
+            u,
+            status,
+            iterations: info.iterations,
+            solve_time_us: info.solve_time_us,
+            unconstrained_feasible: info.unconstrained_feasible,
+            active_bounds: info.active_bounds,
+            state_estimate: self.xi.clone(),
+        })
+    }
+}
+
+fn check_solver(solver: SolverKind) -> Result<(), SessionError> {
+    #[cfg(not(feature = "osqp"))]
+    if solver == SolverKind::OsqpQp {
+        return Err(osqp_unavailable());
+    }
+    let _ = solver;
+    Ok(())
+}

@@ -1,0 +1,311 @@
+//! The tuning method (docs/method.md §2–§6): one plant and spec in, a complete output-feedback MPC out,
+//! with the evidence that it does what the frequency-domain design promised.
+//!
+//! `design` (J(s) by loop shaping, or a Kalman baseline) → `discretize` (ZOH of the augmented
+//! observer, or Tustin of J) → `weights` (Q = CᵀC, R = ρI, P = DARE; first-move gains by a Cholesky
+//! solve of the condensed Hessian) → `analysis` (DFL, AFL, `ltr_error`, margins, poles).
+
+pub mod analysis;
+pub mod discretize;
+pub mod observer;
+pub mod types;
+mod validate;
+
+use num_complex::Complex64;
+use serde::{Deserialize, Serialize};
+
+use crate::loopshape::LoopShapeError;
+use crate::lti::{self, LtiError, Mat};
+use crate::mpc::{
+    FirstMoveGains, MpcError, PredictionModel, RegulatorQp, RegulatorWeights, TrackingQp,
+    TrackingWeights,
+};
+use crate::riccati;
+
+pub use analysis::{DiskMargin, LoopSweep};
+pub use observer::{DiscreteObserver, LoopShapedJ};
+pub use types::*;
+pub use validate::validate;
+
+/// Why a tuning request was refused, in the terms a control engineer uses.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TuningError {
+    /// Malformed input: the field (path as in the API) and why.
+    #[error("{field}: {reason}")]
+    Invalid {
+        /// Field path, e.g. `spec.sample_time`.
+        field: String,
+        /// Why.
+        reason: String,
+    },
+    /// Well-formed input the method cannot serve.
+    #[error("{0}")]
+    Precondition(String),
+    /// The loop-shaping design failed.
+    #[error("observer loop shaping: {0}")]
+    LoopShape(#[from] LoopShapeError),
+    /// A linear-systems routine failed.
+    #[error("{0}")]
+    Lti(#[from] LtiError),
+    /// The MPC layer refused the data.
+    #[error("MPC: {0}")]
+    Mpc(#[from] MpcError),
+    /// Numerical trouble.
+    #[error("numerical failure: {0}")]
+    Numerical(String),
+}
+
+impl TuningError {
+    /// True when the request itself is malformed (INVALID_ARGUMENT); otherwise the method cannot
+    /// serve well-formed input (FAILED_PRECONDITION).
+    pub fn is_invalid_argument(&self) -> bool {
+        matches!(self, TuningError::Invalid { .. })
+    }
+}
+
+/// The condensed MPC of the chosen formulation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ControlLaw {
+    /// Regulator form (eqs. 5/6).
+    Regulator(RegulatorQp),
+    /// Tracking form with Δu and preview (eqs. 14–16).
+    Tracking(TrackingQp),
+}
+
+impl ControlLaw {
+    /// The unconstrained first-move gains.
+    pub fn gains(&self) -> &FirstMoveGains {
+        match self {
+            ControlLaw::Regulator(q) => q.gains(),
+            ControlLaw::Tracking(q) => q.gains(),
+        }
+    }
+}
+
+/// Figures of the design and of the loops it produces.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Diagnostics {
+    /// γ_min of the loop-shaping synthesis (0 for a Kalman observer).
+    pub gamma_min: f64,
+    /// γ of the design (0 for a Kalman observer).
+    pub gamma: f64,
+    /// The achieved ‖[I; Ks](I + Gs Ks)⁻¹[I, Gs]‖∞ (0 for a Kalman observer).
+    pub achieved_margin: f64,
+    /// `max σ̄(Φ_DFL(e^{jωTs}) − Φ_DFL(jω))`, ω ≤ π/(10Ts) (0 for a Kalman observer).
+    pub dfl_discretization_error: f64,
+    /// Eigenvalues of the observer error dynamics `A − L C` (discrete).
+    pub observer_poles: Vec<Complex64>,
+    /// Poles of plant + unconstrained controller (discrete).
+    pub closed_loop_poles: Vec<Complex64>,
+    /// The loop sweep with the chosen estimate (absent when tuned without the sweep).
+    pub sweep: Option<LoopSweep>,
+    /// `ltr_error` with the other estimate (predicted when filtered is chosen, and vice versa).
+    pub ltr_error_other_estimate: Option<f64>,
+    /// Things the user should know.
+    pub warnings: Vec<String>,
+}
+
+/// A tuned output-feedback MPC: everything needed to run it and to judge it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TunedController {
+    /// The plant as given.
+    pub plant: Plant,
+    /// The spec as given.
+    pub spec: TuningSpec,
+    /// The discrete observer and disturbance model (eq. 8).
+    pub observer: DiscreteObserver,
+    /// The loop-shaped J(s) (absent for Kalman observers).
+    pub j: Option<LoopShapedJ>,
+    /// The condensed MPC.
+    pub law: ControlLaw,
+    /// State (or output-error) weight: `Q = C_measᵀ C_meas` (regulator) or `Q_z` (tracking).
+    pub q: Mat,
+    /// Input (or increment) weight `R = ρ I`.
+    pub r: Mat,
+    /// Terminal weight: `P` = DARE (regulator) or `P_z` (tracking).
+    pub p: Mat,
+    /// Diagnostics.
+    pub diagnostics: Diagnostics,
+}
+
+/// Number of points of the loop sweep.
+pub const SWEEP_POINTS: usize = 200;
+
+/// Tune, including the loop sweep on a log grid up to Nyquist (what `Tune` returns).
+pub fn tune(plant: &Plant, spec: &TuningSpec) -> Result<TunedController, TuningError> {
+    let mut ctrl = tune_without_sweep(plant, spec)?;
+    let lo = match &spec.observer {
+        ObserverSpec::LoopShaping { bandwidth, .. } => 1e-2 * bandwidth,
+        ObserverSpec::Kalman { .. } => 1e-4 * std::f64::consts::PI / spec.sample_time,
+    };
+    let grid = analysis::nyquist_grid(lo, spec.sample_time, SWEEP_POINTS);
+    let gains = ctrl.law.gains();
+    let k_u = analysis::controller_map(&ctrl.observer, gains, spec.estimate)?;
+    let sweep = analysis::sweep(&ctrl.observer, &k_u, &grid)?;
+    let other = match spec.estimate {
+        EstimateForm::Filtered => EstimateForm::Predicted,
+        EstimateForm::Predicted => EstimateForm::Filtered,
+    };
+    let k_other = analysis::controller_map(&ctrl.observer, gains, other)?;
+    // The other estimate's loop may be unstable or singular somewhere; report what can be computed.
+    ctrl.diagnostics.ltr_error_other_estimate = analysis::sweep(&ctrl.observer, &k_other, &grid)
+        .ok()
+        .map(|s| s.ltr_error);
+    ctrl.diagnostics.sweep = Some(sweep);
+    Ok(ctrl)
+}
+
+/// Tune without the frequency sweep: design, discretisation, weights, gains, poles.
+pub fn tune_without_sweep(
+    plant: &Plant,
+    spec: &TuningSpec,
+) -> Result<TunedController, TuningError> {
+    validate(plant, spec)?;
+    let mut warnings = Vec::new();
+    let ts = spec.sample_time;
+    // 1. Observer design (§2) and discretisation (§3).
+    let (observer, j, gm, dfl_err) = match &spec.observer {
+        ObserverSpec::LoopShaping {
+            bandwidth,
+            preset,
+            integral_bandwidth,
+            gamma_factor,
+            w1,
+            w2,
+        } => {
+            let params = observer::LoopShapingParams {
+                bandwidth: *bandwidth,
+                preset: *preset,
+                integral_bandwidth: *integral_bandwidth,
+                gamma_factor: *gamma_factor,
+                w1: w1.as_deref(),
+                w2: w2.as_deref(),
+            };
+            let design = observer::design_j(plant, &params)?;
+            let obs = discretize::discretize_observer(
+                plant,
+                &design.j,
+                ts,
+                spec.discretization,
+                *bandwidth,
+            )?;
+            let err = discretize::dfl_discretization_error(plant, &design.j, &obs, *bandwidth)?;
+            let gm = (
+                design.synthesis.gamma_min,
+                design.synthesis.gamma,
+                design.synthesis.achieved,
+            );
+            (obs, Some(design), gm, err)
+        }
+        ObserverSpec::Kalman {
+            process_noise,
+            measurement_noise,
+            disturbance,
+        } => {
+            let obs = observer::design_kalman(
+                plant,
+                ts,
+                *disturbance,
+                process_noise.as_ref(),
+                measurement_noise.as_ref(),
+            )?;
+            if *disturbance == DisturbanceModel::OutputIntegrators
+                && obs.c_dk.ncols() < plant.noutputs()
+            {
+                warnings.push(format!(
+                    "output integrators on {} of {} measured outputs: the others would make the \
+                     model undetectable (they already integrate)",
+                    obs.c_dk.ncols(),
+                    plant.noutputs()
+                ));
+            }
+            (obs, None, (0.0, 0.0, 0.0), 0.0)
+        }
+    };
+    let observer_poles = lti::eigenvalues(&observer.error_dynamics());
+    if let Some(p) = observer_poles.iter().find(|p| p.norm() >= 1.0) {
+        return Err(TuningError::Precondition(format!(
+            "the discrete observer is unstable (pole at z = {:.6}{:+.6}i); the observer loop cannot \
+             be closed at this sample time",
+            p.re, p.im
+        )));
+    }
+    // 2. Weights and the condensed MPC (§4).
+    let model = PredictionModel::new(
+        observer.a_nk.clone(),
+        observer.b_nk.clone(),
+        observer.x_k.clone(),
+        observer.a_dk.clone(),
+        plant.c_meas.clone(),
+        plant.c_control.clone(),
+    )?;
+    let (law, q, r, p) = match spec.formulation {
+        Formulation::Regulator => {
+            let q = plant.c_meas.transpose() * &plant.c_meas;
+            let rho_p = if spec.rho > 0.0 {
+                spec.rho
+            } else {
+                warnings.push(
+                    "ρ = 0: the terminal weight P is the DARE solution for R = 1e-10·I".to_string(),
+                );
+                1e-10
+            };
+            let r_p = Mat::identity(plant.ninputs(), plant.ninputs()) * rho_p;
+            let p = riccati::dare(&observer.a_nk, &observer.b_nk, &q, &r_p)
+                .map_err(|e| {
+                    TuningError::Precondition(format!(
+                        "terminal weight P (DARE of A_nk, B_nk, Q, R): {e}"
+                    ))
+                })?
+                .x;
+            let weights = RegulatorWeights::paper(&model, spec.rho, p)?;
+            let qp = RegulatorQp::new(&model, &weights, spec.horizon)?;
+            let (q, r, p) = (weights.q.clone(), weights.r.clone(), weights.p.clone());
+            (ControlLaw::Regulator(qp), q, r, p)
+        }
+        Formulation::Tracking => {
+            let weights = TrackingWeights::paper(plant.ncontrolled(), plant.ninputs(), spec.rho)?;
+            let qp = TrackingQp::new(&model, &weights, spec.horizon)?;
+            let (q, r, p) = (weights.q_z.clone(), weights.r.clone(), weights.p_z.clone());
+            (ControlLaw::Tracking(qp), q, r, p)
+        }
+    };
+    if law.gains().method() != crate::mpc::SolveMethod::Cholesky {
+        warnings.push(
+            "the condensed Hessian is singular (ρ = 0 with a rank-deficient cost): the minimum-norm \
+             least-squares move is used"
+                .to_string(),
+        );
+    }
+    // 3. Poles of the actual loop (§6).
+    let k_u = analysis::controller_map(&observer, law.gains(), spec.estimate)?;
+    let g = analysis::plant_loop(&observer)?;
+    let closed_loop_poles = analysis::closed_loop_poles(&g, &k_u);
+    if let Some(p) = closed_loop_poles.iter().find(|p| p.norm() >= 1.0) {
+        warnings.push(format!(
+            "the unconstrained closed loop on the nominal plant is not stable (pole at z = {:.6}{:+.6}i)",
+            p.re, p.im
+        ));
+    }
+    Ok(TunedController {
+        plant: plant.clone(),
+        spec: spec.clone(),
+        observer,
+        j,
+        law,
+        q,
+        r,
+        p,
+        diagnostics: Diagnostics {
+            gamma_min: gm.0,
+            gamma: gm.1,
+            achieved_margin: gm.2,
+            dfl_discretization_error: dfl_err,
+            observer_poles,
+            closed_loop_poles,
+            sweep: None,
+            ltr_error_other_estimate: None,
+            warnings,
+        },
+    })
+}

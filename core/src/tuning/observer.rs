@@ -1,0 +1,356 @@
+//! The observer-loop design (docs/method.md §2): Ψ(s), J(s) by loop shaping with the W1 presets, and the
+//! steady-state Kalman baselines.
+
+use serde::{Deserialize, Serialize};
+
+use super::types::{DisturbanceModel, Plant, WeightPreset};
+use super::TuningError;
+use crate::loopshape::{self, GloverMcFarlane, LoopShapeError};
+use crate::lti::{self, Domain, Mat, StateSpace};
+use crate::riccati;
+
+/// `Ψ(s) = C_meas (sI − An)⁻¹`: the l×n plant seen from state injections (eq. 9; B = I_n).
+pub fn psi(plant: &Plant) -> Result<StateSpace, TuningError> {
+    let n = plant.nstates();
+    Ok(StateSpace::strictly_proper(
+        plant.a.clone(),
+        Mat::identity(n, n),
+        plant.c_meas.clone(),
+    )?)
+}
+
+/// A loop-shaped J(s) = W1 Ks W2 with its synthesis figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LoopShapedJ {
+    /// J(s), n×l, minimal: `(A_d, L_d, X, L_n) = (A_J, B_J, C_J, D_J)` (eq. 10).
+    pub j: StateSpace,
+    /// The weight W1 used.
+    pub w1: StateSpace,
+    /// The shaped plant Gs = W2 Ψ W1, minimal.
+    pub shaped_plant: StateSpace,
+    /// The synthesis on Gs.
+    pub synthesis: GloverMcFarlane,
+}
+
+/// Parameters of the loop-shaping design.
+#[derive(Debug, Clone)]
+pub struct LoopShapingParams<'a> {
+    /// ω_B, rad/s.
+    pub bandwidth: f64,
+    /// The W1 preset.
+    pub preset: WeightPreset,
+    /// ω_I (input_disturbance).
+    pub integral_bandwidth: f64,
+    /// γ factor.
+    pub gamma_factor: f64,
+    /// W1 for Custom.
+    pub w1: Option<&'a StateSpace>,
+    /// W2 (identity when absent).
+    pub w2: Option<&'a StateSpace>,
+}
+
+/// Design J(s) by Glover–McFarlane loop shaping of `Gs = W2 Ψ W1` (docs/method.md §2; `J = W1 Ks W2`).
+pub fn design_j(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<LoopShapedJ, TuningError> {
+    let (n, l) = (plant.nstates(), plant.noutputs());
+    let w1 = match params.preset {
+        WeightPreset::Inverse => {
+            loopshape::inverse_weight(&plant.a, &plant.c_meas, params.bandwidth)?
+        }
+        WeightPreset::InputDisturbance => loopshape::input_disturbance_weight(
+            &plant.a,
+            &plant.b,
+            &plant.c_meas,
+            params.bandwidth,
+            params.integral_bandwidth,
+        )?,
+        WeightPreset::Static => loopshape::static_weight(&plant.c_meas, params.bandwidth)?,
+        WeightPreset::Custom => {
+            let w = params.w1.ok_or_else(|| TuningError::Invalid {
+                field: "spec.observer.loop_shaping.w1".into(),
+                reason: "the custom preset needs W1".into(),
+            })?;
+            check_weight(w, n, l, "spec.observer.loop_shaping.w1")?;
+            w.clone()
+        }
+    };
+    let psi = psi(plant)?;
+    let mut gs = lti::series(&w1, &psi)?; // Ψ W1 (l×l)
+    if let Some(w2) = params.w2 {
+        check_weight(w2, l, l, "spec.observer.loop_shaping.w2")?;
+        gs = lti::series(&gs, w2)?; // W2 Ψ W1
+    }
+    // Modes the shaped plant hides (cancelled or unobservable) must be strictly stable.
+    let hidden_c = lti::unstabilizable_modes(&gs.a, &gs.b, Domain::Continuous);
+    let hidden_o = lti::undetectable_modes(&gs.a, &gs.c, Domain::Continuous);
+    if let Some(&mode) = hidden_c.iter().chain(hidden_o.iter()).next() {
+        return Err(match params.preset {
+            WeightPreset::Inverse => LoopShapeError::CancelsUnstableMode(mode).into(),
+            _ => TuningError::Precondition(format!(
+                "the shaped plant W2·Ψ·W1 hides the mode at s = {:.6}{:+.6}i, which is not strictly \
+                 stable: the plant is not detectable from the measurements, or W1 cancels that mode",
+                mode.re, mode.im
+            )),
+        });
+    }
+    let gs = lti::minreal(&gs, None)?;
+    let synthesis = loopshape::glover_mcfarlane(&gs, params.gamma_factor)?;
+    let mut j = lti::series(&synthesis.ks, &w1)?; // W1 Ks
+    if let Some(w2) = params.w2 {
+        j = lti::series(w2, &j)?; // W1 Ks W2
+    }
+    let j = lti::minreal(&j, None)?;
+    Ok(LoopShapedJ {
+        j,
+        w1,
+        shaped_plant: gs,
+        synthesis,
+    })
+}
+
+fn check_weight(w: &StateSpace, rows: usize, cols: usize, field: &str) -> Result<(), TuningError> {
+    if w.noutputs() != rows || w.ninputs() != cols {
+        return Err(TuningError::Invalid {
+            field: field.into(),
+            reason: format!(
+                "must be {rows}x{cols} (outputs x inputs), got {}x{}",
+                w.noutputs(),
+                w.ninputs()
+            ),
+        });
+    }
+    if !w.is_continuous() {
+        return Err(TuningError::Invalid {
+            field: field.into(),
+            reason: "must be a continuous-time system".into(),
+        });
+    }
+    if let Some(p) = lti::eigenvalues(&w.a).into_iter().find(|p| p.re >= 0.0) {
+        return Err(TuningError::Invalid {
+            field: field.into(),
+            reason: format!(
+                "must be stable (a weight pole at s = {:.6}{:+.6}i is not); integrators belong in a preset",
+                p.re, p.im
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The discrete observer and disturbance model every design ends in: predictor recursion (eq. 8)
+/// `x̂(k+1|k) = A x̂(k|k−1) + B u(k) + L e(k)`, `e = y − C x̂(k|k−1)`, with
+/// `A = [[A_nk, X_k], [0, A_dk]]`, `B = [B_nk; 0]`, `C = [C_meas, C_dk]`, `L = [L_nk; L_dk]`,
+/// and the filtered estimate `x̂(k|k) = x̂(k|k−1) + M e(k)`, `M = A⁻¹ L` (docs/method.md §5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiscreteObserver {
+    /// Sample time.
+    pub ts: f64,
+    /// `A_nk`.
+    pub a_nk: Mat,
+    /// `B_nk`.
+    pub b_nk: Mat,
+    /// `C_meas`.
+    pub c_meas: Mat,
+    /// `C_dk` (l×d): direct output disturbance (zero for loop-shaped J; the output-integrator
+    /// Kalman baseline uses it).
+    pub c_dk: Mat,
+    /// `A_dk` (d×d).
+    pub a_dk: Mat,
+    /// `X_k` (n×d).
+    pub x_k: Mat,
+    /// `L_nk` (n×l).
+    pub l_nk: Mat,
+    /// `L_dk` (d×l).
+    pub l_dk: Mat,
+    /// `M = A_aug,k⁻¹ L_aug,k`.
+    pub filter_gain: Mat,
+}
+
+impl DiscreteObserver {
+    /// n + d.
+    pub fn nstates(&self) -> usize {
+        self.a_nk.nrows() + self.a_dk.nrows()
+    }
+    /// Augmented `A`.
+    pub fn a_aug(&self) -> Mat {
+        block2(&self.a_nk, &self.x_k, &self.a_dk)
+    }
+    /// Augmented `B = [B_nk; 0]`.
+    pub fn b_aug(&self) -> Mat {
+        let (n, m) = self.b_nk.shape();
+        let mut b = Mat::zeros(self.nstates(), m);
+        b.view_mut((0, 0), (n, m)).copy_from(&self.b_nk);
+        b
+    }
+    /// Augmented `C = [C_meas, C_dk]`.
+    pub fn c_aug(&self) -> Mat {
+        let (l, n) = self.c_meas.shape();
+        let mut c = Mat::zeros(l, self.nstates());
+        c.view_mut((0, 0), (l, n)).copy_from(&self.c_meas);
+        c.view_mut((0, n), (l, self.c_dk.ncols()))
+            .copy_from(&self.c_dk);
+        c
+    }
+    /// Augmented `L = [L_nk; L_dk]`.
+    pub fn l_aug(&self) -> Mat {
+        let (n, l) = self.l_nk.shape();
+        let mut g = Mat::zeros(self.nstates(), l);
+        g.view_mut((0, 0), (n, l)).copy_from(&self.l_nk);
+        g.view_mut((n, 0), (self.l_dk.nrows(), l))
+            .copy_from(&self.l_dk);
+        g
+    }
+    /// Observer error dynamics `A − L C` (its eigenvalues are the observer poles).
+    pub fn error_dynamics(&self) -> Mat {
+        self.a_aug() - self.l_aug() * self.c_aug()
+    }
+    /// The discrete observer loop `C (zI − A)⁻¹ L` (= Ψ_k(z) J_k(z) for a loop-shaped J).
+    pub fn loop_dfl(&self) -> Result<StateSpace, TuningError> {
+        let l = self.c_meas.nrows();
+        Ok(StateSpace::dss(
+            self.a_aug(),
+            self.l_aug(),
+            self.c_aug(),
+            Mat::zeros(l, l),
+            self.ts,
+        )?)
+    }
+}
+
+/// `[[a11, a12], [0, a22]]`.
+pub(crate) fn block2(a11: &Mat, a12: &Mat, a22: &Mat) -> Mat {
+    let (n, d) = (a11.nrows(), a22.nrows());
+    let mut a = Mat::zeros(n + d, n + d);
+    a.view_mut((0, 0), (n, n)).copy_from(a11);
+    a.view_mut((0, n), (n, d)).copy_from(a12);
+    a.view_mut((n, n), (d, d)).copy_from(a22);
+    a
+}
+
+/// Filter gain `M = A⁻¹ L` by an LU solve (docs/method.md §5).
+pub(crate) fn filter_gain(a_aug: &Mat, l_aug: &Mat) -> Result<Mat, TuningError> {
+    a_aug.clone().lu().solve(l_aug).ok_or_else(|| {
+        TuningError::Precondition(
+            "the discrete augmented state matrix is singular, so the filtered estimate M = A⁻¹L \
+             does not exist; use the predicted estimate or another discretisation"
+                .into(),
+        )
+    })
+}
+
+/// Default covariances of the Kalman baselines, per sample: process `Q = Ts·diag(Bn Bnᵀ + 1e-6 I,
+/// I_d)`, measurement `V = 1e-2·I_l`.
+pub fn kalman_defaults(plant: &Plant, d: usize, ts: f64) -> (Mat, Mat) {
+    let n = plant.nstates();
+    let mut q = Mat::zeros(n + d, n + d);
+    let qn = &plant.b * plant.b.transpose() + Mat::identity(n, n) * 1e-6;
+    q.view_mut((0, 0), (n, n)).copy_from(&(qn * ts));
+    q.view_mut((n, n), (d, d))
+        .copy_from(&(Mat::identity(d, d) * ts));
+    (q, Mat::identity(plant.noutputs(), plant.noutputs()) * 1e-2)
+}
+
+/// The output-integrator disturbance model `C_d` (l×d): one integrator per measured output, except
+/// on outputs where it would make the model undetectable (an output that already integrates, such
+/// as a measured position, cannot tell its own drift from an output offset); those are skipped, in
+/// output order.
+fn detectable_output_integrators(plant: &Plant, ts: f64) -> Result<Mat, TuningError> {
+    let (n, l) = (plant.nstates(), plant.noutputs());
+    let (ank, _) = lti::zoh(&plant.a, &Mat::zeros(n, 0), ts)?;
+    let mut chosen: Vec<usize> = Vec::new();
+    for i in 0..l {
+        let mut trial = chosen.clone();
+        trial.push(i);
+        let d = trial.len();
+        let mut a = Mat::identity(n + d, n + d);
+        a.view_mut((0, 0), (n, n)).copy_from(&ank);
+        let mut c = Mat::zeros(l, n + d);
+        c.view_mut((0, 0), (l, n)).copy_from(&plant.c_meas);
+        for (k, &row) in trial.iter().enumerate() {
+            c[(row, n + k)] = 1.0;
+        }
+        if lti::is_detectable(&a, &c, Domain::Discrete { ts }) {
+            chosen = trial;
+        }
+    }
+    let mut c_d = Mat::zeros(l, chosen.len());
+    for (k, &row) in chosen.iter().enumerate() {
+        c_d[(row, k)] = 1.0;
+    }
+    Ok(c_d)
+}
+
+/// A steady-state discrete Kalman filter on the ZOH-discretised model with the chosen disturbance
+/// states (the baselines `kalman_nominal`, `kalman_output_integrators`, `kalman_input_integrators`).
+pub fn design_kalman(
+    plant: &Plant,
+    ts: f64,
+    disturbance: DisturbanceModel,
+    process_noise: Option<&Mat>,
+    measurement_noise: Option<&Mat>,
+) -> Result<DiscreteObserver, TuningError> {
+    let (n, m, l) = (plant.nstates(), plant.ninputs(), plant.noutputs());
+    let (x_c, a_d, c_d) = match disturbance {
+        DisturbanceModel::None => (Mat::zeros(n, 0), Mat::zeros(0, 0), Mat::zeros(l, 0)),
+        DisturbanceModel::OutputIntegrators => {
+            let c_d = detectable_output_integrators(plant, ts)?;
+            let d = c_d.ncols();
+            (Mat::zeros(n, d), Mat::zeros(d, d), c_d)
+        }
+        DisturbanceModel::InputIntegrators => (plant.b.clone(), Mat::zeros(m, m), Mat::zeros(l, m)),
+    };
+    let d = a_d.nrows();
+    let a_aug = block2(&plant.a, &x_c, &a_d);
+    let mut b_aug = Mat::zeros(n + d, m);
+    b_aug.view_mut((0, 0), (n, m)).copy_from(&plant.b);
+    let (ak, bk) = lti::zoh(&a_aug, &b_aug, ts)?;
+    let (q_def, v_def) = kalman_defaults(plant, d, ts);
+    let q = match process_noise {
+        Some(q) => {
+            if q.shape() != (n + d, n + d) {
+                return Err(TuningError::Invalid {
+                    field: "spec.observer.kalman.process_noise".into(),
+                    reason: format!(
+                        "must be {0}x{0} (plant plus disturbance states), got {1}x{2}",
+                        n + d,
+                        q.nrows(),
+                        q.ncols()
+                    ),
+                });
+            }
+            q.clone()
+        }
+        None => q_def,
+    };
+    let v = match measurement_noise {
+        Some(v) => {
+            if v.shape() != (l, l) {
+                return Err(TuningError::Invalid {
+                    field: "spec.observer.kalman.measurement_noise".into(),
+                    reason: format!("must be {l}x{l}, got {}x{}", v.nrows(), v.ncols()),
+                });
+            }
+            v.clone()
+        }
+        None => v_def,
+    };
+    let mut c_aug = Mat::zeros(l, n + d);
+    c_aug.view_mut((0, 0), (l, n)).copy_from(&plant.c_meas);
+    c_aug.view_mut((0, n), (l, d)).copy_from(&c_d);
+    // Filter DARE: the dual of the control DARE with (Aᵀ, Cᵀ, Q, V); its gain Kᵀ is the predictor gain.
+    let sol = riccati::dare(&ak.transpose(), &c_aug.transpose(), &q, &v)
+        .map_err(|e| TuningError::Precondition(format!("Kalman filter Riccati equation: {e}")))?;
+    let l_aug = sol.k.transpose();
+    let m_gain = filter_gain(&ak, &l_aug)?;
+    Ok(DiscreteObserver {
+        ts,
+        a_nk: ak.view((0, 0), (n, n)).into_owned(),
+        b_nk: bk.view((0, 0), (n, m)).into_owned(),
+        c_meas: plant.c_meas.clone(),
+        c_dk: c_d,
+        a_dk: ak.view((n, n), (d, d)).into_owned(),
+        x_k: ak.view((0, n), (n, d)).into_owned(),
+        l_nk: l_aug.view((0, 0), (n, l)).into_owned(),
+        l_dk: l_aug.view((n, 0), (d, l)).into_owned(),
+        filter_gain: m_gain,
+    })
+}

@@ -1,0 +1,27 @@
+//! Integration tests of the ltrmpc library: the numerics against the committed reference fixtures (scipy, python-control, slycot, cvxpy), properties, and the studies.
+//!
+//! One test binary per package (one link instead of one per file): each module is one subject.
+
+mod alloc_count;
+mod common;
+mod qp_support;
+
+mod freq_fixtures;
+mod loopshape_fixtures;
+mod mpc_alloc;
+mod mpc_fixtures;
+mod mpc_properties;
+mod qp_alloc;
+mod qp_closed_loop;
+mod qp_data;
+mod qp_fixtures;
+mod qp_schedule;
+mod qp_sequence;
+mod riccati_fixtures;
+mod structure_fixtures;
+mod study_reference;
+mod study_runs;
+mod study_sim;
+mod systems_fixture;
+mod tuning_ltr;
+mod tuning_quadrotor;

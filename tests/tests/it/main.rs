@@ -1,0 +1,15 @@
+//! Integration tests over loopback gRPC: a real server on a free port, the typed client and raw requests.
+//!
+//! One test binary per package (one link instead of one per file): each module is one subject.
+
+mod access;
+mod budgets;
+mod concurrency;
+mod example_file;
+mod fuzz_requests;
+mod load;
+mod malformed;
+mod measure;
+mod server_smoke;
+mod service;
+mod study;
