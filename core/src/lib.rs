@@ -6,6 +6,8 @@
 //! (`session`), and the studies (`reference`, `sim`, `study`). No transport lives here: the gRPC
 //! service is the `ltrmpc-server` package, which adapts these types to protobuf.
 
+#![warn(missing_docs)]
+
 pub mod loopshape;
 pub mod lti;
 pub mod mpc;
