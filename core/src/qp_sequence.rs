@@ -3,7 +3,7 @@
 //!
 //! Every step of the constrained MPC is the box QP
 //! `min ½ wᵀ H w + qᵀ w  s.t.  lower ≤ w ≤ upper` in the input sequence
-//! `w = [u(k); u(k+1); …; u(k+N−1)]` (the [`Formulation::Inputs`] form of [`ConstrainedQp`], an
+//! `w = [u(k); u(k+1); …; u(k+N−1)]` (the [`QpVariables::Inputs`] form of [`ConstrainedQp`], an
 //! exact change of variables of the condensed problem: same optimum, same multipliers). `H` changes
 //! only when the scheduled input gain `B(u(k−1))` changes; the file stores each distinct `H` once
 //! (upper triangle, compressed columns) and every step names its `H` by index.
@@ -20,7 +20,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use crate::lti::Mat;
-use crate::mpc::{ConstrainedQp, Csc, Formulation, KktResiduals, LastSolve, StepInfo, StepStatus};
+use crate::mpc::{ConstrainedQp, Csc, QpVariables, KktResiduals, LastSolve, StepInfo, StepStatus};
 use crate::reference::Reference;
 use crate::session::{Prepared, Session, SessionError, SolverKind};
 use crate::sim::Simulator;
@@ -164,7 +164,7 @@ pub struct SolverDescription {
     pub settings: serde_json::Value,
     /// How the law handed the QP to the solver (`Inputs`: this box form; `Decision`: the condensed
     /// decision with general rows, whose optimum maps exactly onto this box form).
-    pub formulation: Formulation,
+    pub formulation: QpVariables,
 }
 
 /// How a step's answer was obtained.
@@ -453,7 +453,7 @@ impl SequenceRecorder {
                 format!("the law's problem does not have {n} variables"),
             ));
         }
-        let f = Formulation::Inputs;
+        let f = QpVariables::Inputs;
         let h = qp.solver_hessian(f);
         let key: Vec<u64> = h.iter().map(|v| v.to_bits()).collect();
         let next = self.seq.hessians.len();

@@ -1,4 +1,5 @@
-//! Errors of the MPC layer.
+//! Errors of the MPC layer: the prediction data ([`MpcError`]) and the per-step laws, the
+//! constrained QP and the gain schedule ([`LawError`]).
 
 /// Errors raised while building or applying the MPC prediction data.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -77,4 +78,58 @@ pub enum MpcError {
     /// Numerical trouble: the result would not be trustworthy.
     #[error("numerical failure: {0}")]
     Numerical(String),
+}
+
+/// Errors of the per-step laws, the constrained QP data and the gain schedule.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LawError {
+    /// An error of the condensed prediction data.
+    #[error(transparent)]
+    Mpc(#[from] MpcError),
+    /// A vector has the wrong length.
+    #[error("{what}: expected {expected} entries, got {got}")]
+    Length {
+        /// Which vector.
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Actual length.
+        got: usize,
+    },
+    /// NaN or ±Inf in a per-step vector.
+    #[error("{what}: contains NaN or Inf")]
+    NonFiniteInput {
+        /// Which vector.
+        what: &'static str,
+    },
+    /// The reference has neither the preview length `N·p` nor the held length `p`.
+    #[error(
+        "reference: expected {preview} values (an N·p preview, row i = r(k+i)) or {held} \
+         (held over the horizon), got {got}"
+    )]
+    Reference {
+        /// `N·p`.
+        preview: usize,
+        /// `p`.
+        held: usize,
+        /// Actual length.
+        got: usize,
+    },
+    /// Invalid input bounds.
+    #[error("input bounds: {0}")]
+    Bounds(String),
+    /// Invalid gain schedule.
+    #[error("gain schedule: {0}")]
+    Schedule(String),
+    /// Invalid solver settings.
+    #[error("solver settings: {0}")]
+    Settings(String),
+    /// The QP solver could not be set up or updated.
+    #[error("QP solver {solver}: {message}")]
+    Solver {
+        /// Which solver.
+        solver: &'static str,
+        /// What went wrong.
+        message: String,
+    },
 }

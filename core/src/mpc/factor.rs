@@ -2,13 +2,11 @@
 //!
 //! **Decision.** `H = 2 AᵀA` is never factored directly. The weighted least-squares form
 //! `min ‖A U + B θ‖²` of the same problem is triangularised by a structured Householder QR
-//! (see `condense::structured_qr`), giving `R` with `H = 2 Πᵀ RᵀR Π` (`Π` reverses the decision
+//! (see `qr::structured_qr`), giving `R` with `H = 2 Πᵀ RᵀR Π` (`Π` reverses the decision
 //! order) — a Cholesky factor of `H` obtained without squaring the condition number — and the
 //! transformed right-hand side, from which the first move follows by one `m×m` back-substitution.
-//! A Cholesky solve of the normal equations loses `κ(A)²·ε`. Measured on the LQR-equivalence test
-//! (random 6-state plant, spectral radius 1.2 per sample, `N = 50`): relative error of the x_n
-//! first-move gain against the DARE gain 7.4e-7 with a Cholesky factor of `H`, 1.3e-14 with this
-//! QR.
+//! A Cholesky solve of the normal equations loses `κ(A)²·ε` (measured accuracy: BENCHMARKS.md
+//! §`mpc::factor`).
 //!
 //! `R` is accepted when no diagonal entry is zero and the estimated `κ₂(R)` is below `1/(dim·ε)`
 //! (the rank rule of LAPACK/numpy `lstsq` on `A`). Otherwise (typically `ρ = 0` with a cost that
@@ -20,11 +18,11 @@
 //! (`H(D) = D̄ (H − 2 I⊗R) D̄ + 2 I⊗R`), so the session forms `H(D)` in `O((N·m)²)` and factors
 //! it by Cholesky ([`HessianFactor::from_hessian`]) instead of re-condensing and re-running the
 //! QR — but only when the rigorous bound `κ₂(H(D)) ≤ (‖D̄(H−2I⊗R)D̄‖_∞ + 2λ_max(R))/(2λ_min(R))`
-//! keeps `κ₂·ε ≤ 1e-8`; otherwise the QR path above is taken. Measured on the quadrotor
-//! (N = 50, ρ = 1e-3, bound 2.4e6): the law's `u` within 1.6e-11 of the re-condensed QR law's
-//! over a scheduled run (`server/tests/qp_schedule.rs`).
+//! keeps `κ₂·ε ≤ 1e-8`; otherwise the QR path above is taken (measured accuracy: BENCHMARKS.md
+//! §`mpc::factor`).
 
-use super::condense::{check_out, check_vec, StackedQr};
+use super::check::{check_out, check_vec};
+use super::qr::StackedQr;
 use super::MpcError;
 use crate::lti::Mat;
 use nalgebra::SVD;
@@ -99,8 +97,8 @@ impl HessianFactor {
     /// `first = −(first m rows of A⁺ B)` on the right-hand-side columns carried through the QR.
     pub(crate) fn from_stacked(qr: StackedQr, m: usize) -> Result<(Self, Mat), MpcError> {
         let dim = qr.r.nrows();
-        super::model::check_finite("R (least-squares factor)", &qr.r)?;
-        super::model::check_finite("QᵀB (least-squares right-hand side)", &qr.c)?;
+        super::check::check_finite("R (least-squares factor)", &qr.r)?;
+        super::check::check_finite("QᵀB (least-squares right-hand side)", &qr.c)?;
         let diag_ok = (0..dim).all(|i| qr.r[(i, i)] != 0.0);
         if diag_ok {
             let mut f = Self {
@@ -329,8 +327,8 @@ impl HessianFactor {
 
     /// `H⁻¹ B` (or `H⁺ B`) column by column.
     pub fn solve_matrix(&self, b: &Mat) -> Result<Mat, MpcError> {
-        super::model::check_shape("right-hand side", b, self.dim, b.ncols())?;
-        super::model::check_finite("right-hand side", b)?;
+        super::check::check_shape("right-hand side", b, self.dim, b.ncols())?;
+        super::check::check_finite("right-hand side", b)?;
         let mut x = Mat::zeros(self.dim, b.ncols());
         let mut buf = vec![0.0; self.dim];
         for c in 0..b.ncols() {
@@ -361,121 +359,4 @@ fn first_from_triangular(r: &Mat, c: &Mat, m: usize) -> Mat {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn upper(n: usize) -> Mat {
-        Mat::from_fn(n, n, |i, j| {
-            if i == j {
-                1.0 + i as f64 * 0.3
-            } else if i < j {
-                ((i * 7 + j * 3) % 5) as f64 * 0.2 - 0.4
-            } else {
-                0.0
-            }
-        })
-    }
-
-    #[test]
-    fn triangular_solve_and_condition() {
-        let r = upper(6);
-        let c = Mat::from_fn(6, 3, |i, j| (i + 2 * j) as f64 * 0.1 - 0.3);
-        let (f, first) = HessianFactor::from_stacked(
-            StackedQr {
-                r: r.clone(),
-                c: c.clone(),
-            },
-            2,
-        )
-        .unwrap();
-        assert_eq!(f.method(), SolveMethod::Cholesky);
-        let h = f.reconstruct();
-        let b: Vec<f64> = (0..6).map(|i| i as f64 - 2.5).collect();
-        let mut x = vec![0.0; 6];
-        f.solve_into(&b, &mut x).unwrap();
-        let hx = &h * Mat::from_column_slice(6, 1, &x);
-        for i in 0..6 {
-            assert!((hx[(i, 0)] - b[i]).abs() < 1e-12);
-        }
-        // first move = first rows (original order) of −(R⁻¹ C) un-reversed
-        let full = -r.clone().lu().solve(&c).unwrap();
-        for s in 0..2 {
-            for cc in 0..3 {
-                assert!((first[(s, cc)] - full[(5 - s, cc)]).abs() < 1e-12);
-            }
-        }
-        let eig = nalgebra::SymmetricEigen::new(h).eigenvalues;
-        let kappa = eig.max() / eig.min();
-        let est = f.condition_estimate();
-        assert!(
-            est <= kappa * (1.0 + 1e-9) && est >= 0.05 * kappa,
-            "{est} vs {kappa}"
-        );
-    }
-
-    #[test]
-    fn singular_falls_back_to_minimum_norm() {
-        let mut r = upper(4);
-        // make the second column dependent: zero its diagonal and below
-        r[(1, 1)] = 0.0;
-        let c = Mat::from_fn(4, 2, |i, j| (i + j) as f64 - 1.0);
-        let (f, first) = HessianFactor::from_stacked(
-            StackedQr {
-                r: r.clone(),
-                c: c.clone(),
-            },
-            1,
-        )
-        .unwrap();
-        assert_eq!(f.method(), SolveMethod::MinimumNorm { rank: 3 });
-        // minimum-norm LS solution of min ‖R U + C θ‖ via the pseudo-inverse, reversed
-        let pinv = r.clone().pseudo_inverse(1e-12).unwrap();
-        let full = -(pinv * &c);
-        for cc in 0..2 {
-            assert!((first[(0, cc)] - full[(3, cc)]).abs() < 1e-12);
-        }
-        // H⁺ solve gives a solution of H x = b for b in range(H)
-        let h = f.reconstruct();
-        let want = Mat::from_fn(4, 4, |i, j| {
-            let hr = r.transpose() * &r * 2.0;
-            hr[(3 - i, 3 - j)]
-        });
-        assert!((&h - &want).amax() < 1e-12);
-    }
-
-    #[test]
-    fn cholesky_of_a_formed_hessian() {
-        let r = upper(7);
-        let h = {
-            let hr = r.transpose() * &r * 2.0;
-            Mat::from_fn(7, 7, |i, j| hr[(6 - i, 6 - j)])
-        };
-        let eig = nalgebra::SymmetricEigen::new(h.clone()).eigenvalues;
-        let kappa = eig.max() / eig.min();
-        let f =
-            HessianFactor::from_hessian(&h, kappa).expect("positive definite, well conditioned");
-        assert_eq!(f.condition_estimate(), kappa);
-        assert_eq!(f.method(), SolveMethod::Cholesky);
-        assert!((f.reconstruct() - &h).amax() <= 1e-13 * h.amax());
-        let b: Vec<f64> = (0..7).map(|i| 1.0 - i as f64 * 0.4).collect();
-        let mut x = vec![0.0; 7];
-        f.solve_into(&b, &mut x).unwrap();
-        let want = h
-            .clone()
-            .lu()
-            .solve(&Mat::from_column_slice(7, 1, &b))
-            .unwrap();
-        for i in 0..7 {
-            assert!((x[i] - want[(i, 0)]).abs() <= 1e-12 * want.amax());
-        }
-        // indefinite and singular matrices are refused whatever the bound says, and so is any
-        // matrix whose condition bound is beyond 1e-8/ε ≈ 4.5e7
-        let mut indefinite = h.clone();
-        indefinite[(3, 3)] = -1.0;
-        assert!(HessianFactor::from_hessian(&indefinite, 10.0).is_none());
-        assert!(HessianFactor::from_hessian(&Mat::zeros(3, 3), 10.0).is_none());
-        assert!(HessianFactor::from_hessian(&h, 1e8).is_none());
-        assert!(HessianFactor::from_hessian(&h, f64::NAN).is_none());
-        assert!(HessianFactor::from_hessian(&h, 4e7).is_some());
-    }
-}
+mod tests;

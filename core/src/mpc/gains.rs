@@ -1,7 +1,7 @@
 //! Unconstrained first-move gains: the first `m` rows of `−H⁻¹ F` (eq. 6 / eq. 16 solved
 //! without constraints), applied per step without allocation.
 
-use super::condense::{check_out, check_vec};
+use super::check::{check_out, check_vec};
 use super::{HessianFactor, MpcError, SolveMethod};
 use crate::lti::Mat;
 use serde::{Deserialize, Serialize};

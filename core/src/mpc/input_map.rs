@@ -1,7 +1,7 @@
 //! The map from the decision vector to the inputs `u(0..N−1)`, for writing input bounds as linear
 //! constraints `u_min ≤ T U + S u_prev ≤ u_max`.
 
-use super::condense::{check_out, check_vec};
+use super::check::{check_out, check_vec};
 use super::MpcError;
 use crate::lti::Mat;
 use serde::{Deserialize, Serialize};

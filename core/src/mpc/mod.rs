@@ -15,36 +15,46 @@
 //! giving the minimum-norm minimiser (flagged by [`SolveMethod::MinimumNorm`]). The first-move
 //! gains [`FirstMoveGains`] are the first `m` rows of `−H⁻¹F`, obtained by solving with the factor,
 //! and are applied per step without allocation.
+//!
+//! On top of the condensed problem: the constrained QP of a step ([`ConstrainedQp`], `qp.rs`)
+//! with its input bounds (`bounds.rs`), the solver-neutral sparse storage (`csc.rs`), the KKT
+//! check (`kkt.rs`) and the active-set polish (`polish.rs`); the per-step laws (`law/`: the
+//! unconstrained law and the Clarabel and OSQP laws).
 
-mod clarabel_law;
+mod bounds;
+mod check;
 mod condense;
-mod driver;
+mod csc;
 mod error;
 mod factor;
 mod gains;
 mod input_map;
+mod kkt;
 mod law;
 mod model;
-#[cfg(feature = "osqp")]
-mod osqp_law;
+mod polish;
 mod qp;
+mod qr;
 mod regulator;
 mod schedule;
 mod tracking;
 
-pub use clarabel_law::{ClarabelLaw, ClarabelSettings};
-pub use error::MpcError;
+pub use bounds::{InputBounds, ACTIVE_TOL};
+pub use csc::Csc;
+pub use error::{LawError, MpcError};
 pub use factor::{HessianFactor, SolveMethod};
 pub use gains::{FirstMoveGains, MoveKind};
 pub use input_map::{InputMap, InputMapKind};
-pub use law::{LastSolve, Law, LawError, StepInfo, StepOutput, StepStatus, UnconstrainedLaw};
-pub use model::PredictionModel;
-#[cfg(feature = "osqp")]
-pub use osqp_law::{OsqpLaw, OsqpSettings};
-pub use qp::{
-    BoxPolisher, Condensed, ConstrainedQp, Csc, Formulation, InputBounds, KktResiduals, QpForm,
-    ACTIVE_TOL,
+pub use kkt::KktResiduals;
+pub use law::{
+    ClarabelLaw, ClarabelSettings, LastSolve, Law, LawOutput, StepInfo, StepStatus,
+    UnconstrainedLaw,
 };
+#[cfg(feature = "osqp")]
+pub use law::{OsqpLaw, OsqpSettings};
+pub use model::PredictionModel;
+pub use polish::BoxPolisher;
+pub use qp::{Condensed, ConstrainedQp, QpForm, QpVariables};
 pub use regulator::{RegulatorQp, RegulatorWeights};
 pub use schedule::GainSchedule;
 pub use tracking::{expand_reference, expand_reference_into, TrackingQp, TrackingWeights};

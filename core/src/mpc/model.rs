@@ -1,5 +1,6 @@
 //! The discrete augmented prediction model of eq. 6/8.
 
+use super::check::{check_finite, check_shape};
 use super::MpcError;
 use crate::lti::Mat;
 use serde::{Deserialize, Serialize};
@@ -19,32 +20,6 @@ pub struct PredictionModel {
     a_dk: Mat,
     c_meas: Mat,
     c_control: Mat,
-}
-
-/// Error unless every entry of `m` is finite.
-pub(crate) fn check_finite(what: &str, m: &Mat) -> Result<(), MpcError> {
-    if m.iter().all(|v| v.is_finite()) {
-        Ok(())
-    } else {
-        Err(MpcError::NonFinite {
-            what: what.to_string(),
-        })
-    }
-}
-
-/// Error unless `m` is `rows × cols`.
-pub(crate) fn check_shape(what: &str, m: &Mat, rows: usize, cols: usize) -> Result<(), MpcError> {
-    if m.nrows() == rows && m.ncols() == cols {
-        Ok(())
-    } else {
-        Err(MpcError::Shape {
-            what: what.to_string(),
-            expected_rows: rows,
-            expected_cols: cols,
-            rows: m.nrows(),
-            cols: m.ncols(),
-        })
-    }
 }
 
 impl PredictionModel {

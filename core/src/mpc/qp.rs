@@ -5,112 +5,19 @@
 //!
 //! [`ConstrainedQp`] owns the condensed problem (rebuilt when a scheduled input gain changes),
 //! the bounds, and the solver-neutral data the QP backends need: the Hessian and constraint
-//! matrix in either [`Formulation`], sparse column storage ([`Csc`]), the per-step linear term
-//! and bounds, and the KKT residuals of an answer ([`KktResiduals`]).
+//! matrix for either choice of solver variables ([`QpVariables`]), in sparse column storage
+//! ([`Csc`](super::Csc)), and the per-step linear term and bounds. The KKT residuals of an
+//! answer are in `kkt.rs` ([`KktResiduals`](super::KktResiduals)).
 
-use super::law::LawError;
+use super::csc::Csc;
 use super::schedule::GainSchedule;
 use super::{
-    FirstMoveGains, HessianFactor, InputMap, InputMapKind, MpcError, PredictionModel, RegulatorQp,
-    RegulatorWeights, TrackingQp, TrackingWeights,
+    FirstMoveGains, HessianFactor, InputBounds, InputMap, InputMapKind, LawError, MpcError,
+    PredictionModel, RegulatorQp, RegulatorWeights, TrackingQp, TrackingWeights,
 };
 use crate::lti::Mat;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
-
-/// An input is counted as at its bound within this fraction of its bound range `ub − lb`.
-pub const ACTIVE_TOL: f64 = 1e-6;
-
-/// Per-input bounds `lb_i ≤ u_i ≤ ub_i` (finite, `lb_i < ub_i`), applied at every step of the
-/// horizon. Default `±1` (the quadrotor's inputs are normalised to [−1, 1]).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct InputBounds {
-    lower: Vec<f64>,
-    upper: Vec<f64>,
-}
-
-impl InputBounds {
-    /// Bounds from per-input lower and upper limits.
-    pub fn new(lower: Vec<f64>, upper: Vec<f64>) -> Result<Self, LawError> {
-        if lower.len() != upper.len() {
-            return Err(LawError::Bounds(format!(
-                "{} lower and {} upper limits: need one of each per input",
-                lower.len(),
-                upper.len()
-            )));
-        }
-        for (i, (l, u)) in lower.iter().zip(&upper).enumerate() {
-            if !l.is_finite() || !u.is_finite() {
-                return Err(LawError::Bounds(format!(
-                    "input {i}: limits must be finite, got [{l}, {u}]"
-                )));
-            }
-            if l >= u {
-                return Err(LawError::Bounds(format!(
-                    "input {i}: the lower limit {l} must be below the upper limit {u}"
-                )));
-            }
-        }
-        Ok(Self { lower, upper })
-    }
-
-    /// `±1` on each of `m` inputs (the default).
-    pub fn unit(m: usize) -> Self {
-        Self {
-            lower: vec![-1.0; m],
-            upper: vec![1.0; m],
-        }
-    }
-
-    /// `±limit` on each of `m` inputs.
-    pub fn symmetric(m: usize, limit: f64) -> Result<Self, LawError> {
-        Self::new(vec![-limit; m], vec![limit; m])
-    }
-
-    /// Number of inputs.
-    pub fn ninputs(&self) -> usize {
-        self.lower.len()
-    }
-
-    /// Lower limits.
-    pub fn lower(&self) -> &[f64] {
-        &self.lower
-    }
-
-    /// Upper limits.
-    pub fn upper(&self) -> &[f64] {
-        &self.upper
-    }
-
-    /// Whether every `u_i` lies in `[lb_i, ub_i]` (`u` of length m).
-    pub fn contains(&self, u: &[f64]) -> bool {
-        u.iter()
-            .zip(self.lower.iter().zip(&self.upper))
-            .all(|(v, (l, h))| *v >= *l && *v <= *h)
-    }
-
-    /// Clip `u` into the bounds in place (a NaN entry becomes 0 clipped into the bounds).
-    pub fn clip(&self, u: &mut [f64]) {
-        for (v, (l, h)) in u.iter_mut().zip(self.lower.iter().zip(&self.upper)) {
-            *v = if v.is_nan() {
-                0f64.clamp(*l, *h)
-            } else {
-                v.clamp(*l, *h)
-            };
-        }
-    }
-
-    /// Number of `u_i` at (within [`ACTIVE_TOL`]·(ub−lb)) or beyond a bound.
-    pub fn count_active(&self, u: &[f64]) -> u32 {
-        u.iter()
-            .zip(self.lower.iter().zip(&self.upper))
-            .filter(|(v, (l, h))| {
-                let tol = ACTIVE_TOL * (*h - *l);
-                **v >= *h - tol || **v <= *l + tol
-            })
-            .count() as u32
-    }
-}
 
 /// Which cost: regulator (eq. 5/6) or tracking (eq. 14–16), with its weights.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -182,9 +89,10 @@ impl Condensed {
     }
 }
 
-/// How the QP is handed to a solver.
+/// How the QP is handed to a solver: which variables the solver sees (the condensed decision,
+/// or the input sequence).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Formulation {
+pub enum QpVariables {
     /// The condensed decision itself (`ΔU` for tracking) with the constraint rows `T` (dense lower
     /// block-triangular for tracking) and right-hand sides `ub − S u_prev`, `lb − S u_prev` that
     /// change with `u_prev`.
@@ -195,110 +103,6 @@ pub enum Formulation {
     /// change of variables: same optimum, same multipliers. Identical to `Decision` for the
     /// regulator (`T = I`).
     Inputs,
-}
-
-/// A sparse matrix in compressed-column storage (0-based), solver-neutral.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Csc {
-    /// Rows.
-    pub rows: usize,
-    /// Columns.
-    pub cols: usize,
-    /// Column pointers (`cols + 1`).
-    pub colptr: Vec<usize>,
-    /// Row index of each stored entry.
-    pub rowval: Vec<usize>,
-    /// Value of each stored entry.
-    pub nzval: Vec<f64>,
-    /// Only the upper triangle is stored (a symmetric matrix).
-    pub upper: bool,
-}
-
-impl Csc {
-    /// The non-zero pattern of `m` (upper triangle and diagonal only if `upper`; the diagonal is
-    /// always stored then, so a later update may fill it).
-    pub fn from_dense(m: &Mat, upper: bool) -> Self {
-        let (rows, cols) = m.shape();
-        let mut colptr = Vec::with_capacity(cols + 1);
-        let mut rowval = Vec::new();
-        let mut nzval = Vec::new();
-        colptr.push(0);
-        for j in 0..cols {
-            let end = if upper { (j + 1).min(rows) } else { rows };
-            for i in 0..end {
-                let v = m[(i, j)];
-                if v != 0.0 || (upper && i == j) {
-                    rowval.push(i);
-                    nzval.push(v);
-                }
-            }
-            colptr.push(rowval.len());
-        }
-        Self {
-            rows,
-            cols,
-            colptr,
-            rowval,
-            nzval,
-            upper,
-        }
-    }
-
-    /// Number of stored entries.
-    pub fn nnz(&self) -> usize {
-        self.rowval.len()
-    }
-
-    /// Overwrite `out` (length nnz) with the entries of `m` at this pattern, without allocation.
-    /// Returns false (and leaves `out` partly written) if `m` has a non-zero outside the pattern
-    /// (in the upper triangle if `upper`) or a shape mismatch.
-    pub fn values_from_dense(&self, m: &Mat, out: &mut [f64]) -> bool {
-        if m.shape() != (self.rows, self.cols) || out.len() != self.nnz() {
-            return false;
-        }
-        for j in 0..self.cols {
-            let (s, e) = (self.colptr[j], self.colptr[j + 1]);
-            let end = if self.upper {
-                (j + 1).min(self.rows)
-            } else {
-                self.rows
-            };
-            let mut p = s;
-            for i in 0..end {
-                let v = m[(i, j)];
-                if p < e && self.rowval[p] == i {
-                    out[p] = v;
-                    p += 1;
-                } else if v != 0.0 {
-                    return false;
-                }
-            }
-        }
-        true
-    }
-}
-
-/// Relative KKT residuals of an answer `(U, λ)` of the QP (λ = signed multipliers of the input
-/// rows: `λ_i > 0` on the upper bound, `< 0` on the lower).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct KktResiduals {
-    /// `‖H U + q + Tᵀ λ‖∞ / max(1, ‖H U‖∞, ‖q‖∞, ‖Tᵀ λ‖∞)`.
-    pub stationarity: f64,
-    /// Largest bound violation of `u = T U + S u_prev`, over `max(1, max |bound|)`.
-    pub primal: f64,
-    /// `max_i |λ_i| · slack_i` on the side `λ_i` acts on, over `max(1, ‖λ‖∞) · max(1, ub − lb)`.
-    pub complementarity: f64,
-}
-
-impl KktResiduals {
-    /// The largest of the three.
-    pub fn max(&self) -> f64 {
-        self.stationarity.max(self.primal).max(self.complementarity)
-    }
-}
-
-fn inf_norm(v: &[f64]) -> f64 {
-    v.iter().fold(0.0, |a, x| a.max(x.abs()))
 }
 
 /// The constrained QP of the MPC step: condensed problem, bounds over the horizon, optional
@@ -615,6 +419,11 @@ impl ConstrainedQp {
         Ok(())
     }
 
+    /// The bounds repeated over the horizon, `(lower, upper)`, N·m each.
+    pub(crate) fn horizon_bounds(&self) -> (&[f64], &[f64]) {
+        (&self.lower_rep, &self.upper_rep)
+    }
+
     /// Whether an input sequence (N·m) satisfies the bounds at every step.
     pub fn sequence_within_bounds(&self, inputs: &[f64]) -> bool {
         inputs.len() == self.lower_rep.len()
@@ -624,24 +433,24 @@ impl ConstrainedQp {
                 .all(|(v, (l, h))| *v >= *l && *v <= *h)
     }
 
-    fn effective(&self, f: Formulation) -> Formulation {
+    fn effective(&self, f: QpVariables) -> QpVariables {
         if self.is_tracking() {
             f
         } else {
-            Formulation::Decision
+            QpVariables::Decision
         }
     }
 
     /// Whether the solver's constraints in formulation `f` are a box on its variable (`A = I`):
     /// always for the regulator, for tracking in the `Inputs` form.
-    pub fn is_box(&self, f: Formulation) -> bool {
-        !self.is_tracking() || f == Formulation::Inputs
+    pub fn is_box(&self, f: QpVariables) -> bool {
+        !self.is_tracking() || f == QpVariables::Inputs
     }
 
     /// The solver's Hessian: `H` (Decision) or `Dᵀ H D` (Inputs), dense symmetric.
-    pub fn solver_hessian(&self, f: Formulation) -> Mat {
+    pub fn solver_hessian(&self, f: QpVariables) -> Mat {
         let h = self.hessian();
-        if self.effective(f) == Formulation::Decision {
+        if self.effective(f) == QpVariables::Decision {
             return h.clone();
         }
         let (n, m) = (h.nrows(), self.ninputs());
@@ -674,10 +483,10 @@ impl ConstrainedQp {
     }
 
     /// The solver's constraint rows: `T` (Decision) or `I` (Inputs), N·m × N·m.
-    pub fn solver_constraints(&self, f: Formulation) -> Csc {
+    pub fn solver_constraints(&self, f: QpVariables) -> Csc {
         let t = match self.effective(f) {
-            Formulation::Decision => self.condensed.input_map().decision_matrix(),
-            Formulation::Inputs => {
+            QpVariables::Decision => self.condensed.input_map().decision_matrix(),
+            QpVariables::Inputs => {
                 InputMap::new(InputMapKind::Identity, self.ninputs(), self.horizon)
                     .decision_matrix()
             }
@@ -687,9 +496,9 @@ impl ConstrainedQp {
 
     /// The solver's linear term from the condensed `q`: `q` (Decision) or
     /// `Dᵀ (q − H E₀ u_prev)` (Inputs), without allocation.
-    pub fn solver_linear_into(&self, f: Formulation, q: &[f64], u_prev: &[f64], out: &mut [f64]) {
+    pub fn solver_linear_into(&self, f: QpVariables, q: &[f64], u_prev: &[f64], out: &mut [f64]) {
         let n = q.len();
-        if self.effective(f) == Formulation::Decision {
+        if self.effective(f) == QpVariables::Decision {
             out.copy_from_slice(q);
             return;
         }
@@ -716,14 +525,14 @@ impl ConstrainedQp {
     /// `lb`, `ub` (Inputs), repeated over the horizon, without allocation.
     pub fn solver_bounds_into(
         &self,
-        f: Formulation,
+        f: QpVariables,
         u_prev: &[f64],
         lo: &mut [f64],
         hi: &mut [f64],
     ) {
         lo.copy_from_slice(&self.lower_rep);
         hi.copy_from_slice(&self.upper_rep);
-        if self.effective(f) == Formulation::Decision && self.is_tracking() {
+        if self.effective(f) == QpVariables::Decision && self.is_tracking() {
             let m = self.ninputs();
             for (i, (l, h)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
                 *l -= u_prev[i % m];
@@ -734,8 +543,8 @@ impl ConstrainedQp {
 
     /// The condensed decision from the solver's variable: identity (Decision) or
     /// `U = D w − E₀ u_prev` (Inputs).
-    pub fn decision_from_solver(&self, f: Formulation, v: &[f64], u_prev: &[f64], out: &mut [f64]) {
-        if self.effective(f) == Formulation::Decision {
+    pub fn decision_from_solver(&self, f: QpVariables, v: &[f64], u_prev: &[f64], out: &mut [f64]) {
+        if self.effective(f) == QpVariables::Decision {
             out.copy_from_slice(v);
             return;
         }
@@ -753,12 +562,12 @@ impl ConstrainedQp {
     /// `w = T U + S u_prev`.
     pub fn solver_from_decision(
         &self,
-        f: Formulation,
+        f: QpVariables,
         decision: &[f64],
         u_prev: &[f64],
         out: &mut [f64],
     ) -> Result<(), LawError> {
-        if self.effective(f) == Formulation::Decision {
+        if self.effective(f) == QpVariables::Decision {
             out.copy_from_slice(decision);
             Ok(())
         } else {
@@ -774,262 +583,6 @@ impl ConstrainedQp {
             for a in (0..lambda.len().saturating_sub(m)).rev() {
                 out[a] += out[a + m];
             }
-        }
-    }
-
-    /// Relative KKT residuals of `(decision, λ)` for the linear term `q` and `u_prev`
-    /// (diagnostics; allocates).
-    pub fn kkt_residuals(
-        &self,
-        decision: &[f64],
-        q: &[f64],
-        u_prev: &[f64],
-        lambda: &[f64],
-    ) -> Result<KktResiduals, LawError> {
-        let n = self.ndecision();
-        for (what, v) in [("decision", decision), ("q", q), ("multipliers", lambda)] {
-            if v.len() != n {
-                return Err(LawError::Length {
-                    what,
-                    expected: n,
-                    got: v.len(),
-                });
-            }
-        }
-        let h = self.hessian();
-        let hu = h * nalgebra::DVector::from_column_slice(decision);
-        let mut tl = vec![0.0; n];
-        self.transpose_constraints_into(lambda, &mut tl);
-        let mut grad = vec![0.0; n];
-        for i in 0..n {
-            grad[i] = hu[i] + q[i] + tl[i];
-        }
-        let scale = 1f64.max(hu.amax()).max(inf_norm(q)).max(inf_norm(&tl));
-        let stationarity = inf_norm(&grad) / scale;
-        let mut w = vec![0.0; n];
-        self.inputs_into(decision, u_prev, &mut w)?;
-        let bscale = self
-            .lower_rep
-            .iter()
-            .chain(&self.upper_rep)
-            .fold(1f64, |a, b| a.max(b.abs()));
-        let range = self
-            .lower_rep
-            .iter()
-            .zip(&self.upper_rep)
-            .fold(1f64, |a, (l, h)| a.max(h - l));
-        let lscale = 1f64.max(inf_norm(lambda));
-        let mut primal = 0f64;
-        let mut comp = 0f64;
-        for i in 0..n {
-            let (l, h) = (self.lower_rep[i], self.upper_rep[i]);
-            primal = primal.max(w[i] - h).max(l - w[i]);
-            let slack = if lambda[i] >= 0.0 { h - w[i] } else { w[i] - l };
-            comp = comp.max((lambda[i].abs() * slack).abs());
-        }
-        Ok(KktResiduals {
-            stationarity,
-            primal: primal.max(0.0) / bscale,
-            complementarity: comp / (lscale * range),
-        })
-    }
-}
-
-/// In-place Cholesky `A = L Lᵀ` of the leading `n×n` block of `a` (column-major, lower part
-/// used and overwritten); left-looking by columns, skipping zero multipliers (so a matrix that
-/// is block diagonal up to a permutation costs only its blocks). False on a non-positive pivot.
-fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
-    for j in 0..n {
-        for k in 0..j {
-            let ljk = a[k * n + j];
-            if ljk != 0.0 {
-                let (left, right) = a.split_at_mut(j * n);
-                let colk = &left[k * n + j..k * n + n];
-                let colj = &mut right[j..n];
-                for (x, y) in colj.iter_mut().zip(colk) {
-                    *x -= ljk * y;
-                }
-            }
-        }
-        let d = a[j * n + j];
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let d = d.sqrt();
-        for x in &mut a[j * n + j..j * n + n] {
-            *x /= d;
-        }
-    }
-    true
-}
-
-/// Solve `L Lᵀ x = b` in place with the factor of [`cholesky_in_place`].
-fn cholesky_solve_in_place(l: &[f64], n: usize, b: &mut [f64]) {
-    for j in 0..n {
-        b[j] /= l[j * n + j];
-        let bj = b[j];
-        for (bi, lij) in b[j + 1..n].iter_mut().zip(&l[j * n + j + 1..j * n + n]) {
-            *bi -= lij * bj;
-        }
-    }
-    for j in (0..n).rev() {
-        let s: f64 = l[j * n + j + 1..j * n + n]
-            .iter()
-            .zip(&b[j + 1..n])
-            .map(|(a, x)| a * x)
-            .sum();
-        b[j] = (b[j] - s) / l[j * n + j];
-    }
-}
-
-/// Active-set polish of a box-constrained QP `min ½ vᵀ P v + cᵀ v`, `lo ≤ v ≤ hi` (the
-/// constrained MPC step in a box formulation): given a guess of which bounds are active (from an
-/// interior-point answer), fix those variables at their bounds, solve the reduced equality
-/// system `P_FF v_F = −(c_F + P_FA v_A)` by Cholesky, and accept the result only if it is an
-/// exact KKT point: `v_F` within the bounds and the multipliers `λ_A = −(P v + c)_A` of the
-/// right sign (`≥ 0` on upper, `≤ 0` on lower bounds). Up to three corrective passes
-/// (wrong-sign multipliers freed, violated free variables fixed) are tried. Buffers are preallocated.
-#[derive(Clone, Debug)]
-pub struct BoxPolisher {
-    n: usize,
-    side: Vec<i8>,
-    free: Vec<usize>,
-    chol: Vec<f64>,
-    rhs: Vec<f64>,
-    v: Vec<f64>,
-    lambda: Vec<f64>,
-}
-
-/// Relative tolerance of the polish's feasibility and multiplier-sign checks.
-const POLISH_TOL: f64 = 1e-9;
-/// Passes of the polish (the first from the guess, then corrective ones).
-const POLISH_PASSES: usize = 4;
-
-impl BoxPolisher {
-    /// Buffers for `n` variables.
-    pub fn new(n: usize) -> Self {
-        Self {
-            n,
-            side: vec![0; n],
-            free: Vec::with_capacity(n),
-            chol: vec![0.0; n * n],
-            rhs: vec![0.0; n],
-            v: vec![0.0; n],
-            lambda: vec![0.0; n],
-        }
-    }
-
-    /// The active-set guess to fill before [`polish`](Self::polish): `+1` upper bound active,
-    /// `−1` lower, `0` free.
-    pub fn side_mut(&mut self) -> &mut [i8] {
-        &mut self.side
-    }
-
-    /// The active set of the last pass (after a successful polish: the optimum's).
-    pub fn side(&self) -> &[i8] {
-        &self.side
-    }
-
-    /// The polished solution (valid after `polish` returned true).
-    pub fn solution(&self) -> &[f64] {
-        &self.v
-    }
-
-    /// Its signed multipliers `λ = −(P v + c)` on the active variables, 0 on the free ones.
-    pub fn multipliers(&self) -> &[f64] {
-        &self.lambda
-    }
-
-    /// Polish from the current guess; true if an exact KKT point was found.
-    pub fn polish(&mut self, p: &Mat, c: &[f64], lo: &[f64], hi: &[f64]) -> bool {
-        self.polish_passes(p, c, lo, hi, POLISH_PASSES)
-    }
-
-    /// [`polish`](Self::polish) with at most `passes` passes (each one Cholesky factorisation).
-    pub fn polish_passes(
-        &mut self,
-        p: &Mat,
-        c: &[f64],
-        lo: &[f64],
-        hi: &[f64],
-        passes: usize,
-    ) -> bool {
-        (0..passes).any(|_| self.try_once(p, c, lo, hi).is_ok())
-    }
-
-    fn try_once(&mut self, p: &Mat, c: &[f64], lo: &[f64], hi: &[f64]) -> Result<(), ()> {
-        let n = self.n;
-        self.free.clear();
-        for i in 0..n {
-            match self.side[i] {
-                1 => self.v[i] = hi[i],
-                -1 => self.v[i] = lo[i],
-                _ => self.free.push(i),
-            }
-        }
-        let nf = self.free.len();
-        let ps = p.as_slice();
-        if nf > 0 {
-            // rhs_F = −(c_F + P_FA v_A); chol = P_FF
-            for (a, &i) in self.free.iter().enumerate() {
-                let mut r = -c[i];
-                for j in 0..n {
-                    if self.side[j] != 0 {
-                        r -= ps[j * n + i] * self.v[j];
-                    }
-                }
-                self.rhs[a] = r;
-                for (b, &j) in self.free.iter().enumerate() {
-                    self.chol[b * nf + a] = ps[j * n + i];
-                }
-            }
-            if !cholesky_in_place(&mut self.chol[..nf * nf], nf) {
-                return Err(());
-            }
-            cholesky_solve_in_place(&self.chol[..nf * nf], nf, &mut self.rhs[..nf]);
-            for (a, &i) in self.free.iter().enumerate() {
-                self.v[i] = self.rhs[a];
-            }
-        }
-        // multipliers and checks
-        let scale = c.iter().fold(1f64, |a, x| a.max(x.abs()));
-        let mut ok = true;
-        for i in 0..n {
-            let g: f64 = ps[i * n..(i + 1) * n]
-                .iter()
-                .zip(&self.v)
-                .map(|(a, x)| a * x)
-                .sum::<f64>()
-                + c[i];
-            let range = hi[i] - lo[i];
-            match self.side[i] {
-                0 => {
-                    self.lambda[i] = 0.0;
-                    let tol = POLISH_TOL * range;
-                    if self.v[i] > hi[i] + tol {
-                        self.side[i] = 1;
-                        ok = false;
-                    } else if self.v[i] < lo[i] - tol {
-                        self.side[i] = -1;
-                        ok = false;
-                    } else {
-                        self.v[i] = self.v[i].clamp(lo[i], hi[i]);
-                    }
-                }
-                s => {
-                    let lam = -g;
-                    self.lambda[i] = lam;
-                    if (s as f64) * lam < -POLISH_TOL * scale {
-                        self.side[i] = 0;
-                        ok = false;
-                    }
-                }
-            }
-        }
-        if ok && self.v.iter().all(|x| x.is_finite()) {
-            Ok(())
-        } else {
-            Err(())
         }
     }
 }

@@ -1,11 +1,12 @@
 //! Regulator form (eq. 5/6): `min Σ_{i=0}^{N−1} [x_n(i)ᵀ Q x_n(i) + u(i)ᵀ R u(i)] + x_n(N)ᵀ P x_n(N)`
 //! over `U = [u(0); …; u(N−1)]`, with the disturbance predicted autonomously.
 
+use super::check::{check_out, check_vec};
 use super::condense::{
-    adjoint_stack, check_out, check_vec, check_weight, free_response_nominal, gemv_acc,
-    markov_nominal, mul, quadratic_value, rescaled_factor, scaled_rows, structured_qr,
-    toeplitz_gram, StackedLs,
+    adjoint_stack, check_weight, free_response_nominal, gemv_acc, markov_nominal, mul,
+    quadratic_value, rescaled_factor, scaled_rows, toeplitz_gram,
 };
+use super::qr::{structured_qr, StackedLs};
 use super::gains::{FirstMoveGains, MoveKind};
 use super::input_map::{InputMap, InputMapKind};
 use super::{HessianFactor, MpcError, PredictionModel, SolveMethod};
@@ -46,7 +47,7 @@ impl RegulatorWeights {
     /// `Q = Cᵀ C` for an output map `C` on `x_n` (e.g. `C_control`), `R = ρ I_m`, terminal `P`.
     pub fn from_output(c: &Mat, m: usize, rho: f64, p: Mat) -> Result<Self, MpcError> {
         check_rho(rho)?;
-        super::model::check_finite("C", c)?;
+        super::check::check_finite("C", c)?;
         Ok(Self {
             q: c.transpose() * c,
             r: Mat::identity(m, m) * rho,
@@ -94,8 +95,8 @@ impl RegulatorQp {
             .map(|(i, mi)| mul(if i == last { &pw.w } else { &qw.w }, mi))
             .collect();
         let f_x = adjoint_stack(model.a_nk(), model.b_nk(), &y);
-        super::model::check_finite("H (condensed Hessian)", &h)?;
-        super::model::check_finite("F_x", &f_x)?;
+        super::check::check_finite("H (condensed Hessian)", &h)?;
+        super::check::check_finite("F_x", &f_x)?;
         // the same problem as weighted least squares, triangularised by the structured QR
         let mw: Vec<Mat> = g.iter().map(|gt| mul(&qw.s, gt)).collect();
         let mwn: Vec<Mat> = g.iter().map(|gt| mul(&pw.s, gt)).collect();

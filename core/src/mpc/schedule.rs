@@ -2,7 +2,7 @@
 //! given as a piecewise-linear table, and the prediction input matrix
 //! `B(u(k−1)) = B_nk · diag(k_i(|u_i(k−1)|) / k_i(0))`, held over the horizon.
 
-use super::law::LawError;
+use super::LawError;
 use crate::lti::Mat;
 use serde::{Deserialize, Serialize};
 

@@ -3,11 +3,12 @@
 //! `Σ_{i=1}^{N−1} e_z(i)ᵀ Q_z e_z(i) + e_z(N)ᵀ P_z e_z(N) + Σ_{i=0}^{N−1} Δu(i)ᵀ R Δu(i)`,
 //! `e_z(i) = C_control x_n(i) − r(i)`, reference preview rows `r(1..N)`.
 
+use super::check::{check_out, check_vec};
 use super::condense::{
-    adjoint_stack, check_out, check_vec, check_weight, free_response_nominal, gemv_acc,
-    markov_nominal, mul, quadratic_value, rescaled_factor, scaled_rows, structured_qr,
-    toeplitz_gram, StackedLs,
+    adjoint_stack, check_weight, free_response_nominal, gemv_acc, markov_nominal, mul,
+    quadratic_value, rescaled_factor, scaled_rows, toeplitz_gram,
 };
+use super::qr::{structured_qr, StackedLs};
 use super::gains::{FirstMoveGains, MoveKind};
 use super::input_map::{InputMap, InputMapKind};
 use super::regulator::check_rho;
@@ -172,7 +173,7 @@ impl TrackingQp {
             ("F_u", &f_u),
             ("F_r", &f_r),
         ] {
-            super::model::check_finite(what, mat)?;
+            super::check::check_finite(what, mat)?;
         }
 
         // the same problem as weighted least squares; x and u_prev are carried through the QR

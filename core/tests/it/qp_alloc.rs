@@ -49,7 +49,7 @@ fn steps_allocate_only_inside_the_solver() {
     let settings = ClarabelSettings::default().solver_settings().unwrap();
     let n = qp.ndecision();
     let p =
-        ltrmpc::mpc::Csc::from_dense(&qp.solver_hessian(ltrmpc::mpc::Formulation::Inputs), true);
+        ltrmpc::mpc::Csc::from_dense(&qp.solver_hessian(ltrmpc::mpc::QpVariables::Inputs), true);
     let pc = clarabel::algebra::CscMatrix::new(n, n, p.colptr, p.rowval, p.nzval);
     // [I; −I]
     let a = clarabel::algebra::CscMatrix::new(

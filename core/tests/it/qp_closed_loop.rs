@@ -210,7 +210,7 @@ fn aggressive_waypoint_run_every_clarabel_answer_is_a_kkt_point_and_agrees_with_
                 name: "osqp".into(),
                 crate_version: String::new(),
                 settings: serde_json::Value::Null,
-                formulation: ltrmpc::mpc::Formulation::Inputs,
+                formulation: ltrmpc::mpc::QpVariables::Inputs,
             },
             0.06,
             "replay",
@@ -343,7 +343,7 @@ fn a_qp_stopped_early_falls_back_to_the_clipped_least_squares_input() {
     // fixed-at-build settings cannot be changed
     assert!(law
         .update_settings(ClarabelSettings {
-            formulation: ltrmpc::mpc::Formulation::Decision,
+            formulation: ltrmpc::mpc::QpVariables::Decision,
             ..Default::default()
         })
         .is_err());

@@ -5,7 +5,7 @@ use crate::qp_support;
 
 use ltrmpc::lti::Mat;
 use ltrmpc::mpc::{
-    BoxPolisher, ConstrainedQp, Csc, Formulation, InputBounds, QpForm, RegulatorWeights,
+    BoxPolisher, ConstrainedQp, Csc, QpVariables, InputBounds, QpForm, RegulatorWeights,
 };
 use nalgebra::DVector;
 use qp_support::*;
@@ -29,15 +29,15 @@ fn inputs_formulation_is_the_exact_change_of_variables() {
     let h = qp.hessian();
     // P_w = Dᵀ H D
     let pw = d.transpose() * h * &d;
-    let got = qp.solver_hessian(Formulation::Inputs);
+    let got = qp.solver_hessian(QpVariables::Inputs);
     assert!((&got - &pw).amax() <= 1e-12 * pw.amax());
     assert_eq!(got, got.transpose());
-    assert_eq!(&qp.solver_hessian(Formulation::Decision), h);
+    assert_eq!(&qp.solver_hessian(QpVariables::Decision), h);
     // q_w = Dᵀ (q − H E₀ u_prev): check on the cost itself, J(U) = J_w(w) + const
     let q: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
     let u_prev = [0.3, -0.4];
     let mut qw = vec![0.0; n];
-    qp.solver_linear_into(Formulation::Inputs, &q, &u_prev, &mut qw);
+    qp.solver_linear_into(QpVariables::Inputs, &q, &u_prev, &mut qw);
     let cost = |u: &[f64]| qp.objective(u, &q).unwrap();
     let cost_w = |w: &DVector<f64>| {
         0.5 * w.dot(&(&pw * w)) + w.iter().zip(&qw).map(|(a, b)| a * b).sum::<f64>()
@@ -61,10 +61,10 @@ fn inputs_formulation_is_the_exact_change_of_variables() {
         offset = Some(c);
         // round trip decision → solver variable → decision
         let mut v = vec![0.0; n];
-        qp.solver_from_decision(Formulation::Inputs, &du, &u_prev, &mut v)
+        qp.solver_from_decision(QpVariables::Inputs, &du, &u_prev, &mut v)
             .unwrap();
         let mut back = vec![0.0; n];
-        qp.decision_from_solver(Formulation::Inputs, &v, &u_prev, &mut back);
+        qp.decision_from_solver(QpVariables::Inputs, &v, &u_prev, &mut back);
         assert!(max_abs_diff(&back, &du) < 1e-13);
         // Tᵀ λ
         let mut tl = vec![0.0; n];
@@ -73,9 +73,9 @@ fn inputs_formulation_is_the_exact_change_of_variables() {
         assert!(max_abs_diff(&tl, want.as_slice()) < 1e-13);
     }
     // constraint matrices
-    let ci = qp.solver_constraints(Formulation::Inputs);
+    let ci = qp.solver_constraints(QpVariables::Inputs);
     assert_eq!(ci.nnz(), n);
-    let cd = qp.solver_constraints(Formulation::Decision);
+    let cd = qp.solver_constraints(QpVariables::Decision);
     assert_eq!(cd.nnz(), m * 12 * 13 / 2);
     let _ = m;
 }
@@ -91,20 +91,20 @@ fn regulator_formulations_coincide() {
         p: q,
     };
     let qp = ConstrainedQp::new(model, QpForm::Regulator(w), 8, InputBounds::unit(2)).unwrap();
-    assert!(qp.is_box(Formulation::Decision) && qp.is_box(Formulation::Inputs));
+    assert!(qp.is_box(QpVariables::Decision) && qp.is_box(QpVariables::Inputs));
     assert_eq!(
-        qp.solver_hessian(Formulation::Inputs),
-        qp.solver_hessian(Formulation::Decision)
+        qp.solver_hessian(QpVariables::Inputs),
+        qp.solver_hessian(QpVariables::Decision)
     );
     let q: Vec<f64> = (0..16).map(|i| i as f64 - 7.0).collect();
     let mut a = vec![0.0; 16];
-    qp.solver_linear_into(Formulation::Inputs, &q, &[0.5, 0.5], &mut a);
+    qp.solver_linear_into(QpVariables::Inputs, &q, &[0.5, 0.5], &mut a);
     assert_eq!(
         a, q,
         "the regulator's linear term does not depend on u_prev"
     );
     let (mut lo, mut hi) = (vec![0.0; 16], vec![0.0; 16]);
-    qp.solver_bounds_into(Formulation::Decision, &[0.5, 0.5], &mut lo, &mut hi);
+    qp.solver_bounds_into(QpVariables::Decision, &[0.5, 0.5], &mut lo, &mut hi);
     assert!(lo.iter().all(|v| *v == -1.0) && hi.iter().all(|v| *v == 1.0));
 }
 

@@ -8,7 +8,7 @@ use crate::common;
 use common::{load, FixMat};
 use ltrmpc::lti::Mat;
 use ltrmpc::mpc::{
-    ClarabelLaw, ClarabelSettings, ConstrainedQp, Formulation, InputBounds, Law, PredictionModel,
+    ClarabelLaw, ClarabelSettings, ConstrainedQp, QpVariables, InputBounds, Law, PredictionModel,
     QpForm, RegulatorWeights, StepStatus, TrackingWeights, UnconstrainedLaw,
 };
 use serde::Deserialize;
@@ -138,10 +138,10 @@ fn condensed_data_match_the_dense_construction() {
             c.name
         );
         let (mut lo, mut hi) = (vec![0.0; qp.ndecision()], vec![0.0; qp.ndecision()]);
-        qp.solver_bounds_into(Formulation::Decision, up, &mut lo, &mut hi);
+        qp.solver_bounds_into(QpVariables::Decision, up, &mut lo, &mut hi);
         assert!(max_abs_diff(&lo, &c.lo) < 1e-14 && max_abs_diff(&hi, &c.hi) < 1e-14);
         // the Inputs formulation has the same optimum: its bounds are the plain box
-        qp.solver_bounds_into(Formulation::Inputs, up, &mut lo, &mut hi);
+        qp.solver_bounds_into(QpVariables::Inputs, up, &mut lo, &mut hi);
         assert_eq!(lo, c.lower.repeat(c.horizon));
         assert_eq!(hi, c.upper.repeat(c.horizon));
     }
@@ -243,7 +243,7 @@ fn decision_formulation_matches_too() {
     for c in &file.cases {
         let qp = build(c);
         let settings = ClarabelSettings {
-            formulation: Formulation::Decision,
+            formulation: QpVariables::Decision,
             ..Default::default()
         };
         let mut law = ClarabelLaw::new(qp.clone(), settings).unwrap();

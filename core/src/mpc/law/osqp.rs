@@ -5,8 +5,8 @@
 //! clipped least-squares fallback as the Clarabel law.
 
 use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
-use super::law::{LastSolve, Law, LawError, StepInfo, StepStatus};
-use super::qp::{ConstrainedQp, Csc, Formulation};
+use super::{LastSolve, Law, StepInfo, StepStatus};
+use crate::mpc::{ConstrainedQp, Csc, LawError, QpVariables};
 use osqp::{CscMatrix, Problem, Settings, Status};
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
@@ -15,7 +15,7 @@ use std::borrow::Cow;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct OsqpSettings {
     /// How the QP is handed to OSQP.
-    pub formulation: Formulation,
+    pub formulation: QpVariables,
     /// Take the exact unconstrained shortcut when it is feasible.
     pub shortcut: bool,
     /// Warm-start from the previous solution shifted one step.
@@ -34,15 +34,11 @@ pub struct OsqpSettings {
 
 impl Default for OsqpSettings {
     /// `eps_abs = eps_rel = 1e-8`, polishing with 10 refinement steps, 20 000 iterations, the
-    /// `Inputs` (box) formulation, shifted warm start. Measured on the aggressive waypoint run
-    /// of the tracking study (docs/quadrotor.md, N = 50, 339 QP steps; `qp_closed_loop` test): at
-    /// 1e-6 the first move differs from the exact (KKT-checked) optimum by up to 7.9e-4 and the
-    /// planned sequence by 3e-2 (OSQP's polish fails on ill-conditioned steps); at 1e-7 by 4.6e-6
-    /// and 2.7e-3; at 1e-8 the polish succeeds on every step (6e-13 and 4e-12) with at most
-    /// 6 675 iterations, for about 1.8× the median step time of 1e-6.
+    /// `Inputs` (box) formulation, shifted warm start (the tolerance chosen by measurement:
+    /// BENCHMARKS.md §`mpc::law::osqp`).
     fn default() -> Self {
         Self {
-            formulation: Formulation::Inputs,
+            formulation: QpVariables::Inputs,
             shortcut: true,
             warm_start: true,
             max_iter: 20_000,
@@ -204,7 +200,7 @@ impl OsqpBackend {
             self.y_warm[i] = if i + m < n { self.y_last[i + m] } else { 0.0 };
         }
         // shifted inputs → condensed decision → solver variable (for this step's u_prev)
-        qp.decision_from_solver(Formulation::Inputs, &self.shifted, u_prev, &mut self.x_warm);
+        qp.decision_from_solver(QpVariables::Inputs, &self.shifted, u_prev, &mut self.x_warm);
         self.shifted.copy_from_slice(&self.x_warm);
         qp.solver_from_decision(
             self.settings.formulation,

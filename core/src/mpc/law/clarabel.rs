@@ -1,5 +1,5 @@
 //! The constrained law by Clarabel (interior point): the solver is built once per law and kept;
-//! each step updates only the linear term `q` (and, in the [`Formulation::Decision`] form of the
+//! each step updates only the linear term `q` (and, in the [`QpVariables::Decision`] form of the
 //! tracking problem, the constraint right-hand side `b`), after the exact shortcut: if the
 //! unconstrained optimum `U* = −H⁻¹ q` satisfies the bounds over the whole horizon it *is* the
 //! constrained optimum (the QP is convex and `U*` minimises it over a superset), and the solver
@@ -14,45 +14,21 @@
 //! factorisation per step)
 //! and keeps the result only if it is an exact KKT point of the box QP — feasible, multipliers
 //! of the right sign — which for a convex QP *is* the optimum. Otherwise Clarabel solves the
-//! step as before. On the aggressive quadrotor run it answers 322 of the 339 QP steps, each the
-//! same optimum as the interior-point law's polished answer (`server/tests/qp_closed_loop.rs`),
-//! and the per-step median of the QP steps drops from 1.2–2.1 ms to 0.20–0.37 ms (BENCHMARKS.md,
-//! 2026-12-17). Such a step reports
-//! `iterations = 0` with `unconstrained_feasible = false`, and no solver time.
+//! step as before. Such a step reports `iterations = 0` with `unconstrained_feasible = false`,
+//! and no solver time (measured cost and hit rate: BENCHMARKS.md §`mpc::law::clarabel`).
 //!
 //! Clarabel form: `min ½ vᵀ P v + q_vᵀ v` s.t. `A_c v + s = b`, `s ∈ ℝ₊^{2Nm}` with
 //! `A_c = [A; −A]`, `b = [hi; −lo]` (the bounds `lo ≤ A v ≤ hi` as a pair of non-negative cones),
 //! `P` upper-triangular CSC. Data updating requires presolve off (it would drop rows) and no
 //! dropped structural zeros; both are forced here.
 //!
-//! **Settings (chosen by measurement).** Aggressive quadrotor run (tracking, N = 50, ρ = 1e-3,
-//! ±1 bounds, 164 of 200 steps needing the solver), release build, shared and noisy machine;
-//! median solver time per step, worst KKT residual ([`KktResiduals`](super::KktResiduals)), worst
-//! first-move difference to a 1e-12-tolerance reference solve:
-//!
-//! | variant | median | mean iterations | worst KKT | worst Δu(k) |
-//! |---|---|---|---|---|
-//! | `Decision` form (`A = [T; −T]`), Clarabel defaults | 4.0 ms | 11.1 | 6.7e-7 | – |
-//! | `Inputs` form (box), Clarabel defaults | 1.3 ms | 9.4 | 2.2e-7 | 8.6e-5 |
-//! | `Inputs`, no iterative refinement | 0.94 ms | 9.4 | 2.2e-7 | 8.6e-5 |
-//! | `Inputs`, faer instead of qdldl, no refinement | 1.13 ms | 9.4 | 2.2e-7 | – |
-//! | `Inputs`, no refinement, tolerances 1e-9 | 1.00 ms | 10.0 | 3.1e-8 | 5.4e-6 |
-//! | `Inputs`, no refinement, **polish** | 0.96 ms | 9.4 | 3e-15 | 1e-8 |
-//! | `Inputs`, no refinement, polish, tolerances 1e-7 | 0.92 ms | 8.6 | 3e-15 | 1e-8 |
-//! | `Inputs`, no refinement, polish, tolerances 1e-6 | 0.84 ms | 7.9 | 6.5e-7 | 2.3e-6 |
-//!
-//! The problem is ill-conditioned (`κ(H) ≈ 3e6`, `κ(Dᵀ H D) ≈ 2e5`): at tolerance 1e-8 the
-//! interior-point answer's late-horizon inputs are only good to about 1e-2 and its first move to
-//! 1e-4. Hence the defaults: `Inputs` form, qdldl, iterative refinement off (30 % of the time, no
-//! accuracy gained), tolerances 1e-8 (so that even an unpolished answer meets the 1e-6 KKT
-//! target), the active-set polish (about 40 µs: all 164 answers become exact KKT points),
-//! equilibration on (done once at setup), 50 iterations (at most 12 seen). A fresh solve would
-//! additionally pay about 0.25 ms of setup.
-//! (The table measures Clarabel itself: the warm active-set stage did not exist then.)
+//! **Settings.** The defaults — `Inputs` form, qdldl without iterative refinement, tolerances
+//! 1e-8, the active-set polish, equilibration on, 50 iterations — were chosen by measuring the
+//! variants on the aggressive quadrotor run (measured cost: BENCHMARKS.md §`mpc::law::clarabel`).
 
 use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
-use super::law::{LastSolve, Law, LawError, StepInfo, StepStatus};
-use super::qp::{BoxPolisher, ConstrainedQp, Csc, Formulation};
+use super::{LastSolve, Law, StepInfo, StepStatus};
+use crate::mpc::{BoxPolisher, ConstrainedQp, Csc, LawError, QpVariables};
 use crate::lti::Mat;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -64,7 +40,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ClarabelSettings {
     /// How the QP is handed to Clarabel.
-    pub formulation: Formulation,
+    pub formulation: QpVariables,
     /// Take the exact unconstrained shortcut when it is feasible.
     pub shortcut: bool,
     /// Polish the interior-point answer on its active set (box formulations only, see
@@ -95,12 +71,12 @@ pub struct ClarabelSettings {
 }
 
 impl Default for ClarabelSettings {
-    /// Measured choice (see the module docs): the `Inputs` formulation (box constraints, a third
+    /// Measured choice (BENCHMARKS.md §`mpc::law::clarabel`): the `Inputs` formulation (box constraints, a third
     /// of the `Decision` form's time), qdldl without iterative refinement, equilibration on,
     /// tolerances 1e-8 (Clarabel's defaults), 50 iterations.
     fn default() -> Self {
         Self {
-            formulation: Formulation::Inputs,
+            formulation: QpVariables::Inputs,
             shortcut: true,
             polish: true,
             warm_active_set: true,

@@ -1,68 +1,27 @@
-//! Per-step control laws: the common output type, the [`Law`] trait and the unconstrained law.
+//! Per-step control laws: the common output types, the [`Law`] trait and the fallback helpers
+//! of the QP backends.
 //!
 //! A law turns `(x, u(k−1), reference)` into `u(k)`, writing it into a caller-supplied buffer and
-//! returning a [`StepInfo`]. Three backends: [`UnconstrainedLaw`] (precomputed first-move gains of
-//! eq. 6 / eq. 16), [`ClarabelLaw`](super::ClarabelLaw) (the constrained QP by an interior-point
-//! solver kept between steps) and, with the cargo feature `osqp`, `OsqpLaw` (ADMM, warm-started).
+//! returning a [`StepInfo`]. Three backends: [`UnconstrainedLaw`] (`unconstrained.rs`,
+//! precomputed first-move gains of eq. 6 / eq. 16), [`ClarabelLaw`] (`clarabel.rs`, the
+//! constrained QP by an interior-point solver kept between steps) and, with the cargo feature
+//! `osqp`, `OsqpLaw` (`osqp.rs`, ADMM, warm-started); the two QP laws share the step skeleton of
+//! `driver.rs`.
 
-use super::qp::ConstrainedQp;
-use super::MpcError;
+mod clarabel;
+mod driver;
+#[cfg(feature = "osqp")]
+mod osqp;
+mod unconstrained;
+
+pub use clarabel::{ClarabelLaw, ClarabelSettings};
+#[cfg(feature = "osqp")]
+pub use osqp::{OsqpLaw, OsqpSettings};
+pub use unconstrained::UnconstrainedLaw;
+
+use super::{ConstrainedQp, LawError};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
-
-/// Errors of the per-step laws, the constrained QP data and the gain schedule.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum LawError {
-    /// An error of the condensed prediction data.
-    #[error(transparent)]
-    Mpc(#[from] MpcError),
-    /// A vector has the wrong length.
-    #[error("{what}: expected {expected} entries, got {got}")]
-    Length {
-        /// Which vector.
-        what: &'static str,
-        /// Expected length.
-        expected: usize,
-        /// Actual length.
-        got: usize,
-    },
-    /// NaN or ±Inf in a per-step vector.
-    #[error("{what}: contains NaN or Inf")]
-    NonFiniteInput {
-        /// Which vector.
-        what: &'static str,
-    },
-    /// The reference has neither the preview length `N·p` nor the held length `p`.
-    #[error(
-        "reference: expected {preview} values (an N·p preview, row i = r(k+i)) or {held} \
-         (held over the horizon), got {got}"
-    )]
-    Reference {
-        /// `N·p`.
-        preview: usize,
-        /// `p`.
-        held: usize,
-        /// Actual length.
-        got: usize,
-    },
-    /// Invalid input bounds.
-    #[error("input bounds: {0}")]
-    Bounds(String),
-    /// Invalid gain schedule.
-    #[error("gain schedule: {0}")]
-    Schedule(String),
-    /// Invalid solver settings.
-    #[error("solver settings: {0}")]
-    Settings(String),
-    /// The QP solver could not be set up or updated.
-    #[error("QP solver {solver}: {message}")]
-    Solver {
-        /// Which solver.
-        solver: &'static str,
-        /// What went wrong.
-        message: String,
-    },
-}
 
 /// How the input of a step was obtained (the service's `SolveStatus`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -101,7 +60,7 @@ pub struct StepInfo {
 
 /// `u(k)` with its [`StepInfo`] (the allocating convenience form of [`Law::step`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct StepOutput {
+pub struct LawOutput {
     /// The input to apply, `m` values.
     pub u: Vec<f64>,
     /// How it was obtained.
@@ -163,10 +122,10 @@ pub trait Law {
         x: &[f64],
         u_prev: &[f64],
         reference: &[f64],
-    ) -> Result<StepOutput, LawError> {
+    ) -> Result<LawOutput, LawError> {
         let mut u = vec![0.0; self.qp().ninputs()];
         let info = self.step(x, u_prev, reference, &mut u)?;
-        Ok(StepOutput { u, info })
+        Ok(LawOutput { u, info })
     }
 
     /// The QP of the last step and its answer (QP backends; `None` for the unconstrained law or
@@ -203,67 +162,4 @@ pub(crate) fn clipped_fallback(
 /// Microseconds since `start`.
 pub(crate) fn elapsed_us(start: Instant) -> f64 {
     start.elapsed().as_secs_f64() * 1e6
-}
-
-/// The unconstrained law: `u(k)` from the precomputed first-move gains (eq. 6 / eq. 14–16 without
-/// constraints, `u(k) = u(k−1) + Δu(0)` for tracking). No factorisation per step unless the input
-/// gain is scheduled (then `H`/`F` are rebuilt when `B(u(k−1))` changes).
-#[derive(Clone, Debug)]
-pub struct UnconstrainedLaw {
-    qp: ConstrainedQp,
-    clip: bool,
-}
-
-impl UnconstrainedLaw {
-    /// The law for `qp`; with `clip` the output is clipped to the bounds (as the actuator would).
-    pub fn new(qp: ConstrainedQp, clip: bool) -> Self {
-        Self { qp, clip }
-    }
-
-    /// Whether the output is clipped to the bounds.
-    pub fn clips(&self) -> bool {
-        self.clip
-    }
-}
-
-impl Law for UnconstrainedLaw {
-    fn name(&self) -> &'static str {
-        "unconstrained"
-    }
-
-    fn qp(&self) -> &ConstrainedQp {
-        &self.qp
-    }
-
-    fn step(
-        &mut self,
-        x: &[f64],
-        u_prev: &[f64],
-        reference: &[f64],
-        u_out: &mut [f64],
-    ) -> Result<StepInfo, LawError> {
-        let start = Instant::now();
-        self.qp.check_step(x, u_prev, reference, u_out)?;
-        let rebuilt = self.qp.apply_schedule(u_prev)?;
-        self.qp.first_move_input_into(x, u_prev, reference, u_out)?;
-        let bounds = self.qp.bounds();
-        // finite inputs can still overflow (a huge state): then clip whatever the setting
-        let finite = u_out.iter().all(|v| v.is_finite());
-        if self.clip || !finite {
-            bounds.clip(u_out);
-        }
-        let active = bounds.count_active(u_out);
-        Ok(StepInfo {
-            status: if finite {
-                StepStatus::Optimal
-            } else {
-                StepStatus::Fallback
-            },
-            iterations: 0,
-            solve_time_us: elapsed_us(start),
-            unconstrained_feasible: false,
-            active_bounds: active,
-            rebuilt,
-        })
-    }
 }

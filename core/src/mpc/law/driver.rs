@@ -3,12 +3,12 @@
 //! QP to a [`QpBackend`], map its answer back to the condensed decision and the inputs, and fall
 //! back to the clipped least-squares input when there is no usable answer.
 
-use super::law::{clipped_fallback, elapsed_us, LastSolve, LawError, StepInfo, StepStatus};
-use super::qp::{ConstrainedQp, Formulation};
+use super::{clipped_fallback, elapsed_us, LastSolve, StepInfo, StepStatus};
+use crate::mpc::{ConstrainedQp, LawError, QpVariables};
 use std::time::Instant;
 
 /// The solver-form QP of one step: `min ½ vᵀ P v + qᵀ v` s.t. `lo ≤ A v ≤ hi` (see
-/// [`ConstrainedQp::solver_hessian`] and friends for `P` and `A` in each [`Formulation`]).
+/// [`ConstrainedQp::solver_hessian`] and friends for `P` and `A` in each [`QpVariables`]).
 pub(crate) struct SolverQp<'a> {
     /// The linear term.
     pub q: &'a [f64],
@@ -81,7 +81,7 @@ pub(crate) trait QpBackend {
 #[derive(Debug, Clone)]
 pub(crate) struct QpDriver {
     pub qp: ConstrainedQp,
-    pub formulation: Formulation,
+    pub formulation: QpVariables,
     pub shortcut: bool,
     pub q: Vec<f64>,
     q_solver: Vec<f64>,
@@ -98,7 +98,7 @@ pub(crate) struct QpDriver {
 
 impl QpDriver {
     /// Buffers for `qp`.
-    pub fn new(qp: ConstrainedQp, formulation: Formulation, shortcut: bool) -> Self {
+    pub fn new(qp: ConstrainedQp, formulation: QpVariables, shortcut: bool) -> Self {
         let n = qp.ndecision();
         Self {
             qp,
