@@ -20,7 +20,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use crate::lti::Mat;
-use crate::mpc::{ConstrainedQp, Csc, QpVariables, KktResiduals, LastSolve, StepInfo, StepStatus};
+use crate::mpc::{ConstrainedQp, Csc, KktResiduals, LastSolve, QpVariables, StepInfo, StepStatus};
 use crate::reference::Reference;
 use crate::session::{Prepared, Session, SessionError, SolverKind};
 use crate::sim::Simulator;

@@ -1,4 +1,4 @@
-//! Per-input bounds of the constrained MPC step (docs/method.md §4, "constrained form"), applied
+//! Per-input bounds of the constrained MPC step (docs/method.md §4, §10), applied
 //! at every step of the horizon, and the tolerance that counts an input as at its bound.
 
 use super::LawError;

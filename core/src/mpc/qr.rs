@@ -1,5 +1,6 @@
 //! The structured Householder QR of the weighted least-squares form of a condensed problem
-//! (docs/method.md §4): the square-root route to the factor of `H` ([`HessianFactor`](super::HessianFactor)).
+//! (docs/method.md §8): the square-root route to the factor of `H`
+//! ([`HessianFactor`](super::HessianFactor)).
 
 use crate::lti::Mat;
 

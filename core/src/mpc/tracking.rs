@@ -8,9 +8,9 @@ use super::condense::{
     adjoint_stack, check_weight, free_response_nominal, gemv_acc, markov_nominal, mul,
     quadratic_value, rescaled_factor, scaled_rows, toeplitz_gram,
 };
-use super::qr::{structured_qr, StackedLs};
 use super::gains::{FirstMoveGains, MoveKind};
 use super::input_map::{InputMap, InputMapKind};
+use super::qr::{structured_qr, StackedLs};
 use super::regulator::check_rho;
 use super::{HessianFactor, MpcError, PredictionModel, SolveMethod};
 use crate::lti::Mat;

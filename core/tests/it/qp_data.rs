@@ -5,7 +5,7 @@ use crate::qp_support;
 
 use ltrmpc::lti::Mat;
 use ltrmpc::mpc::{
-    BoxPolisher, ConstrainedQp, Csc, QpVariables, InputBounds, QpForm, RegulatorWeights,
+    BoxPolisher, ConstrainedQp, Csc, InputBounds, QpForm, QpVariables, RegulatorWeights,
 };
 use nalgebra::DVector;
 use qp_support::*;

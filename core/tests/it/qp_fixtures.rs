@@ -8,8 +8,8 @@ use crate::common;
 use common::{load, FixMat};
 use ltrmpc::lti::Mat;
 use ltrmpc::mpc::{
-    ClarabelLaw, ClarabelSettings, ConstrainedQp, QpVariables, InputBounds, Law, PredictionModel,
-    QpForm, RegulatorWeights, StepStatus, TrackingWeights, UnconstrainedLaw,
+    ClarabelLaw, ClarabelSettings, ConstrainedQp, InputBounds, Law, PredictionModel, QpForm,
+    QpVariables, RegulatorWeights, StepStatus, TrackingWeights, UnconstrainedLaw,
 };
 use serde::Deserialize;
 use std::collections::HashMap;

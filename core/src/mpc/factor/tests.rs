@@ -90,8 +90,7 @@ fn cholesky_of_a_formed_hessian() {
     };
     let eig = nalgebra::SymmetricEigen::new(h.clone()).eigenvalues;
     let kappa = eig.max() / eig.min();
-    let f =
-        HessianFactor::from_hessian(&h, kappa).expect("positive definite, well conditioned");
+    let f = HessianFactor::from_hessian(&h, kappa).expect("positive definite, well conditioned");
     assert_eq!(f.condition_estimate(), kappa);
     assert_eq!(f.method(), SolveMethod::Cholesky);
     assert!((f.reconstruct() - &h).amax() <= 1e-13 * h.amax());

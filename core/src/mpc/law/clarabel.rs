@@ -28,8 +28,8 @@
 
 use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
 use super::{LastSolve, Law, StepInfo, StepStatus};
-use crate::mpc::{BoxPolisher, ConstrainedQp, Csc, LawError, QpVariables};
 use crate::lti::Mat;
+use crate::mpc::{BoxPolisher, ConstrainedQp, Csc, LawError, QpVariables};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -71,9 +71,9 @@ pub struct ClarabelSettings {
 }
 
 impl Default for ClarabelSettings {
-    /// Measured choice (BENCHMARKS.md §`mpc::law::clarabel`): the `Inputs` formulation (box constraints, a third
-    /// of the `Decision` form's time), qdldl without iterative refinement, equilibration on,
-    /// tolerances 1e-8 (Clarabel's defaults), 50 iterations.
+    /// Measured choice (BENCHMARKS.md §`mpc::law::clarabel`): the `Inputs` formulation (box
+    /// constraints, a third of the `Decision` form's time), qdldl without iterative refinement,
+    /// equilibration on, tolerances 1e-8 (Clarabel's defaults), 50 iterations.
     fn default() -> Self {
         Self {
             formulation: QpVariables::Inputs,
