@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use ltrmpc::lti::Mat;
 use ltrmpc::mpc::ClarabelSettings;
+use ltrmpc::mpc::InputBounds;
 use ltrmpc::mpc::Law;
 use ltrmpc::qp_sequence::{record_tracking_with, LoopStep, Recording};
 use ltrmpc::quadrotor;
@@ -15,8 +16,8 @@ use ltrmpc::session::SolverKind;
 use ltrmpc::sim::{quadrotor_truth, TruePlant};
 use ltrmpc::study::TrackingParams;
 use ltrmpc::tuning::{
-    self, Discretization, EstimateForm, Formulation, InputBounds, ObserverSpec, Plant,
-    TunedController, TuningSpec, WeightPreset,
+    self, Discretization, EstimateForm, Formulation, ObserverSpec, Plant, TunedController,
+    TuningSpec, WeightPreset,
 };
 use rand_core::{Rng, SeedableRng};
 use rand_xorshift::XorShiftRng;

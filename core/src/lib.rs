@@ -6,6 +6,7 @@
 //! (`session`), and the studies (`reference`, `sim`, `study`). No transport lives here: the gRPC
 //! service is the `ltrmpc-server` package, which adapts these types to protobuf.
 
+pub mod error;
 pub mod loopshape;
 pub mod lti;
 pub mod mpc;

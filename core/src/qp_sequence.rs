@@ -19,6 +19,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::FieldError;
 use crate::lti::Mat;
 use crate::mpc::{ConstrainedQp, Csc, Formulation, KktResiduals, LastSolve, StepInfo, StepStatus};
 use crate::reference::Reference;
@@ -33,14 +34,9 @@ pub const FORMAT: &str = "ltrmpc-qp-sequence/1";
 /// Why a sequence could not be recorded, read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum SequenceError {
-    /// Malformed input or file: the field and why.
-    #[error("{field}: {reason}")]
-    Invalid {
-        /// Field path, e.g. `steps[3].q`.
-        field: String,
-        /// Why.
-        reason: String,
-    },
+    /// Malformed input or file: the field (path e.g. `steps[3].q`) and why.
+    #[error(transparent)]
+    Invalid(#[from] FieldError),
     /// A control step failed.
     #[error("{solver} at step {step}: {source}")]
     Session {
@@ -70,13 +66,6 @@ pub enum SequenceError {
         /// The parse error.
         source: serde_json::Error,
     },
-}
-
-fn invalid(field: impl Into<String>, reason: impl Into<String>) -> SequenceError {
-    SequenceError::Invalid {
-        field: field.into(),
-        reason: reason.into(),
-    }
 }
 
 /// A symmetric matrix by its upper triangle (diagonal included) in compressed-column storage,
@@ -109,31 +98,34 @@ impl UpperCsc {
     pub fn validate(&self, field: &str) -> Result<(), SequenceError> {
         let n = self.n;
         if self.colptr.len() != n + 1 || self.colptr.first() != Some(&0) {
-            return Err(invalid(
+            return Err(FieldError::new(
                 format!("{field}.colptr"),
                 format!("needs n + 1 = {} entries starting at 0", n + 1),
-            ));
+            )
+            .into());
         }
         if self.colptr.windows(2).any(|w| w[1] < w[0])
             || self.colptr[n] != self.rowval.len()
             || self.rowval.len() != self.nzval.len()
         {
-            return Err(invalid(
+            return Err(FieldError::new(
                 format!("{field}.colptr"),
                 "must be non-decreasing and end at the number of entries of rowval and nzval",
-            ));
+            )
+            .into());
         }
         for j in 0..n {
             let rows = &self.rowval[self.colptr[j]..self.colptr[j + 1]];
             if rows.iter().any(|&i| i > j) || rows.windows(2).any(|w| w[1] <= w[0]) {
-                return Err(invalid(
+                return Err(FieldError::new(
                     format!("{field}.rowval"),
                     format!("column {j}: rows must increase and lie in the upper triangle"),
-                ));
+                )
+                .into());
             }
         }
         if let Some(p) = self.nzval.iter().position(|v| !v.is_finite()) {
-            return Err(invalid(format!("{field}.nzval[{p}]"), "must be finite"));
+            return Err(FieldError::new(format!("{field}.nzval[{p}]"), "must be finite").into());
         }
         Ok(())
     }
@@ -303,31 +295,34 @@ impl QpSequence {
     /// Check the format tag, the Hessians and every step's lengths, indices and finiteness.
     pub fn validate(&self) -> Result<(), SequenceError> {
         if self.format != FORMAT {
-            return Err(invalid(
+            return Err(FieldError::new(
                 "format",
                 format!("expected {FORMAT:?}, got {:?}", self.format),
-            ));
+            )
+            .into());
         }
         let n = self.n_vars;
         if n == 0 {
-            return Err(invalid("n_vars", "must be at least 1"));
+            return Err(FieldError::new("n_vars", "must be at least 1").into());
         }
         for (i, h) in self.hessians.iter().enumerate() {
             let f = format!("hessians[{i}]");
             if h.n != n {
-                return Err(invalid(
+                return Err(FieldError::new(
                     format!("{f}.n"),
                     format!("must equal n_vars = {n}, got {}", h.n),
-                ));
+                )
+                .into());
             }
             h.validate(&f)?;
         }
         for (k, s) in self.steps.iter().enumerate() {
             if s.hessian >= self.hessians.len() {
-                return Err(invalid(
+                return Err(FieldError::new(
                     format!("steps[{k}].H"),
                     format!("{} is not an index of hessians", s.hessian),
-                ));
+                )
+                .into());
             }
             for (what, v) in [
                 ("q", &s.q),
@@ -337,20 +332,26 @@ impl QpSequence {
                 ("multipliers", &s.multipliers),
             ] {
                 if v.len() != n {
-                    return Err(invalid(
+                    return Err(FieldError::new(
                         format!("steps[{k}].{what}"),
                         format!("expected {n} values, got {}", v.len()),
-                    ));
+                    )
+                    .into());
                 }
                 if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                    return Err(invalid(format!("steps[{k}].{what}[{i}]"), "must be finite"));
+                    return Err(FieldError::new(
+                        format!("steps[{k}].{what}[{i}]"),
+                        "must be finite",
+                    )
+                    .into());
                 }
             }
             if let Some(i) = (0..n).find(|&i| s.lower[i] > s.upper[i]) {
-                return Err(invalid(
+                return Err(FieldError::new(
                     format!("steps[{k}].lower[{i}]"),
                     "must not exceed the upper bound",
-                ));
+                )
+                .into());
             }
         }
         Ok(())
@@ -448,10 +449,11 @@ impl SequenceRecorder {
     ) -> Result<(), SequenceError> {
         let n = self.seq.n_vars;
         if qp.ndecision() != n || last.linear_term.len() != n || last.decision.len() != n {
-            return Err(invalid(
+            return Err(FieldError::new(
                 "qp",
                 format!("the law's problem does not have {n} variables"),
-            ));
+            )
+            .into());
         }
         let f = Formulation::Inputs;
         let h = qp.solver_hessian(f);
@@ -565,7 +567,7 @@ fn describe(solver: SolverKind) -> Result<SolverDescription, SequenceError> {
                 settings: to_value(serde_json::to_value(&s))?,
             })
         }
-        other => Err(invalid(
+        other => Err(FieldError::new(
             "solver",
             format!(
                 "{} is not a QP solver of this build (clarabel_qp{})",
@@ -576,7 +578,8 @@ fn describe(solver: SolverKind) -> Result<SolverDescription, SequenceError> {
                     ""
                 }
             ),
-        )),
+        )
+        .into()),
     }
 }
 
@@ -609,45 +612,45 @@ pub fn record_tracking_with(
             .map_err(|e| SequenceError::Numerical(format!("settings: {e}")))?;
     }
     if ctrl.spec.formulation != tuning::Formulation::Tracking {
-        return Err(invalid(
+        return Err(FieldError::new(
             "controller.spec.formulation",
             "the tracking run needs a controller of the tracking form",
-        ));
+        )
+        .into());
     }
     let ts = ctrl.spec.sample_time;
     let horizon = ctrl.spec.horizon;
-    let reference =
-        Reference::build(&params.reference, ts).map_err(|e| SequenceError::Invalid {
-            field: e.field,
-            reason: e.reason,
-        })?;
+    let reference = Reference::build(&params.reference, ts).map_err(SequenceError::Invalid)?;
     if reference.dim() != ctrl.plant.ncontrolled() {
-        return Err(invalid(
+        return Err(FieldError::new(
             "reference",
             format!(
                 "has {} values per sample, the controller has {} controlled outputs",
                 reference.dim(),
                 ctrl.plant.ncontrolled()
             ),
-        ));
+        )
+        .into());
     }
     let duration = params.duration.unwrap_or(reference.duration());
     if !(duration.is_finite() && duration > 0.0) {
-        return Err(invalid(
+        return Err(FieldError::new(
             "duration",
             format!("must be finite and > 0, got {duration}"),
-        ));
+        )
+        .into());
     }
     let steps = (duration / ts + 1e-9).floor() + 1.0;
     if steps > crate::reference::MAX_SAMPLES as f64 {
-        return Err(invalid(
+        return Err(FieldError::new(
             "duration",
             format!("more than {} samples", crate::reference::MAX_SAMPLES),
-        ));
+        )
+        .into());
     }
     let steps = steps as usize;
     let sim_err = |e: crate::sim::SimError| match e {
-        crate::sim::SimError::Invalid { field, reason } => SequenceError::Invalid { field, reason },
+        crate::sim::SimError::Invalid(e) => SequenceError::Invalid(e),
         crate::sim::SimError::Numerical(s) => SequenceError::Numerical(s),
     };
     let mut sim = Simulator::new(&params.truth, ts).map_err(sim_err)?;
@@ -656,12 +659,14 @@ pub fn record_tracking_with(
             .map_err(|e| SequenceError::Numerical(format!("preparing the controller: {e}")))?,
     );
     let mut session = Session::open(Arc::clone(&prep), solver, &[], &[])
-        .map_err(|e| invalid("solver", e.to_string()))?;
+        .map_err(|e| SequenceError::Invalid(FieldError::new("solver", e.to_string())))?;
     if let (SolverKind::ClarabelQp, Some(settings)) = (solver, clarabel) {
         session
             .use_clarabel_settings(settings)
             .map_err(|e| match e {
-                crate::session::SessionError::Invalid { field, reason } => invalid(field, reason),
+                crate::session::SessionError::Invalid { field, reason } => {
+                    SequenceError::Invalid(FieldError::new(field, reason))
+                }
                 other => SequenceError::Numerical(other.to_string()),
             })?;
     }

@@ -2,9 +2,10 @@
 //! (`docs/quadrotor.md`; the paper does not publish its identified model).
 
 use crate::lti::Mat;
+use crate::mpc::InputBounds;
 use crate::tuning::{
-    Discretization, EstimateForm, Formulation, GainTable, InputBounds, ObserverSpec, Plant,
-    TuningSpec, WeightPreset,
+    Discretization, EstimateForm, Formulation, GainTable, ObserverSpec, Plant, TuningSpec,
+    WeightPreset,
 };
 
 /// Per-axis parameters `v/u = K/((s/ω)² + 2ξ(s/ω) + 1)`, `p = v/s` (eqs. 12–13).

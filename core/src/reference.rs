@@ -9,28 +9,20 @@ use serde::{Deserialize, Serialize};
 /// Largest number of samples a reference may have (a guard against absurd durations).
 pub const MAX_SAMPLES: usize = 2_000_000;
 
-/// A malformed reference request: the field (path as in the study request) and why.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{field}: {reason}")]
-pub struct ReferenceError {
-    /// Field path, e.g. `reference.waypoints.points[2][1]`.
-    pub field: String,
-    /// Why.
-    pub reason: String,
-}
+use crate::error::FieldError;
 
-fn invalid(field: impl Into<String>, reason: impl Into<String>) -> ReferenceError {
-    ReferenceError {
-        field: field.into(),
-        reason: reason.into(),
-    }
-}
+/// A malformed reference request: the field (path as in the study request, e.g.
+/// `reference.waypoints.points[2][1]`) and why.
+pub type ReferenceError = FieldError;
 
 fn positive(field: &str, v: f64) -> Result<(), ReferenceError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(invalid(field, format!("must be finite and > 0, got {v}")))
+        Err(FieldError::new(
+            field,
+            format!("must be finite and > 0, got {v}"),
+        ))
     }
 }
 
@@ -38,7 +30,10 @@ fn non_negative(field: &str, v: f64) -> Result<(), ReferenceError> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
-        Err(invalid(field, format!("must be finite and >= 0, got {v}")))
+        Err(FieldError::new(
+            field,
+            format!("must be finite and >= 0, got {v}"),
+        ))
     }
 }
 
@@ -250,27 +245,27 @@ impl WaypointPath {
         field: &str,
     ) -> Result<Self, ReferenceError> {
         let Some(first) = points.first() else {
-            return Err(invalid(
+            return Err(FieldError::new(
                 format!("{field}.points"),
                 "at least one waypoint is needed",
             ));
         };
         let dim = first.len();
         if dim == 0 {
-            return Err(invalid(
+            return Err(FieldError::new(
                 format!("{field}.points[0]"),
                 "a waypoint needs at least one coordinate",
             ));
         }
         for (i, p) in points.iter().enumerate() {
             if p.len() != dim {
-                return Err(invalid(
+                return Err(FieldError::new(
                     format!("{field}.points[{i}]"),
                     format!("has {} coordinates, the first waypoint has {dim}", p.len()),
                 ));
             }
             if let Some(c) = p.iter().position(|v| !v.is_finite()) {
-                return Err(invalid(
+                return Err(FieldError::new(
                     format!("{field}.points[{i}][{c}]"),
                     format!("must be finite, got {}", p[c]),
                 ));
@@ -288,7 +283,7 @@ impl WaypointPath {
                 .sum::<f64>()
                 .sqrt();
             if !length.is_finite() {
-                return Err(invalid(
+                return Err(FieldError::new(
                     format!("{field}.points"),
                     "the distance between two waypoints overflows",
                 ));
@@ -404,7 +399,7 @@ pub struct Reference {
 fn sample_count(duration: f64, ts: f64, field: &str) -> Result<usize, ReferenceError> {
     let k = (duration / ts + 1e-9).floor();
     if !k.is_finite() || k + 1.0 > MAX_SAMPLES as f64 {
-        return Err(invalid(
+        return Err(FieldError::new(
             field,
             format!(
                 "{duration} s at Ts = {ts} s is more than {MAX_SAMPLES} samples; shorten the study"
@@ -435,13 +430,13 @@ impl Reference {
             } => {
                 let p = initial.len();
                 if p == 0 {
-                    return Err(invalid(
+                    return Err(FieldError::new(
                         "reference.steps.initial",
                         "needs one value per controlled output",
                     ));
                 }
                 if let Some(i) = initial.iter().position(|v| !v.is_finite()) {
-                    return Err(invalid(
+                    return Err(FieldError::new(
                         format!("reference.steps.initial[{i}]"),
                         "must be finite",
                     ));
@@ -450,7 +445,7 @@ impl Reference {
                 for (i, s) in steps.iter().enumerate() {
                     non_negative(&format!("reference.steps.steps[{i}].time"), s.time)?;
                     if s.value.len() != p {
-                        return Err(invalid(
+                        return Err(FieldError::new(
                             format!("reference.steps.steps[{i}].value"),
                             format!(
                                 "has {} values, the initial set-point has {p}",
@@ -459,7 +454,7 @@ impl Reference {
                         ));
                     }
                     if let Some(c) = s.value.iter().position(|v| !v.is_finite()) {
-                        return Err(invalid(
+                        return Err(FieldError::new(
                             format!("reference.steps.steps[{i}].value[{c}]"),
                             "must be finite",
                         ));
@@ -483,30 +478,33 @@ impl Reference {
             }
             ReferenceSpec::Series { values } => {
                 let Some(first) = values.first() else {
-                    return Err(invalid("reference.series.values", "needs at least one row"));
+                    return Err(FieldError::new(
+                        "reference.series.values",
+                        "needs at least one row",
+                    ));
                 };
                 let p = first.len();
                 if p == 0 {
-                    return Err(invalid(
+                    return Err(FieldError::new(
                         "reference.series.values[0]",
                         "needs one value per controlled output",
                     ));
                 }
                 if values.len() > MAX_SAMPLES {
-                    return Err(invalid(
+                    return Err(FieldError::new(
                         "reference.series.values",
                         format!("more than {MAX_SAMPLES} rows"),
                     ));
                 }
                 for (k, row) in values.iter().enumerate() {
                     if row.len() != p {
-                        return Err(invalid(
+                        return Err(FieldError::new(
                             format!("reference.series.values[{k}]"),
                             format!("has {} values, row 0 has {p}", row.len()),
                         ));
                     }
                     if let Some(c) = row.iter().position(|v| !v.is_finite()) {
-                        return Err(invalid(
+                        return Err(FieldError::new(
                             format!("reference.series.values[{k}][{c}]"),
                             "must be finite",
                         ));

@@ -12,10 +12,10 @@ use std::time::Instant;
 
 use crate::lti::Mat;
 use crate::mpc::{
-    ClarabelLaw, ClarabelSettings, ConstrainedQp, GainSchedule, InputBounds, Law, LawError,
+    ClarabelLaw, ClarabelSettings, Condensed, ConstrainedQp, GainSchedule, Law, LawError,
     PredictionModel, QpForm, StepStatus, UnconstrainedLaw,
 };
-use crate::tuning::{ControlLaw, EstimateForm, TunedController};
+use crate::tuning::{EstimateForm, TunedController};
 
 /// Which per-step law computes u.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -138,13 +138,10 @@ fn constrained_qp(ctrl: &TunedController) -> Result<ConstrainedQp, LawError> {
         ctrl.plant.c_control.clone(),
     )?;
     let form = match &ctrl.law {
-        ControlLaw::Regulator(q) => QpForm::Regulator(q.weights().clone()),
-        ControlLaw::Tracking(q) => QpForm::Tracking(q.weights().clone()),
+        Condensed::Regulator(q) => QpForm::Regulator(q.weights().clone()),
+        Condensed::Tracking(q) => QpForm::Tracking(q.weights().clone()),
     };
-    let bounds = InputBounds::new(
-        ctrl.spec.bounds.lower.clone(),
-        ctrl.spec.bounds.upper.clone(),
-    )?;
+    let bounds = ctrl.spec.bounds.clone();
     let qp = ConstrainedQp::new(model, form, ctrl.spec.horizon, bounds)?;
     if ctrl.plant.input_gain.is_empty() {
         Ok(qp)
@@ -203,7 +200,7 @@ impl Prepared {
         &self.qp
     }
     fn is_tracking(&self) -> bool {
-        matches!(self.controller.law, ControlLaw::Tracking(_))
+        matches!(self.controller.law, Condensed::Tracking(_))
     }
 }
 

@@ -13,6 +13,7 @@ use rand_core::{Rng, SeedableRng};
 use rand_xorshift::XorShiftRng;
 use serde::{Deserialize, Serialize};
 
+use crate::error::FieldError;
 use crate::lti::{self, Mat};
 use crate::quadrotor::{self, AXIS_X, AXIS_Y};
 use crate::tuning::GainTable;
@@ -20,24 +21,12 @@ use crate::tuning::GainTable;
 /// A malformed true plant: the field and why, or numerical trouble.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
-    /// Malformed field.
-    #[error("{field}: {reason}")]
-    Invalid {
-        /// Field path, e.g. `truth.gain_factor[1]`.
-        field: String,
-        /// Why.
-        reason: String,
-    },
+    /// Malformed field (path e.g. `truth.gain_factor[1]`).
+    #[error(transparent)]
+    Invalid(#[from] FieldError),
     /// Numerical trouble (the discretisation failed or the state diverged).
     #[error("true plant: {0}")]
     Numerical(String),
-}
-
-fn invalid(field: impl Into<String>, reason: impl Into<String>) -> SimError {
-    SimError::Invalid {
-        field: field.into(),
-        reason: reason.into(),
-    }
 }
 
 /// The true plant of a study (see the module documentation for the equations).
@@ -73,29 +62,30 @@ pub struct TruePlant {
 
 fn check_mat(field: &str, m: &Mat, rows: usize, cols: usize) -> Result<(), SimError> {
     if m.shape() != (rows, cols) {
-        return Err(invalid(
+        return Err(FieldError::new(
             field,
             format!("must be {rows}x{cols}, got {}x{}", m.nrows(), m.ncols()),
-        ));
+        )
+        .into());
     }
     if m.iter().any(|v| !v.is_finite()) {
-        return Err(invalid(field, "contains NaN or Inf"));
+        return Err(FieldError::new(field, "contains NaN or Inf").into());
     }
     Ok(())
 }
 
 fn check_vec(field: &str, v: &[f64], len: usize) -> Result<(), SimError> {
     if v.len() != len {
-        return Err(invalid(
-            field,
-            format!("expected {len} values, got {}", v.len()),
-        ));
+        return Err(
+            FieldError::new(field, format!("expected {len} values, got {}", v.len())).into(),
+        );
     }
     if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-        return Err(invalid(
+        return Err(FieldError::new(
             format!("{field}[{i}]"),
             format!("must be finite, got {}", v[i]),
-        ));
+        )
+        .into());
     }
     Ok(())
 }
@@ -122,10 +112,11 @@ impl TruePlant {
     pub fn validate(&self) -> Result<(), SimError> {
         let (n, m) = (self.a.nrows(), self.b.ncols());
         if n == 0 || m == 0 {
-            return Err(invalid(
+            return Err(FieldError::new(
                 "truth.a",
                 "the true plant needs at least one state and one input",
-            ));
+            )
+            .into());
         }
         check_mat("truth.a", &self.a, n, n)?;
         check_mat("truth.b", &self.b, n, m)?;
@@ -135,37 +126,41 @@ impl TruePlant {
         let p = self.c_control.nrows();
         check_mat("truth.c_control", &self.c_control, p, n)?;
         if !self.input_gain.is_empty() && self.input_gain.len() != m {
-            return Err(invalid(
+            return Err(FieldError::new(
                 "truth.input_gain",
                 format!(
                     "one table per input: expected {m}, got {}",
                     self.input_gain.len()
                 ),
-            ));
+            )
+            .into());
         }
         for (i, t) in self.input_gain.iter().enumerate() {
             let f = format!("truth.input_gain[{i}]");
             let (xs, ys) = (&t.abs_input, &t.relative_gain);
             if xs.is_empty() || xs.len() != ys.len() {
-                return Err(invalid(
+                return Err(FieldError::new(
                     f,
                     "needs as many relative gains as breakpoints, at least one",
-                ));
+                )
+                .into());
             }
             if xs.iter().any(|x| !x.is_finite())
                 || xs[0] != 0.0
                 || xs.windows(2).any(|w| w[1] <= w[0])
             {
-                return Err(invalid(
+                return Err(FieldError::new(
                     format!("{f}.abs_input"),
                     "breakpoints must be finite, start at 0 and increase strictly",
-                ));
+                )
+                .into());
             }
             if ys.iter().any(|y| !(y.is_finite() && *y > 0.0)) {
-                return Err(invalid(
+                return Err(FieldError::new(
                     format!("{f}.relative_gain"),
                     "relative gains must be finite and > 0",
-                ));
+                )
+                .into());
             }
         }
         check_vec("truth.gain_factor", &self.gain_factor, m)?;
@@ -173,17 +168,18 @@ impl TruePlant {
         check_vec("truth.lower", &self.lower, m)?;
         check_vec("truth.upper", &self.upper, m)?;
         if let Some(i) = (0..m).find(|&i| self.lower[i] >= self.upper[i]) {
-            return Err(invalid(
+            return Err(FieldError::new(
                 format!("truth.lower[{i}]"),
                 format!(
                     "must be below truth.upper[{i}] ({} >= {})",
                     self.lower[i], self.upper[i]
                 ),
-            ));
+            )
+            .into());
         }
         check_vec("truth.noise_std", &self.noise_std, l)?;
         if let Some(i) = self.noise_std.iter().position(|s| *s < 0.0) {
-            return Err(invalid(format!("truth.noise_std[{i}]"), "must be >= 0"));
+            return Err(FieldError::new(format!("truth.noise_std[{i}]"), "must be >= 0").into());
         }
         if !self.x0.is_empty() {
             check_vec("truth.x0", &self.x0, n)?;
@@ -234,10 +230,11 @@ impl Simulator {
     pub fn new(plant: &TruePlant, ts: f64) -> Result<Self, SimError> {
         plant.validate()?;
         if !(ts.is_finite() && ts > 0.0) {
-            return Err(invalid(
+            return Err(FieldError::new(
                 "sample_time",
                 format!("must be finite and > 0, got {ts}"),
-            ));
+            )
+            .into());
         }
         let b = &plant.b + &plant.coupling;
         let (phi, gamma) =
@@ -321,13 +318,14 @@ impl Simulator {
     /// disturbance, and advance the state exactly. Returns the applied (saturated) input.
     pub fn advance(&mut self, u: &[f64]) -> Result<Vec<f64>, SimError> {
         if u.len() != self.plant.ninputs() {
-            return Err(invalid(
+            return Err(FieldError::new(
                 "u",
                 format!("expected {} values, got {}", self.plant.ninputs(), u.len()),
-            ));
+            )
+            .into());
         }
         if let Some(i) = u.iter().position(|v| v.is_nan()) {
-            return Err(invalid(format!("u[{i}]"), "is NaN"));
+            return Err(FieldError::new(format!("u[{i}]"), "is NaN").into());
         }
         let ua = self.saturate(u);
         let w = self.plant.plant_input(&ua);

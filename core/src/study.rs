@@ -91,7 +91,7 @@ impl From<ReferenceError> for StudyError {
 impl From<SimError> for StudyError {
     fn from(e: SimError) -> Self {
         match e {
-            SimError::Invalid { field, reason } => StudyError::Invalid { field, reason },
+            SimError::Invalid(e) => e.into(),
             SimError::Numerical(s) => StudyError::Numerical(s),
         }
     }

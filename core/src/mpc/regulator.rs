@@ -25,16 +25,18 @@ pub struct RegulatorWeights {
 
 /// Check `ρ ≥ 0` and finite.
 pub(crate) fn check_rho(rho: f64) -> Result<(), MpcError> {
-    if !rho.is_finite() {
-        return Err(MpcError::NonFinite { what: "ρ".into() });
-    }
-    if rho < 0.0 {
-        return Err(MpcError::NotPositiveSemidefinite {
-            what: "R = ρ I".into(),
-            min_eigenvalue: rho,
-        });
-    }
-    Ok(())
+    // The one rule (`crate::error::check_rho`); here a guard of this public constructor, in the
+    // MPC layer's terms.
+    crate::error::check_rho(rho).map_err(|_| {
+        if rho.is_finite() {
+            MpcError::NotPositiveSemidefinite {
+                what: "R = ρ I".into(),
+                min_eigenvalue: rho,
+            }
+        } else {
+            MpcError::NonFinite { what: "ρ".into() }
+        }
+    })
 }
 
 impl RegulatorWeights {

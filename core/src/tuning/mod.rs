@@ -14,10 +14,11 @@ mod validate;
 use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
+use crate::error::FieldError;
 use crate::loopshape::LoopShapeError;
 use crate::lti::{self, LtiError, Mat};
 use crate::mpc::{
-    FirstMoveGains, MpcError, PredictionModel, RegulatorQp, RegulatorWeights, TrackingQp,
+    Condensed, MpcError, PredictionModel, RegulatorQp, RegulatorWeights, TrackingQp,
     TrackingWeights,
 };
 use crate::riccati;
@@ -25,19 +26,14 @@ use crate::riccati;
 pub use analysis::{DiskMargin, LoopSweep};
 pub use observer::{DiscreteObserver, LoopShapedJ};
 pub use types::*;
-pub use validate::validate;
+pub use validate::{input_bounds, validate};
 
 /// Why a tuning request was refused, in the terms a control engineer uses.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TuningError {
-    /// Malformed input: the field (path as in the API) and why.
-    #[error("{field}: {reason}")]
-    Invalid {
-        /// Field path, e.g. `spec.sample_time`.
-        field: String,
-        /// Why.
-        reason: String,
-    },
+    /// Malformed input: the field (path as in the API, e.g. `spec.sample_time`) and why.
+    #[error(transparent)]
+    Invalid(#[from] FieldError),
     /// Well-formed input the method cannot serve.
     #[error("{0}")]
     Precondition(String),
@@ -59,26 +55,7 @@ impl TuningError {
     /// True when the request itself is malformed (INVALID_ARGUMENT); otherwise the method cannot
     /// serve well-formed input (FAILED_PRECONDITION).
     pub fn is_invalid_argument(&self) -> bool {
-        matches!(self, TuningError::Invalid { .. })
-    }
-}
-
-/// The condensed MPC of the chosen formulation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum ControlLaw {
-    /// Regulator form (eqs. 5/6).
-    Regulator(RegulatorQp),
-    /// Tracking form with Δu and preview (eqs. 14–16).
-    Tracking(TrackingQp),
-}
-
-impl ControlLaw {
-    /// The unconstrained first-move gains.
-    pub fn gains(&self) -> &FirstMoveGains {
-        match self {
-            ControlLaw::Regulator(q) => q.gains(),
-            ControlLaw::Tracking(q) => q.gains(),
-        }
+        matches!(self, TuningError::Invalid(_))
     }
 }
 
@@ -116,8 +93,8 @@ pub struct TunedController {
     pub observer: DiscreteObserver,
     /// The loop-shaped J(s) (absent for Kalman observers).
     pub j: Option<LoopShapedJ>,
-    /// The condensed MPC.
-    pub law: ControlLaw,
+    /// The condensed MPC of the chosen formulation (regulator eqs. 5/6, tracking eqs. 14–16).
+    pub law: Condensed,
     /// State (or output-error) weight: `Q = C_measᵀ C_meas` (regulator) or `Q_z` (tracking).
     pub q: Mat,
     /// Input (or increment) weight `R = ρ I`.
@@ -261,13 +238,13 @@ pub fn tune_without_sweep(
             let weights = RegulatorWeights::paper(&model, spec.rho, p)?;
             let qp = RegulatorQp::new(&model, &weights, spec.horizon)?;
             let (q, r, p) = (weights.q.clone(), weights.r.clone(), weights.p.clone());
-            (ControlLaw::Regulator(qp), q, r, p)
+            (Condensed::Regulator(qp), q, r, p)
         }
         Formulation::Tracking => {
             let weights = TrackingWeights::paper(plant.ncontrolled(), plant.ninputs(), spec.rho)?;
             let qp = TrackingQp::new(&model, &weights, spec.horizon)?;
             let (q, r, p) = (weights.q_z.clone(), weights.r.clone(), weights.p_z.clone());
-            (ControlLaw::Tracking(qp), q, r, p)
+            (Condensed::Tracking(qp), q, r, p)
         }
     };
     if law.gains().method() != crate::mpc::SolveMethod::Cholesky {

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::types::{DisturbanceModel, Plant, WeightPreset};
 use super::TuningError;
+use crate::error::FieldError;
 use crate::loopshape::{self, GloverMcFarlane, LoopShapeError};
 use crate::lti::{self, Domain, Mat, StateSpace};
 use crate::riccati;
@@ -65,9 +66,11 @@ pub fn design_j(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<LoopSha
         )?,
         WeightPreset::Static => loopshape::static_weight(&plant.c_meas, params.bandwidth)?,
         WeightPreset::Custom => {
-            let w = params.w1.ok_or_else(|| TuningError::Invalid {
-                field: "spec.observer.loop_shaping.w1".into(),
-                reason: "the custom preset needs W1".into(),
+            let w = params.w1.ok_or_else(|| {
+                TuningError::Invalid(FieldError::new(
+                    "spec.observer.loop_shaping.w1",
+                    "the custom preset needs W1",
+                ))
             })?;
             check_weight(w, n, l, "spec.observer.loop_shaping.w1")?;
             w.clone()
@@ -109,29 +112,29 @@ pub fn design_j(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<LoopSha
 
 fn check_weight(w: &StateSpace, rows: usize, cols: usize, field: &str) -> Result<(), TuningError> {
     if w.noutputs() != rows || w.ninputs() != cols {
-        return Err(TuningError::Invalid {
-            field: field.into(),
-            reason: format!(
+        return Err(TuningError::Invalid(FieldError::new(
+            field,
+            format!(
                 "must be {rows}x{cols} (outputs x inputs), got {}x{}",
                 w.noutputs(),
                 w.ninputs()
             ),
-        });
+        )));
     }
     if !w.is_continuous() {
-        return Err(TuningError::Invalid {
-            field: field.into(),
-            reason: "must be a continuous-time system".into(),
-        });
+        return Err(TuningError::Invalid(FieldError::new(
+            field,
+            "must be a continuous-time system",
+        )));
     }
     if let Some(p) = lti::eigenvalues(&w.a).into_iter().find(|p| p.re >= 0.0) {
-        return Err(TuningError::Invalid {
-            field: field.into(),
-            reason: format!(
+        return Err(TuningError::Invalid(FieldError::new(
+            field,
+            format!(
                 "must be stable (a weight pole at s = {:.6}{:+.6}i is not); integrators belong in a preset",
                 p.re, p.im
             ),
-        });
+        )));
     }
     Ok(())
 }
@@ -307,15 +310,15 @@ pub fn design_kalman(
     let q = match process_noise {
         Some(q) => {
             if q.shape() != (n + d, n + d) {
-                return Err(TuningError::Invalid {
-                    field: "spec.observer.kalman.process_noise".into(),
-                    reason: format!(
+                return Err(TuningError::Invalid(FieldError::new(
+                    "spec.observer.kalman.process_noise",
+                    format!(
                         "must be {0}x{0} (plant plus disturbance states), got {1}x{2}",
                         n + d,
                         q.nrows(),
                         q.ncols()
                     ),
-                });
+                )));
             }
             q.clone()
         }
@@ -324,10 +327,10 @@ pub fn design_kalman(
     let v = match measurement_noise {
         Some(v) => {
             if v.shape() != (l, l) {
-                return Err(TuningError::Invalid {
-                    field: "spec.observer.kalman.measurement_noise".into(),
-                    reason: format!("must be {l}x{l}, got {}x{}", v.nrows(), v.ncols()),
-                });
+                return Err(TuningError::Invalid(FieldError::new(
+                    "spec.observer.kalman.measurement_noise",
+                    format!("must be {l}x{l}, got {}x{}", v.nrows(), v.ncols()),
+                )));
             }
             v.clone()
         }

@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::lti::{Mat, StateSpace};
+use crate::mpc::InputBounds;
 
 /// Continuous nominal plant `ẋn = An xn + Bn u`, `y_m = C_meas xn`, `z = C_control xn` (eq. 1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -152,25 +153,6 @@ pub enum EstimateForm {
     Predicted,
 }
 
-/// Input bounds `lower ≤ u ≤ upper`, one pair per input.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct InputBounds {
-    /// Lower bounds.
-    pub lower: Vec<f64>,
-    /// Upper bounds.
-    pub upper: Vec<f64>,
-}
-
-impl InputBounds {
-    /// `−1 ≤ u ≤ 1` on each of `m` inputs (the default).
-    pub fn unit(m: usize) -> Self {
-        Self {
-            lower: vec![-1.0; m],
-            upper: vec![1.0; m],
-        }
-    }
-}
-
 /// The tuning spec.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TuningSpec {
@@ -188,6 +170,6 @@ pub struct TuningSpec {
     pub formulation: Formulation,
     /// Which estimate feeds the MPC.
     pub estimate: EstimateForm,
-    /// Input bounds of the constrained form.
+    /// Input bounds of the constrained form (build them with [`super::input_bounds`]).
     pub bounds: InputBounds,
 }

@@ -1,47 +1,92 @@
 //! Semantic checks of a plant and spec before any numerics; errors name the field as the API does.
 
 use super::types::{ObserverSpec, Plant, TuningSpec, WeightPreset};
-use super::TuningError;
+use crate::error::{check_rho, FieldError};
 use crate::lti::Mat;
+use crate::mpc::InputBounds;
 
-fn invalid(field: &str, reason: impl Into<String>) -> TuningError {
-    TuningError::Invalid {
-        field: field.to_string(),
-        reason: reason.into(),
-    }
-}
-
-fn finite(field: &str, m: &Mat) -> Result<(), TuningError> {
+fn finite(field: &str, m: &Mat) -> Result<(), FieldError> {
     if m.iter().all(|v| v.is_finite()) {
         Ok(())
     } else {
-        Err(invalid(field, "contains NaN or Inf"))
+        Err(FieldError::new(field, "contains NaN or Inf"))
     }
 }
 
-fn shape(field: &str, m: &Mat, rows: usize, cols: usize) -> Result<(), TuningError> {
+fn shape(field: &str, m: &Mat, rows: usize, cols: usize) -> Result<(), FieldError> {
     if m.shape() == (rows, cols) {
         Ok(())
     } else {
-        Err(invalid(
+        Err(FieldError::new(
             field,
             format!("must be {rows}x{cols}, got {}x{}", m.nrows(), m.ncols()),
         ))
     }
 }
 
+/// The rule for input bounds (docs/method.md §4): one finite pair per input, lower below upper;
+/// errors name `bounds` / `bounds[i]`.
+fn check_bounds(lower: &[f64], upper: &[f64], ninputs: usize) -> Result<(), FieldError> {
+    if lower.len() != ninputs || upper.len() != ninputs {
+        return Err(FieldError::new(
+            "bounds",
+            format!(
+                "one lower and one upper bound per input: expected {ninputs} each, got {} and {}",
+                lower.len(),
+                upper.len()
+            ),
+        ));
+    }
+    for (i, (&lo, &hi)) in lower.iter().zip(upper).enumerate() {
+        let field = format!("bounds[{i}]");
+        if lo.is_nan() || hi.is_nan() {
+            return Err(FieldError::new(field, "NaN bound"));
+        }
+        if lo > hi {
+            return Err(FieldError::new(
+                field,
+                format!("lower bound {lo} exceeds upper bound {hi}"),
+            ));
+        }
+        if !lo.is_finite() || !hi.is_finite() {
+            return Err(FieldError::new(
+                field,
+                format!("limits must be finite, got [{lo}, {hi}]"),
+            ));
+        }
+        if lo >= hi {
+            return Err(FieldError::new(
+                field,
+                format!("the lower limit {lo} must be below the upper limit {hi}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The input bounds of a spec for a plant with `ninputs` inputs, checked by the same rule as
+/// [`validate`]; errors name `bounds` / `bounds[i]` (place them with [`FieldError::within`]).
+pub fn input_bounds(
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    ninputs: usize,
+) -> Result<InputBounds, FieldError> {
+    check_bounds(&lower, &upper, ninputs)?;
+    InputBounds::new(lower, upper).map_err(|e| FieldError::new("bounds", e.to_string()))
+}
+
 /// Check shapes, finiteness and ranges of a plant and spec (docs/method.md §1; API.md field names).
-pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), TuningError> {
+pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
     let (n, m) = (plant.a.nrows(), plant.b.ncols());
     if n == 0 {
-        return Err(invalid(
+        return Err(FieldError::new(
             "plant.model.a",
             "the plant needs at least one state",
         ));
     }
     shape("plant.model.a", &plant.a, n, n)?;
     if m == 0 {
-        return Err(invalid(
+        return Err(FieldError::new(
             "plant.model.b",
             "the plant needs at least one input",
         ));
@@ -49,7 +94,7 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), TuningError> {
     shape("plant.model.b", &plant.b, n, m)?;
     let l = plant.c_meas.nrows();
     if l == 0 {
-        return Err(invalid(
+        return Err(FieldError::new(
             "plant.measured_output",
             "at least one measured output is needed",
         ));
@@ -57,7 +102,7 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), TuningError> {
     shape("plant.measured_output", &plant.c_meas, l, n)?;
     let p = plant.c_control.nrows();
     if p == 0 {
-        return Err(invalid(
+        return Err(FieldError::new(
             "plant.controlled_output",
             "at least one controlled output is needed",
         ));
@@ -68,7 +113,7 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), TuningError> {
     finite("plant.measured_output", &plant.c_meas)?;
     finite("plant.controlled_output", &plant.c_control)?;
     if !plant.input_gain.is_empty() && plant.input_gain.len() != m {
-        return Err(invalid(
+        return Err(FieldError::new(
             "plant.input_gain",
             format!(
                 "one table per input: expected {m}, got {}",
@@ -79,7 +124,7 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), TuningError> {
     for (i, t) in plant.input_gain.iter().enumerate() {
         let f = format!("plant.input_gain[{i}]");
         if t.abs_input.is_empty() || t.abs_input.len() != t.relative_gain.len() {
-            return Err(invalid(
+            return Err(FieldError::new(
                 &f,
                 "abs_input and relative_gain must be non-empty and of equal length",
             ));
@@ -89,59 +134,39 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), TuningError> {
             .chain(&t.relative_gain)
             .any(|v| !v.is_finite())
         {
-            return Err(invalid(&f, "contains NaN or Inf"));
+            return Err(FieldError::new(&f, "contains NaN or Inf"));
         }
         if t.abs_input[0] != 0.0 {
-            return Err(invalid(&format!("{f}.abs_input"), "must start at 0"));
+            return Err(FieldError::new(
+                &format!("{f}.abs_input"),
+                "must start at 0",
+            ));
         }
         if t.abs_input.windows(2).any(|w| w[1] <= w[0]) {
-            return Err(invalid(
+            return Err(FieldError::new(
                 &format!("{f}.abs_input"),
                 "must be strictly increasing",
             ));
         }
         if t.relative_gain.iter().any(|&g| g <= 0.0) {
-            return Err(invalid(&format!("{f}.relative_gain"), "gains must be > 0"));
+            return Err(FieldError::new(
+                &format!("{f}.relative_gain"),
+                "gains must be > 0",
+            ));
         }
     }
     if !(spec.sample_time.is_finite() && spec.sample_time > 0.0) {
-        return Err(invalid(
+        return Err(FieldError::new(
             "spec.sample_time",
             format!("must be finite and > 0 seconds, got {}", spec.sample_time),
         ));
     }
     if spec.horizon == 0 {
-        return Err(invalid("spec.horizon", "N must be at least 1"));
+        return Err(FieldError::new("spec.horizon", "N must be at least 1"));
     }
-    if !(spec.rho.is_finite() && spec.rho >= 0.0) {
-        return Err(invalid(
-            "spec.rho",
-            format!("must be finite and >= 0, got {}", spec.rho),
-        ));
-    }
+    check_rho(spec.rho).map_err(|e| e.within("spec"))?;
     let b = &spec.bounds;
-    if b.lower.len() != m || b.upper.len() != m {
-        return Err(invalid(
-            "spec.bounds",
-            format!(
-                "one lower and one upper bound per input: expected {m} each, got {} and {}",
-                b.lower.len(),
-                b.upper.len()
-            ),
-        ));
-    }
-    for i in 0..m {
-        let (lo, hi) = (b.lower[i], b.upper[i]);
-        if lo.is_nan() || hi.is_nan() {
-            return Err(invalid(&format!("spec.bounds[{i}]"), "NaN bound"));
-        }
-        if lo > hi {
-            return Err(invalid(
-                &format!("spec.bounds[{i}]"),
-                format!("lower bound {lo} exceeds upper bound {hi}"),
-            ));
-        }
-    }
+    check_bounds(b.lower(), b.upper(), m).map_err(|e| e.within("spec"))?;
     match &spec.observer {
         ObserverSpec::LoopShaping {
             bandwidth,
@@ -153,32 +178,35 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), TuningError> {
         } => {
             let f = "spec.observer.loop_shaping";
             if !(bandwidth.is_finite() && *bandwidth > 0.0) {
-                return Err(invalid(
+                return Err(FieldError::new(
                     &format!("{f}.bandwidth"),
                     format!("ω_B must be finite and > 0 rad/s, got {bandwidth}"),
                 ));
             }
             let nyquist = std::f64::consts::PI / spec.sample_time;
             if *bandwidth >= nyquist {
-                return Err(invalid(
+                return Err(FieldError::new(
                     &format!("{f}.bandwidth"),
                     format!("ω_B = {bandwidth} rad/s is at or above the Nyquist frequency {nyquist:.4} rad/s"),
                 ));
             }
             if !(integral_bandwidth.is_finite() && *integral_bandwidth > 0.0) {
-                return Err(invalid(
+                return Err(FieldError::new(
                     &format!("{f}.integral_bandwidth"),
                     format!("ω_I must be finite and > 0, got {integral_bandwidth}"),
                 ));
             }
             if !(gamma_factor.is_finite() && *gamma_factor > 1.0) {
-                return Err(invalid(
+                return Err(FieldError::new(
                     &format!("{f}.gamma_factor"),
                     format!("must be > 1, got {gamma_factor}"),
                 ));
             }
             if *preset == WeightPreset::Custom && w1.is_none() {
-                return Err(invalid(&format!("{f}.w1"), "the custom preset needs W1"));
+                return Err(FieldError::new(
+                    &format!("{f}.w1"),
+                    "the custom preset needs W1",
+                ));
             }
         }
         ObserverSpec::Kalman {
@@ -193,7 +221,7 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), TuningError> {
             ] {
                 if let Some(q) = mat {
                     if q.nrows() != q.ncols() {
-                        return Err(invalid(
+                        return Err(FieldError::new(
                             &format!("{f}.{name}"),
                             format!("must be square, got {}x{}", q.nrows(), q.ncols()),
                         ));
@@ -201,7 +229,7 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), TuningError> {
                     finite(&format!("{f}.{name}"), q)?;
                     let asym = (q - q.transpose()).amax();
                     if asym > 1e-9 * q.amax().max(1.0) {
-                        return Err(invalid(&format!("{f}.{name}"), "must be symmetric"));
+                        return Err(FieldError::new(&format!("{f}.{name}"), "must be symmetric"));
                     }
                 }
             }

@@ -45,7 +45,7 @@ fn short_recording() -> &'static Recording {
 
 fn field_of(e: SequenceError) -> String {
     match e {
-        SequenceError::Invalid { field, .. } => field,
+        SequenceError::Invalid(e) => e.field,
         other => panic!("expected an Invalid error, got {other}"),
     }
 }

@@ -165,7 +165,7 @@ fn measurement_noise_is_seeded_white_gaussian_with_the_given_sigma() {
 #[test]
 fn malformed_true_plants_name_the_field() {
     let field = |p: &TruePlant| match Simulator::new(p, 0.06).unwrap_err() {
-        SimError::Invalid { field, .. } => field,
+        SimError::Invalid(e) => e.field,
         e => panic!("{e}"),
     };
     let mut p = quadrotor_truth();
@@ -192,7 +192,7 @@ fn malformed_true_plants_name_the_field() {
     let p = quadrotor_truth();
     assert!(matches!(
         Simulator::new(&p, -1.0),
-        Err(SimError::Invalid { field, .. }) if field == "sample_time"
+        Err(SimError::Invalid(e)) if e.field == "sample_time"
     ));
     let mut sim = Simulator::new(&p, 0.06).unwrap();
     assert!(sim.advance(&[f64::NAN, 0.0]).is_err());

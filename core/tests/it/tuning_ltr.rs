@@ -1,10 +1,10 @@
 //! Loop-transfer recovery (docs/method.md §5–§6) and LQR equivalence of the regulator's first move.
 
 use ltrmpc::lti::{self, Mat};
+use ltrmpc::mpc::InputBounds;
 use ltrmpc::riccati;
 use ltrmpc::tuning::{
-    self, Discretization, EstimateForm, Formulation, InputBounds, ObserverSpec, Plant, TuningSpec,
-    WeightPreset,
+    self, Discretization, EstimateForm, Formulation, ObserverSpec, Plant, TuningSpec, WeightPreset,
 };
 
 /// Square (2×2) minimum-phase plants with det(C B) ≠ 0.

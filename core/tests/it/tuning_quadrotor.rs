@@ -129,21 +129,21 @@ fn bad_specs_are_invalid_arguments_naming_the_field() {
     spec.sample_time = -0.1;
     let e = tuning::tune(&plant, &spec).expect_err("negative Ts");
     assert!(
-        matches!(&e, TuningError::Invalid { field, .. } if field == "spec.sample_time"),
+        matches!(&e, TuningError::Invalid(f) if f.field == "spec.sample_time"),
         "{e}"
     );
     let mut spec = quadrotor::spec(WeightPreset::Inverse);
     spec.horizon = 0;
     let e = tuning::tune(&plant, &spec).expect_err("N = 0");
     assert!(
-        matches!(&e, TuningError::Invalid { field, .. } if field == "spec.horizon"),
+        matches!(&e, TuningError::Invalid(f) if f.field == "spec.horizon"),
         "{e}"
     );
     let mut bad = plant.clone();
     bad.a[(0, 1)] = f64::NAN;
     let e = tuning::tune(&bad, &quadrotor::spec(WeightPreset::Inverse)).expect_err("NaN");
     assert!(
-        matches!(&e, TuningError::Invalid { field, .. } if field == "plant.model.a"),
+        matches!(&e, TuningError::Invalid(f) if f.field == "plant.model.a"),
         "{e}"
     );
 }

@@ -6,15 +6,24 @@ use num_complex::Complex64;
 use tonic::Status;
 
 use super::limits::Limits;
+use ltrmpc::error::FieldError;
 use ltrmpc::lti::{Mat, StateSpace};
+use ltrmpc::mpc::InputBounds;
 use ltrmpc::tuning::{
-    self, Discretization, DisturbanceModel, EstimateForm, Formulation, GainTable, InputBounds,
-    ObserverSpec, Plant, TunedController, TuningSpec, WeightPreset,
+    self, Discretization, DisturbanceModel, EstimateForm, Formulation, GainTable, ObserverSpec,
+    Plant, TunedController, TuningSpec, WeightPreset,
 };
 
-/// `INVALID_ARGUMENT` with `field: reason`.
+/// `INVALID_ARGUMENT` for a malformed field, its path placed within the request path `path`
+/// (`""` when the domain already names it from the request's top): the one mapping of a
+/// [`FieldError`] to a gRPC status.
+pub fn field_status(path: &str, e: FieldError) -> Status {
+    Status::invalid_argument(e.within(path).to_string())
+}
+
+/// `INVALID_ARGUMENT` with `field: reason` (a [`FieldError`] of the service's own checks).
 pub fn invalid(field: &str, reason: impl std::fmt::Display) -> Status {
-    Status::invalid_argument(format!("{field}: {reason}"))
+    field_status("", FieldError::new(field, reason.to_string()))
 }
 
 /// A proto matrix as a domain matrix; `None` for the 0x0 "absent" matrix.
@@ -392,20 +401,8 @@ pub fn tune_request(req: &pb::TuneRequest, limits: &Limits) -> Result<(Plant, Tu
     };
     let bounds = match &spec_pb.bounds {
         Some(bd) if !(bd.lower.is_empty() && bd.upper.is_empty()) => {
-            if bd.lower.len() != m || bd.upper.len() != m {
-                return Err(invalid(
-                    "spec.bounds",
-                    format!(
-                        "one lower and one upper bound per input: expected {m} each, got {} and {}",
-                        bd.lower.len(),
-                        bd.upper.len()
-                    ),
-                ));
-            }
-            InputBounds {
-                lower: bd.lower.clone(),
-                upper: bd.upper.clone(),
-            }
+            tuning::input_bounds(bd.lower.clone(), bd.upper.clone(), m)
+                .map_err(|e| field_status("spec", e))?
         }
         _ => InputBounds::unit(m),
     };
@@ -419,7 +416,7 @@ pub fn tune_request(req: &pb::TuneRequest, limits: &Limits) -> Result<(Plant, Tu
         estimate,
         bounds,
     };
-    tuning::validate(&plant, &spec).map_err(|e| Status::invalid_argument(e.to_string()))?;
+    tuning::validate(&plant, &spec).map_err(|e| field_status("", e))?;
     Ok((plant, spec))
 }
 

@@ -508,7 +508,7 @@ fn dims_fit(field: &str, truth: &TruePlant, plant: &Plant) -> Result<(), Status>
 /// `SimError` fields are `truth.…`; `kind` is the request's study field (`tracking`).
 fn sim_status(kind: &str, e: SimError) -> Status {
     match e {
-        SimError::Invalid { field, reason } => invalid(&format!("{kind}.{field}"), reason),
+        SimError::Invalid(e) => super::convert::field_status(kind, e),
         SimError::Numerical(s) => Status::failed_precondition(format!("{kind}.truth: {s}")),
     }
 }
@@ -573,8 +573,8 @@ fn true_plant(
             input_gain: plant.input_gain.clone(),
             gain_factor: vec![1.0; m],
             disturbance: vec![0.0; m],
-            lower: bounds.lower.clone(),
-            upper: bounds.upper.clone(),
+            lower: bounds.lower().to_vec(),
+            upper: bounds.upper().to_vec(),
             noise_std: if t.noise_std.is_empty() {
                 vec![0.0; l]
             } else {
@@ -647,8 +647,8 @@ fn true_plant(
             dims_fit(&field, &truth, plant)?;
         }
         TruePlant {
-            lower: or(&t.lower, &bounds.lower),
-            upper: or(&t.upper, &bounds.upper),
+            lower: or(&t.lower, bounds.lower()),
+            upper: or(&t.upper, bounds.upper()),
             noise_std: or(&t.noise_std, &vec![0.0; truth.noutputs()]),
             ..truth
         }
