@@ -237,3 +237,40 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::input_bounds;
+
+    #[test]
+    fn input_bounds_name_the_field() {
+        let b = input_bounds(vec![-1.0, 0.0], vec![1.0, 0.5], 2).expect("valid");
+        assert_eq!((b.lower(), b.upper()), (&[-1.0, 0.0][..], &[1.0, 0.5][..]));
+        let msg = |lo: Vec<f64>, hi: Vec<f64>| {
+            input_bounds(lo, hi, 2)
+                .expect_err("refused")
+                .within("spec")
+                .to_string()
+        };
+        assert_eq!(
+            msg(vec![-1.0], vec![1.0, 1.0]),
+            "spec.bounds: one lower and one upper bound per input: expected 2 each, got 1 and 2"
+        );
+        assert_eq!(
+            msg(vec![-1.0, f64::NAN], vec![1.0, 1.0]),
+            "spec.bounds[1]: NaN bound"
+        );
+        assert_eq!(
+            msg(vec![2.0, -1.0], vec![1.0, 1.0]),
+            "spec.bounds[0]: lower bound 2 exceeds upper bound 1"
+        );
+        assert_eq!(
+            msg(vec![-1.0, f64::NEG_INFINITY], vec![1.0, 1.0]),
+            "spec.bounds[1]: limits must be finite, got [-inf, 1]"
+        );
+        assert_eq!(
+            msg(vec![-1.0, 0.5], vec![1.0, 0.5]),
+            "spec.bounds[1]: the lower limit 0.5 must be below the upper limit 0.5"
+        );
+    }
+}
