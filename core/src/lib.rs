@@ -8,6 +8,7 @@
 
 #![warn(missing_docs)]
 
+pub mod error;
 pub mod loopshape;
 pub mod lti;
 pub mod mpc;
