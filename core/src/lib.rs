@@ -2,10 +2,11 @@
 //! van de Molengraft and Steinbuch (`docs/method.md`).
 //!
 //! The numerical method alone: linear systems (`lti`), Riccati equations (`riccati`), H∞ loop
-//! shaping (`loopshape`), the tuning (`tuning`), the per-step laws (`mpc`), sessions
-//! (`session`), and the studies (`reference`, `sim`, `study`). No transport lives here: the gRPC
+//! shaping (`loopshape`), the tuning (`tuning`), the per-step laws (`mpc`), the observer
+//! (`estimator`), sessions (`session`), and the studies (`reference`, `sim`, `study`). No transport lives here: the gRPC
 //! service is the `ltrmpc-server` package, which adapts these types to protobuf.
 
+pub mod estimator;
 pub mod loopshape;
 pub mod lti;
 pub mod mpc;

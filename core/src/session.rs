@@ -10,12 +10,13 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use crate::lti::Mat;
+use crate::estimator::Estimator;
+use crate::mpc::StepStatus;
 use crate::mpc::{
-    ClarabelLaw, ClarabelSettings, ConstrainedQp, GainSchedule, InputBounds, Law, LawError,
-    PredictionModel, QpForm, StepStatus, UnconstrainedLaw,
+    ClarabelLaw, ClarabelSettings, ConstrainedQp, GainSchedule, InputBounds, Law, LawError, QpForm,
+    UnconstrainedLaw,
 };
-use crate::tuning::{ControlLaw, EstimateForm, TunedController};
+use crate::tuning::{ControlLaw, TunedController};
 
 /// Which per-step law computes u.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,16 +29,8 @@ pub enum SolverKind {
     OsqpQp,
 }
 
-/// Outcome of a step's solve.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SolveStatus {
-    /// Optimal (or the exact unconstrained law).
-    Optimal,
-    /// The QP solver hit its iteration limit.
-    MaxIterations,
-    /// No optimal answer: the clipped least-squares input was returned.
-    Fallback,
-}
+/// The former name of a step's solve outcome, [`StepStatus`] (kept for old paths).
+pub use crate::mpc::StepStatus as SolveStatus;
 
 /// Errors of a step or of opening a session.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -74,7 +67,7 @@ pub struct StepOutput {
     /// The input u(k).
     pub u: Vec<f64>,
     /// Solve status.
-    pub status: SolveStatus,
+    pub status: StepStatus,
     /// Solver iterations (0 for the unconstrained law).
     pub iterations: u32,
     /// Wall time of the solve, µs.
@@ -87,37 +80,13 @@ pub struct StepOutput {
     pub state_estimate: Vec<f64>,
 }
 
-/// Dense `out = m · x` (column-major nalgebra storage), no allocation.
-fn matvec(m: &Mat, x: &[f64], out: &mut [f64]) {
-    out.iter_mut().for_each(|v| *v = 0.0);
-    matvec_acc(m, x, out);
-}
-
-/// Dense `out += m · x`.
-fn matvec_acc(m: &Mat, x: &[f64], out: &mut [f64]) {
-    let rows = m.nrows();
-    let data = m.as_slice();
-    for (j, &xj) in x.iter().enumerate() {
-        if xj == 0.0 {
-            continue;
-        }
-        let col = &data[j * rows..(j + 1) * rows];
-        for (o, &a) in out.iter_mut().zip(col) {
-            *o += a * xj;
-        }
-    }
-}
-
 /// Matrices a step needs, prepared once per controller.
 #[derive(Debug)]
 pub struct Prepared {
     /// The controller.
     pub controller: Arc<TunedController>,
-    a: Mat,
-    b: Mat,
-    c: Mat,
-    l: Mat,
-    m_gain: Mat,
+    /// The observer at x̂ = 0, u(k−1) = 0 (with the gain schedule of the QP data, if any).
+    estimator: Estimator,
     nx: usize,
     ny: usize,
     nu: usize,
@@ -128,15 +97,7 @@ pub struct Prepared {
 
 /// The constrained QP data of a tuned controller (with its gain schedule, if any).
 fn constrained_qp(ctrl: &TunedController) -> Result<ConstrainedQp, LawError> {
-    let obs = &ctrl.observer;
-    let model = PredictionModel::new(
-        obs.a_nk.clone(),
-        obs.b_nk.clone(),
-        obs.x_k.clone(),
-        obs.a_dk.clone(),
-        ctrl.plant.c_meas.clone(),
-        ctrl.plant.c_control.clone(),
-    )?;
+    let model = ctrl.prediction_model()?;
     let form = match &ctrl.law {
         ControlLaw::Regulator(q) => QpForm::Regulator(q.weights().clone()),
         ControlLaw::Tracking(q) => QpForm::Tracking(q.weights().clone()),
@@ -163,19 +124,18 @@ impl Prepared {
     /// Prepare the per-step matrices and the QP data of a tuned controller.
     pub fn new(controller: Arc<TunedController>) -> Result<Self, SessionError> {
         let qp = constrained_qp(&controller).map_err(|e| SessionError::Numerical(e.to_string()))?;
-        let obs = &controller.observer;
-        let (a, b, c, l) = (obs.a_aug(), obs.b_aug(), obs.c_aug(), obs.l_aug());
-        let m_gain = obs.filter_gain.clone();
-        let (nx, ny, nu) = (a.nrows(), c.nrows(), b.ncols());
+        let estimator = Estimator::new(&controller.observer, controller.spec.estimate)
+            .with_schedule(qp.schedule().cloned());
+        let (nx, ny, nu) = (
+            estimator.nstates(),
+            estimator.noutputs(),
+            estimator.ninputs(),
+        );
         let np = controller.plant.c_control.nrows();
         let horizon = controller.spec.horizon;
         Ok(Self {
             controller,
-            a,
-            b,
-            c,
-            l,
-            m_gain,
+            estimator,
             nx,
             ny,
             nu,
@@ -211,18 +171,12 @@ impl Prepared {
 pub struct Session {
     prep: Arc<Prepared>,
     solver: SolverKind,
-    xi: Vec<f64>,
-    u_prev: Vec<f64>,
+    /// `x̂(k|k−1)`, `u(k−1)` and the observer's work buffers.
+    estimator: Estimator,
     next_sequence: u64,
     last_used: Instant,
     /// Laws by solver, set up on first use: unconstrained, Clarabel, OSQP.
     laws: [Option<Box<dyn Law + Send>>; 3],
-    // work buffers
-    e: Vec<f64>,
-    x_used: Vec<f64>,
-    u_scaled: Vec<f64>,
-    factors: Vec<f64>,
-    x_next: Vec<f64>,
 }
 
 impl std::fmt::Debug for Session {
@@ -291,7 +245,7 @@ impl Session {
         initial_state: &[f64],
         previous_input: &[f64],
     ) -> Result<Self, SessionError> {
-        let (nx, nu, ny) = (prep.nx, prep.nu, prep.ny);
+        let (nx, nu) = (prep.nx, prep.nu);
         let xi = if initial_state.is_empty() {
             vec![0.0; nx]
         } else {
@@ -305,19 +259,17 @@ impl Session {
             previous_input.to_vec()
         };
         check_solver(solver)?;
+        let mut estimator = prep.estimator.clone();
+        estimator
+            .set_state(&xi, &u_prev)
+            .map_err(|e| SessionError::Numerical(e.to_string()))?;
         Ok(Self {
             prep,
             solver,
-            xi,
-            u_prev,
+            estimator,
             next_sequence: 1,
             last_used: Instant::now(),
             laws: [None, None, None],
-            e: vec![0.0; ny],
-            x_used: vec![0.0; nx],
-            u_scaled: vec![0.0; nu],
-            factors: vec![1.0; nu],
-            x_next: vec![0.0; nx],
         })
     }
 
@@ -366,7 +318,7 @@ impl Session {
     /// The estimate `x̂` the MPC used in the last step (`x̂(k|k)` filtered or `x̂(k|k−1)`
     /// predicted; zeros before the first step).
     pub fn mpc_state(&self) -> &[f64] {
-        &self.x_used
+        self.estimator.estimate()
     }
 
     /// One control step: measurement `y` (l values) and `reference` (p values held, or N·p preview;
@@ -412,22 +364,21 @@ impl Session {
         if self.laws[idx].is_none() {
             self.laws[idx] = Some(make_law(solver, &p.qp)?);
         }
-        // e = y − C ξ
-        matvec(&p.c, &self.xi, &mut self.e);
-        for (e, &yv) in self.e.iter_mut().zip(y) {
-            *e = yv - *e;
-        }
-        // x̂ used by the MPC
-        self.x_used.copy_from_slice(&self.xi);
-        if p.controller.spec.estimate == EstimateForm::Filtered {
-            matvec_acc(&p.m_gain, &self.e, &mut self.x_used);
-        }
+        // e = y − C ξ; x̂ used by the MPC (docs/method.md §5)
+        self.estimator
+            .correct(y)
+            .map_err(|e| SessionError::Numerical(e.to_string()))?;
         let mut u = vec![0.0; p.nu];
         let law = self.laws[idx]
             .as_mut()
             .ok_or_else(|| SessionError::Numerical("solver not set up".into()))?;
         let info = law
-            .step(&self.x_used, &self.u_prev, reference, &mut u)
+            .step(
+                self.estimator.estimate(),
+                self.estimator.previous_input(),
+                reference,
+                &mut u,
+            )
             .map_err(|e| match e {
                 LawError::NonFiniteInput { .. } | LawError::Length { .. } => {
                     SessionError::Numerical(format!(
@@ -441,43 +392,21 @@ impl Session {
                 "the computed input is not finite (the estimate diverged)".into(),
             ));
         }
-        // Observer with the scheduled input gain B(u(k−1)) (docs/method.md §4)
-        match p.qp.schedule() {
-            Some(schedule) => schedule
-                .factors(&self.u_prev, &mut self.factors)
-                .map_err(|e| SessionError::Numerical(e.to_string()))?,
-            None => self.factors.iter_mut().for_each(|f| *f = 1.0),
-        }
-        for ((us, &ui), &f) in self.u_scaled.iter_mut().zip(&u).zip(&self.factors) {
-            *us = ui * f;
-        }
-        // ξ ← A ξ + B(u(k−1)) u + L e
-        matvec(&p.a, &self.xi, &mut self.x_next);
-        matvec_acc(&p.b, &self.u_scaled, &mut self.x_next);
-        matvec_acc(&p.l, &self.e, &mut self.x_next);
-        if self.x_next.iter().any(|v| !v.is_finite()) {
-            return Err(SessionError::Numerical(
-                "the state estimate overflowed; nothing changed".into(),
-            ));
-        }
-        std::mem::swap(&mut self.xi, &mut self.x_next);
-        self.u_prev.copy_from_slice(&u);
+        // ξ ← A ξ + B(u(k−1)) u + L e, with the scheduled input gain (docs/method.md §4)
+        self.estimator
+            .predict(&u)
+            .map_err(|e| SessionError::Numerical(e.to_string()))?;
         self.next_sequence += 1;
         self.last_used = Instant::now();
-        let status = match info.status {
-            StepStatus::Optimal => SolveStatus::Optimal,
-            StepStatus::MaxIterations => SolveStatus::MaxIterations,
-            StepStatus::Fallback => SolveStatus::Fallback,
-        };
         Ok(StepOutput {
             sequence,
             u,
-            status,
+            status: info.status,
             iterations: info.iterations,
             solve_time_us: info.solve_time_us,
             unconstrained_feasible: info.unconstrained_feasible,
             active_bounds: info.active_bounds,
-            state_estimate: self.xi.clone(),
+            state_estimate: self.estimator.predicted().to_vec(),
         })
     }
 }

@@ -128,6 +128,29 @@ pub struct TunedController {
     pub diagnostics: Diagnostics,
 }
 
+impl TunedController {
+    /// The prediction model of the MPC (§4): the observer's `A_nk, B_nk, X_k, A_dk` with the
+    /// plant's `C_meas`, `C_control`.
+    pub fn prediction_model(&self) -> Result<PredictionModel, MpcError> {
+        prediction_model(&self.observer, &self.plant)
+    }
+}
+
+/// The prediction model of the discrete observer and the plant's output maps (§4).
+fn prediction_model(
+    observer: &DiscreteObserver,
+    plant: &Plant,
+) -> Result<PredictionModel, MpcError> {
+    PredictionModel::new(
+        observer.a_nk.clone(),
+        observer.b_nk.clone(),
+        observer.x_k.clone(),
+        observer.a_dk.clone(),
+        plant.c_meas.clone(),
+        plant.c_control.clone(),
+    )
+}
+
 /// Number of points of the loop sweep.
 pub const SWEEP_POINTS: usize = 200;
 
@@ -231,14 +254,7 @@ pub fn tune_without_sweep(
         )));
     }
     // 2. Weights and the condensed MPC (§4).
-    let model = PredictionModel::new(
-        observer.a_nk.clone(),
-        observer.b_nk.clone(),
-        observer.x_k.clone(),
-        observer.a_dk.clone(),
-        plant.c_meas.clone(),
-        plant.c_control.clone(),
-    )?;
+    let model = prediction_model(&observer, plant)?;
     let (law, q, r, p) = match spec.formulation {
         Formulation::Regulator => {
             let q = plant.c_meas.transpose() * &plant.c_meas;

@@ -22,7 +22,8 @@ use tonic::{Request, Response, Status, Streaming};
 pub use limits::Limits;
 
 use crate::store::{controller_id, Store, StoreError};
-use ltrmpc::session::{Prepared, Session, SessionError, SolveStatus, SolverKind, StepOutput};
+use ltrmpc::mpc::StepStatus;
+use ltrmpc::session::{Prepared, Session, SessionError, SolverKind, StepOutput};
 use ltrmpc::tuning;
 use sessions::{ControllerCache, Full, Sessions};
 
@@ -212,9 +213,9 @@ fn solver_from(v: i32, field: &str) -> Result<Option<SolverKind>, Status> {
 
 fn step_response(out: StepOutput) -> pb::StepResponse {
     let status = match out.status {
-        SolveStatus::Optimal => pb::SolveStatus::Optimal,
-        SolveStatus::MaxIterations => pb::SolveStatus::MaxIterations,
-        SolveStatus::Fallback => pb::SolveStatus::Fallback,
+        StepStatus::Optimal => pb::SolveStatus::Optimal,
+        StepStatus::MaxIterations => pb::SolveStatus::MaxIterations,
+        StepStatus::Fallback => pb::SolveStatus::Fallback,
     };
     pb::StepResponse {
         sequence: out.sequence,

@@ -1,0 +1,246 @@
+//! The discrete observer of a tuned controller run step by step (docs/method.md §4–§5, eq. 8), in
+//! the spirit of ModelPredictiveControl.jl's `preparestate!`/`updatestate!`.
+//!
+//! The state is `x̂(k|k−1)` with the last input `u(k−1)`. Per sample: [`Estimator::correct`] with
+//! the measurement, `e = y − C x̂(k|k−1)`, `x̂(k|k) = x̂(k|k−1) + M e` (the estimate the MPC sees is
+//! the filtered or the predicted one per [`EstimateForm`]); then [`Estimator::predict`] with the
+//! input, `x̂(k+1|k) = A x̂(k|k−1) + B u(k) + L e` (with the scheduled gain `B(u(k−1))` of §4.4
+//! when a schedule is given). No allocation per step.
+
+use crate::lti::Mat;
+use crate::mpc::{GainSchedule, LawError};
+use crate::tuning::{DiscreteObserver, EstimateForm};
+
+/// Why an estimator step was refused; the estimate is unchanged.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EstimatorError {
+    /// A vector of the wrong length.
+    #[error("{what}: expected {expected} values, got {got}")]
+    Length {
+        /// Which vector.
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Received length.
+        got: usize,
+    },
+    /// The gain schedule refused `u(k−1)`.
+    #[error("{0}")]
+    Schedule(LawError),
+    /// `x̂(k+1|k)` is not finite.
+    #[error("the state estimate overflowed; nothing changed")]
+    Overflow,
+}
+
+/// Order of the floating-point sums of the updates (the same formulas; the rounding differs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Summation {
+    /// Accumulate every column of `M`, `B` and `L` into the running sum (the session).
+    Running,
+    /// Form each product `M e`, `B u`, `L e` on its own, then add it (the prediction study).
+    ByTerm,
+}
+
+/// One discrete observer: its matrices, `x̂(k|k−1)`, `u(k−1)` and the work buffers.
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    a: Mat,
+    b: Mat,
+    c: Mat,
+    l: Mat,
+    m: Mat,
+    form: EstimateForm,
+    summation: Summation,
+    schedule: Option<GainSchedule>,
+    /// `x̂(k|k−1)`.
+    xi: Vec<f64>,
+    /// `u(k−1)`.
+    u_prev: Vec<f64>,
+    /// Innovation `e(k)` of the last correction.
+    e: Vec<f64>,
+    /// The estimate the MPC uses (`x̂(k|k)` or `x̂(k|k−1)`).
+    x_hat: Vec<f64>,
+    x_next: Vec<f64>,
+    term: Vec<f64>,
+    u_scaled: Vec<f64>,
+    factors: Vec<f64>,
+}
+
+/// Dense `out = m · x` (column-major nalgebra storage), no allocation.
+fn matvec(m: &Mat, x: &[f64], out: &mut [f64]) {
+    out.iter_mut().for_each(|v| *v = 0.0);
+    matvec_acc(m, x, out);
+}
+
+/// Dense `out += m · x`, column by column (a zero entry of `x` adds nothing).
+fn matvec_acc(m: &Mat, x: &[f64], out: &mut [f64]) {
+    let rows = m.nrows();
+    let data = m.as_slice();
+    for (j, &xj) in x.iter().enumerate() {
+        if xj == 0.0 {
+            continue;
+        }
+        let col = &data[j * rows..(j + 1) * rows];
+        for (o, &a) in out.iter_mut().zip(col) {
+            *o += a * xj;
+        }
+    }
+}
+
+/// `acc += v`.
+fn add_into(acc: &mut [f64], v: &[f64]) {
+    for (a, b) in acc.iter_mut().zip(v) {
+        *a += b;
+    }
+}
+
+fn check_len(what: &'static str, v: &[f64], expected: usize) -> Result<(), EstimatorError> {
+    if v.len() == expected {
+        Ok(())
+    } else {
+        Err(EstimatorError::Length {
+            what,
+            expected,
+            got: v.len(),
+        })
+    }
+}
+
+impl Estimator {
+    /// The augmented observer `(A, B, C, L, M)` of `observer` (eq. 8), nominal `B`, running sums,
+    /// starting from `x̂ = 0`, `u(k−1) = 0`.
+    pub fn new(observer: &DiscreteObserver, form: EstimateForm) -> Self {
+        let (a, b, c, l) = (
+            observer.a_aug(),
+            observer.b_aug(),
+            observer.c_aug(),
+            observer.l_aug(),
+        );
+        let (nx, ny, nu) = (a.nrows(), c.nrows(), b.ncols());
+        Self {
+            a,
+            b,
+            c,
+            l,
+            m: observer.filter_gain.clone(),
+            form,
+            summation: Summation::Running,
+            schedule: None,
+            xi: vec![0.0; nx],
+            u_prev: vec![0.0; nu],
+            e: vec![0.0; ny],
+            x_hat: vec![0.0; nx],
+            x_next: vec![0.0; nx],
+            term: vec![0.0; nx],
+            u_scaled: vec![0.0; nu],
+            factors: vec![1.0; nu],
+        }
+    }
+
+    /// Predict with the scheduled input gain `B(u(k−1)) = B diag(factors(u(k−1)))` (§4.4).
+    pub fn with_schedule(mut self, schedule: Option<GainSchedule>) -> Self {
+        self.schedule = schedule;
+        self
+    }
+
+    /// Use `summation` for the sums of the updates.
+    pub fn with_summation(mut self, summation: Summation) -> Self {
+        self.summation = summation;
+        self
+    }
+
+    /// Set `x̂(k|k−1)` and `u(k−1)` (resuming a loop); lengths n + d and m.
+    pub fn set_state(&mut self, x: &[f64], u_prev: &[f64]) -> Result<(), EstimatorError> {
+        check_len("state", x, self.xi.len())?;
+        check_len("previous input", u_prev, self.u_prev.len())?;
+        self.xi.copy_from_slice(x);
+        self.u_prev.copy_from_slice(u_prev);
+        Ok(())
+    }
+
+    /// Augmented state dimension n + d.
+    pub fn nstates(&self) -> usize {
+        self.xi.len()
+    }
+    /// Measured outputs l.
+    pub fn noutputs(&self) -> usize {
+        self.e.len()
+    }
+    /// Inputs m.
+    pub fn ninputs(&self) -> usize {
+        self.u_prev.len()
+    }
+
+    /// `x̂(k|k−1)` (after [`Estimator::predict`]: `x̂(k+1|k)`).
+    pub fn predicted(&self) -> &[f64] {
+        &self.xi
+    }
+    /// `u(k−1)`: the last input given to [`Estimator::predict`] (or set).
+    pub fn previous_input(&self) -> &[f64] {
+        &self.u_prev
+    }
+    /// The estimate the MPC uses, from the last [`Estimator::correct`] (zeros before the first).
+    pub fn estimate(&self) -> &[f64] {
+        &self.x_hat
+    }
+    /// The innovation `e(k)` of the last [`Estimator::correct`].
+    pub fn innovation(&self) -> &[f64] {
+        &self.e
+    }
+
+    /// Correct with the measurement `y(k)`: `e = y − C x̂(k|k−1)`, `x̂(k|k) = x̂(k|k−1) + M e`;
+    /// returns the estimate the MPC uses (`x̂(k|k)` filtered, `x̂(k|k−1)` predicted).
+    pub fn correct(&mut self, y: &[f64]) -> Result<&[f64], EstimatorError> {
+        check_len("y", y, self.e.len())?;
+        matvec(&self.c, &self.xi, &mut self.e);
+        for (e, &yv) in self.e.iter_mut().zip(y) {
+            *e = yv - *e;
+        }
+        self.x_hat.copy_from_slice(&self.xi);
+        if self.form == EstimateForm::Filtered {
+            match self.summation {
+                Summation::Running => matvec_acc(&self.m, &self.e, &mut self.x_hat),
+                Summation::ByTerm => {
+                    matvec(&self.m, &self.e, &mut self.term);
+                    add_into(&mut self.x_hat, &self.term);
+                }
+            }
+        }
+        Ok(&self.x_hat)
+    }
+
+    /// Predict with the input `u(k)` and the last innovation (eq. 8):
+    /// `x̂(k+1|k) = A x̂(k|k−1) + B(u(k−1)) u(k) + L e`; then `u(k−1) ← u(k)`. On an error nothing
+    /// changes.
+    pub fn predict(&mut self, u: &[f64]) -> Result<(), EstimatorError> {
+        check_len("u", u, self.u_prev.len())?;
+        match &self.schedule {
+            Some(s) => s
+                .factors(&self.u_prev, &mut self.factors)
+                .map_err(EstimatorError::Schedule)?,
+            None => self.factors.iter_mut().for_each(|f| *f = 1.0),
+        }
+        for ((us, &ui), &f) in self.u_scaled.iter_mut().zip(u).zip(&self.factors) {
+            *us = ui * f;
+        }
+        matvec(&self.a, &self.xi, &mut self.x_next);
+        match self.summation {
+            Summation::Running => {
+                matvec_acc(&self.b, &self.u_scaled, &mut self.x_next);
+                matvec_acc(&self.l, &self.e, &mut self.x_next);
+            }
+            Summation::ByTerm => {
+                matvec(&self.b, &self.u_scaled, &mut self.term);
+                add_into(&mut self.x_next, &self.term);
+                matvec(&self.l, &self.e, &mut self.term);
+                add_into(&mut self.x_next, &self.term);
+            }
+        }
+        if self.x_next.iter().any(|v| !v.is_finite()) {
+            return Err(EstimatorError::Overflow);
+        }
+        std::mem::swap(&mut self.xi, &mut self.x_next);
+        self.u_prev.copy_from_slice(u);
+        Ok(())
+    }
+}
