@@ -1,0 +1,94 @@
+//! The figures of the report: every plot the studies allow, drawn into the output directory.
+
+use std::path::Path;
+
+use super::{tracking_cases, ReportError, Studies};
+use crate::plot::{self, Format, PlotError};
+
+/// A plot of the report: its file name (in the output directory) and caption.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlotFile {
+    /// File name, e.g. `tracking_aggressive_xy.svg`.
+    pub file: String,
+    /// Caption (also the image's alt text).
+    pub caption: String,
+}
+
+/// Draw every plot the studies allow into `dir`; returns them in report order.
+pub fn write_plots(
+    s: &Studies<'_>,
+    dir: &Path,
+    format: Format,
+) -> Result<Vec<PlotFile>, ReportError> {
+    let ext = format.extension();
+    let mut out = Vec::new();
+    let mut run = |stem: String, caption: String, f: &dyn Fn(&Path) -> Result<(), PlotError>| {
+        let file = format!("{stem}.{ext}");
+        f(&dir.join(&file)).map_err(|source| ReportError::Plot {
+            file: file.clone(),
+            source,
+        })?;
+        out.push(PlotFile { file, caption });
+        Ok::<(), ReportError>(())
+    };
+    for (case, r) in tracking_cases(s) {
+        let label = format!("{case} reference");
+        if r.reference.len() >= 2 {
+            run(
+                format!("tracking_{case}_xy"),
+                format!("XY path per solver against the reference, {label}"),
+                &|p| plot::tracking_xy(r, &label, p, format),
+            )?;
+        }
+        run(
+            format!("tracking_{case}_outputs"),
+            format!("Controlled outputs z_i(t) per solver against r_i(t), {label}"),
+            &|p| plot::tracking_outputs(r, &label, p, format),
+        )?;
+        run(
+            format!("tracking_{case}_inputs"),
+            format!("Commanded and applied inputs per solver with the actuator bounds (dashed), {label}"),
+            &|p| plot::tracking_inputs(r, &label, p, format),
+        )?;
+        run(
+            format!("tracking_{case}_solve_time"),
+            format!("Per-step solve time per solver (log bins) and the paper's 5 ms, {label}"),
+            &|p| plot::solve_time_histogram(r, &label, p, format),
+        )?;
+    }
+    if let Some(r) = s.prediction {
+        run(
+            "prediction_rmse".into(),
+            "Position RMSE of the open-loop prediction per observer design and horizon (Fig. 3)"
+                .into(),
+            &|p| plot::prediction_rmse(r, p, format),
+        )?;
+        let designs = plot::trace_designs(r);
+        if !designs.is_empty() {
+            run(
+                "prediction_traces".into(),
+                format!(
+                    "Example open-loop predictions against the noise-free outputs: {}",
+                    designs.join(", ")
+                ),
+                &|p| plot::prediction_traces_of(r, &designs, p, format),
+            )?;
+        }
+    }
+    if let Some(r) = s.ltr {
+        run(
+            "ltr_loops".into(),
+            "σ_max of the desired loop L_DFL and of the actual loop L_AFL (and of T) vs ω, per ρ"
+                .into(),
+            &|p| plot::ltr_loops(r, p, format),
+        )?;
+        if r.points.iter().any(|p| p.rho > 0.0) {
+            run(
+                "ltr_error".into(),
+                "Recovery error e_LTR and loop error vs ρ (log-log)".into(),
+                &|p| plot::ltr_error(r, p, format),
+            )?;
+        }
+    }
+    Ok(out)
+}

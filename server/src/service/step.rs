@@ -1,0 +1,145 @@
+//! One control step of a session (the `Step` RPC and each message of `Control`), and the checks
+//! a session's solver must pass: the QP size limit and the session memory budget.
+
+use std::sync::Arc;
+
+use ltrmpc_proto::v1 as pb;
+use tonic::Status;
+
+use super::convert;
+use super::limits::{self, Limits};
+use super::sessions::{self, Sessions};
+use super::status::{guarded, session_status};
+use ltrmpc::session::{SolveStatus, SolverKind, StepOutput};
+use ltrmpc::tuning;
+
+pub(super) fn solver_from(v: i32, field: &str) -> Result<Option<SolverKind>, Status> {
+    match pb::Solver::try_from(v) {
+        Ok(pb::Solver::Unspecified) => Ok(None),
+        Ok(pb::Solver::UnconstrainedLs) => Ok(Some(SolverKind::UnconstrainedLs)),
+        Ok(pb::Solver::ClarabelQp) => Ok(Some(SolverKind::ClarabelQp)),
+        Ok(pb::Solver::OsqpQp) => Ok(Some(SolverKind::OsqpQp)),
+        Err(_) => Err(convert::invalid(field, format!("unknown solver {v}"))),
+    }
+}
+
+pub(super) fn step_response(out: StepOutput) -> pb::StepResponse {
+    let status = match out.status {
+        SolveStatus::Optimal => pb::SolveStatus::Optimal,
+        SolveStatus::MaxIterations => pb::SolveStatus::MaxIterations,
+        SolveStatus::Fallback => pb::SolveStatus::Fallback,
+    };
+    pb::StepResponse {
+        sequence: out.sequence,
+        u: out.u,
+        info: Some(pb::SolveInfo {
+            status: status as i32,
+            iterations: out.iterations,
+            solve_time_us: out.solve_time_us,
+            unconstrained_feasible: out.unconstrained_feasible,
+            active_bounds: out.active_bounds,
+        }),
+        state_estimate: out.state_estimate,
+    }
+}
+
+/// A QP solver on a controller larger than `max_qp_decision_variables` is refused.
+pub(super) fn check_qp_size(
+    ctrl: &tuning::TunedController,
+    solver: SolverKind,
+    limits: &Limits,
+) -> Result<(), Status> {
+    let n = ctrl.spec.horizon.saturating_mul(ctrl.plant.b.ncols());
+    if solver != SolverKind::UnconstrainedLs && n > limits.max_qp_decision_variables {
+        return Err(convert::invalid(
+            "solver",
+            format!(
+                "this controller has N·m = {n} decision variables, over the limit of {} for a QP \
+                 solver; use SOLVER_UNCONSTRAINED_LS",
+                limits.max_qp_decision_variables
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Estimated memory of `solver` in one session of `ctrl` (see [`limits::session_bytes`]).
+pub(super) fn solver_bytes(ctrl: &tuning::TunedController, solver: SolverKind) -> u64 {
+    let plant = &ctrl.plant;
+    limits::session_bytes(
+        ctrl.observer.a_nk.nrows() + ctrl.observer.a_dk.nrows(),
+        plant.b.ncols(),
+        plant.c_control.nrows().max(plant.c_meas.nrows()),
+        ctrl.spec.horizon,
+        solver != SolverKind::UnconstrainedLs,
+    )
+}
+
+pub(super) fn memory_exhausted(bytes: u64, limits: &Limits) -> Status {
+    Status::resource_exhausted(format!(
+        "open sessions use the session memory budget of {} MiB (this one needs about {:.1} MiB); \
+         close one first",
+        limits.max_session_bytes >> 20,
+        bytes as f64 / (1u64 << 20) as f64
+    ))
+}
+
+/// What a streaming task needs to run steps.
+pub(super) struct StepContext {
+    pub(super) sessions: Arc<Sessions>,
+    pub(super) limits: Limits,
+}
+
+impl StepContext {
+    pub(super) fn lookup(
+        &self,
+        req: &pb::StepRequest,
+        token: Option<&str>,
+    ) -> Result<Arc<sessions::Entry>, Status> {
+        self.sessions.get(&req.session_id, token).ok_or_else(|| {
+            Status::not_found(format!("session_id {}: no such session", req.session_id))
+        })
+    }
+
+    pub(super) fn step(
+        &self,
+        req: &pb::StepRequest,
+        token: Option<&str>,
+    ) -> Result<pb::StepResponse, Status> {
+        let entry = self.lookup(req, token)?;
+        self.step_entry(&entry, req)
+    }
+
+    pub(super) fn step_entry(
+        &self,
+        entry: &sessions::Entry,
+        req: &pb::StepRequest,
+    ) -> Result<pb::StepResponse, Status> {
+        if entry.is_closed() {
+            return Err(Status::not_found(format!(
+                "session_id {}: no such session (it was closed or expired)",
+                req.session_id
+            )));
+        }
+        let solver = solver_from(req.solver, "solver")?;
+        guarded(|| {
+            let mut s = entry.session.lock().unwrap_or_else(|p| p.into_inner());
+            let kind = solver.unwrap_or(s.solver());
+            if !entry.is_charged(kind) {
+                check_qp_size(s.controller(), kind, &self.limits)?;
+                let bytes = solver_bytes(s.controller(), kind);
+                if !self
+                    .sessions
+                    .charge(entry, kind, bytes, self.limits.max_session_bytes)
+                {
+                    return Err(memory_exhausted(bytes, &self.limits));
+                }
+            }
+            let out = s
+                .step(req.sequence, &req.y_measured, &req.reference, solver)
+                .map_err(session_status)?;
+            *entry.touched.lock().unwrap_or_else(|p| p.into_inner()) = s.last_used();
+            Ok(step_response(out))
+        })
+    }
+}
