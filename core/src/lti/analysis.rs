@@ -1,6 +1,7 @@
 //! Structural analysis of state-space systems: eigenvalues and poles, stability, and the
 //! Popov–Belevitch–Hautus (PBH) tests of stabilizability and detectability.
 
+use super::linalg::{balance_scaling, scale_similarity};
 use super::ss::{Domain, Mat, StateSpace};
 use nalgebra::Schur;
 use num_complex::Complex64;
@@ -11,65 +12,6 @@ const BOUNDARY_TOL: f64 = 1e-8;
 const PBH_RANK_TOL: f64 = 1e-9;
 /// Eigenvalues closer than this (relative) are grouped when testing defective (Jordan) modes.
 const CLUSTER_TOL: f64 = 1e-4;
-
-/// Diagonal similarity scaling (powers of two) balancing the off-diagonal row and column
-/// 1-norms of a square matrix (Parlett–Reinsch, as LAPACK `dgebal` without permutations).
-///
-/// Returns `d` such that `D⁻¹ A D` (entry `(i, j)` times `d[j] / d[i]`) is balanced.
-pub(crate) fn balance_scaling(a: &Mat) -> Vec<f64> {
-    let n = a.nrows();
-    let mut d = vec![1.0_f64; n];
-    if n < 2 || !a.iter().all(|v| v.is_finite()) {
-        return d;
-    }
-    let mut m = a.clone();
-    for _sweep in 0..64 {
-        let mut changed = false;
-        for i in 0..n {
-            let mut c = 0.0;
-            let mut r = 0.0;
-            for k in 0..n {
-                if k != i {
-                    c += m[(k, i)].abs();
-                    r += m[(i, k)].abs();
-                }
-            }
-            if c == 0.0 || r == 0.0 {
-                continue;
-            }
-            let s = c + r;
-            let mut f = 1.0;
-            let (mut cc, mut rr) = (c, r);
-            while cc < rr / 2.0 && f < 1e150 {
-                cc *= 2.0;
-                rr /= 2.0;
-                f *= 2.0;
-            }
-            while cc >= rr * 2.0 && f > 1e-150 {
-                cc /= 2.0;
-                rr *= 2.0;
-                f /= 2.0;
-            }
-            if cc + rr < 0.95 * s {
-                changed = true;
-                d[i] *= f;
-                for k in 0..n {
-                    m[(k, i)] *= f;
-                    m[(i, k)] /= f;
-                }
-            }
-        }
-        if !changed {
-            break;
-        }
-    }
-    d
-}
-
-/// `D⁻¹ A D` for the diagonal `d`.
-pub(crate) fn scale_similarity(a: &Mat, d: &[f64]) -> Mat {
-    Mat::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)] * d[j] / d[i])
-}
 
 /// Eigenvalues of a real quasi-upper-triangular Schur factor `T` (1×1 and 2×2 diagonal blocks).
 pub(crate) fn quasi_triangular_eigenvalues(t: &Mat) -> Vec<Complex64> {

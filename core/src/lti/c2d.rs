@@ -2,11 +2,10 @@
 //! exponential, Tustin (bilinear) with and without frequency prewarping, the matrix exponential
 //! itself and the integral `Γ = ∫₀^Ts e^{Aτ} dτ`.
 
-use nalgebra::linalg::LU;
 use serde::{Deserialize, Serialize};
 
-use super::freq::{balance_scaling, balance_system};
-use super::ss::{check_finite, check_square, Domain, LtiError, Mat, StateSpace};
+use super::linalg::{balance_scaling, balance_system, lu_checked, lu_solve, norm1};
+use super::ss::{check_finite, check_square, check_system, Domain, LtiError, Mat, StateSpace};
 
 /// How a continuous-time system is mapped to discrete time.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -40,7 +39,7 @@ pub fn c2d(sys: &StateSpace, ts: f64, method: C2dMethod) -> Result<StateSpace, L
             sys.domain
         )));
     }
-    check_system(sys)?;
+    check_system(None, sys)?;
     let domain = Domain::Discrete { ts };
     match method {
         C2dMethod::Zoh => {
@@ -70,18 +69,6 @@ pub fn c2d(sys: &StateSpace, ts: f64, method: C2dMethod) -> Result<StateSpace, L
             tustin(sys, twarp, ts)
         }
     }
-}
-
-/// Shapes and finiteness of a system whose fields may have been set directly.
-pub(crate) fn check_system(sys: &StateSpace) -> Result<(), LtiError> {
-    StateSpace::new(
-        sys.a.clone(),
-        sys.b.clone(),
-        sys.c.clone(),
-        sys.d.clone(),
-        sys.domain,
-    )
-    .map(|_| ())
 }
 
 /// Bilinear map with the (possibly prewarped) parameter `t`, result sampled at `ts`.
@@ -167,45 +154,6 @@ pub fn integral_expm(a: &Mat, ts: f64) -> Result<Mat, LtiError> {
     check_square("A", a)?;
     let n = a.nrows();
     zoh(a, &Mat::identity(n, n), ts).map(|(_, g)| g)
-}
-
-/// 1-norm (maximum absolute column sum).
-pub(crate) fn norm1(m: &Mat) -> f64 {
-    m.column_iter()
-        .map(|c| c.iter().map(|v| v.abs()).sum::<f64>())
-        .fold(0.0, f64::max)
-}
-
-/// LU with partial pivoting that refuses an (exactly or numerically) singular matrix.
-pub(crate) fn lu_checked(
-    m: &Mat,
-    msg: &str,
-) -> Result<LU<f64, nalgebra::Dyn, nalgebra::Dyn>, LtiError> {
-    let n = m.nrows();
-    let lu = LU::new(m.clone());
-    let scale = m.iter().fold(0.0_f64, |s, v| s.max(v.abs()));
-    let u = lu.u();
-    let tiny = f64::EPSILON * (n.max(1) as f64) * scale;
-    for i in 0..n {
-        let p = u[(i, i)];
-        if !p.is_finite() || p.abs() <= tiny {
-            return Err(LtiError::Numerical(msg.to_string()));
-        }
-    }
-    Ok(lu)
-}
-
-/// Solve with a checked LU; a failure is reported as numerical trouble.
-pub(crate) fn lu_solve(
-    lu: &LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
-    b: &Mat,
-) -> Result<Mat, LtiError> {
-    if b.nrows() == 0 || b.ncols() == 0 {
-        // nalgebra's triangular solves do not accept empty systems.
-        return Ok(Mat::zeros(b.nrows(), b.ncols()));
-    }
-    lu.solve(b)
-        .ok_or_else(|| LtiError::Numerical("singular matrix in a linear solve".into()))
 }
 
 /// θ_m of Al-Mohy & Higham (2009), Table 3.1 (m = 3, 5, 7, 9, 13).

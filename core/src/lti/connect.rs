@@ -5,42 +5,13 @@
 //! same time domain and have compatible input/output dimensions, and returns an [`LtiError`]
 //! otherwise. The state of a connection is the concatenation `[x₁; x₂]` of the operands' states.
 
-use super::ss::{check_finite, LtiError, Mat, StateSpace};
-
-/// Check that a (possibly hand-assembled) system has consistent shapes and finite entries.
-pub(crate) fn check_system(what: &str, sys: &StateSpace) -> Result<(), LtiError> {
-    let n = sys.a.nrows();
-    let (m, p) = (sys.b.ncols(), sys.c.nrows());
-    let shapes = [
-        ("A", &sys.a, n, n),
-        ("B", &sys.b, n, m),
-        ("C", &sys.c, p, n),
-        ("D", &sys.d, p, m),
-    ];
-    for (name, mat, r, c) in shapes {
-        if mat.nrows() != r || mat.ncols() != c {
-            return Err(LtiError::Shape {
-                what: format!("{what}: {name}"),
-                expected_rows: r,
-                expected_cols: c,
-                rows: mat.nrows(),
-                cols: mat.ncols(),
-            });
-        }
-        check_finite(&format!("{what}: {name}"), mat)?;
-    }
-    if let Some(ts) = sys.sample_time() {
-        if !(ts.is_finite() && ts > 0.0) {
-            return Err(LtiError::SampleTime(ts));
-        }
-    }
-    Ok(())
-}
+use super::linalg::full_svd;
+use super::ss::{check_system, LtiError, Mat, StateSpace};
 
 /// Check both operands of a binary connection and their common domain.
 fn check_pair(what: &str, g1: &StateSpace, g2: &StateSpace) -> Result<(), LtiError> {
-    check_system(&format!("{what}: first system"), g1)?;
-    check_system(&format!("{what}: second system"), g2)?;
+    check_system(Some(&format!("{what}: first system")), g1)?;
+    check_system(Some(&format!("{what}: second system")), g2)?;
     g1.same_domain(g2)
 }
 
@@ -179,7 +150,7 @@ fn well_posed_inverse(f: &Mat) -> Result<Mat, LtiError> {
     if p == 0 {
         return Ok(f.clone());
     }
-    let svd = super::minreal::full_svd(f)?;
+    let svd = full_svd(f)?;
     let smax = svd.s.first().copied().unwrap_or(0.0);
     let smin = svd.s.last().copied().unwrap_or(0.0);
     if smin.is_nan() || smin <= smax * (p as f64) * f64::EPSILON {
@@ -255,7 +226,7 @@ pub fn hstack(g1: &StateSpace, g2: &StateSpace) -> Result<StateSpace, LtiError> 
 
 /// Negation `−G` (`C → −C`, `D → −D`).
 pub fn negate(g: &StateSpace) -> Result<StateSpace, LtiError> {
-    check_system("negate", g)?;
+    check_system(Some("negate"), g)?;
     StateSpace::new(g.a.clone(), g.b.clone(), -&g.c, -&g.d, g.domain)
 }
 

@@ -2,11 +2,11 @@
 //! `s = jω`, discrete `z = e^{jωTs}`) by one Hessenberg reduction, and singular values.
 
 use nalgebra::linalg::{Hessenberg, SVD};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use num_complex::Complex64;
 
-use super::c2d::check_system;
-use super::ss::{Domain, LtiError, Mat, StateSpace};
+use super::linalg::balance_system;
+use super::ss::{check_system, Domain, LtiError, Mat, StateSpace};
 
 /// Dense complex matrix (frequency-response values).
 pub type CMat = DMatrix<Complex64>;
@@ -14,7 +14,7 @@ pub type CMat = DMatrix<Complex64>;
 /// `G(s) = C (sI − A)⁻¹ B + D` at one complex point `s` (the Laplace variable of a continuous
 /// system, `z` of a discrete one). Error if `sI − A` is (numerically) singular, i.e. `s` is a pole.
 pub fn evalfr(sys: &StateSpace, s: Complex64) -> Result<CMat, LtiError> {
-    check_system(sys)?;
+    check_system(None, sys)?;
     if !(s.re.is_finite() && s.im.is_finite()) {
         return Err(LtiError::NonFinite {
             what: "evaluation point s".into(),
@@ -29,7 +29,7 @@ pub fn evalfr(sys: &StateSpace, s: Complex64) -> Result<CMat, LtiError> {
 /// (`A = Q H Qᵀ`, `B̃ = QᵀB`, `C̃ = CQ`); each frequency then costs one complex Hessenberg solve
 /// `(σI − H) X = B̃` in O(n²·m) (Laub 1981). Error if a frequency hits a pole or is not finite.
 pub fn freqresp(sys: &StateSpace, omega: &[f64]) -> Result<Vec<CMat>, LtiError> {
-    check_system(sys)?;
+    check_system(None, sys)?;
     if let Some(w) = omega.iter().find(|w| !w.is_finite()) {
         return Err(LtiError::NonFinite {
             what: format!("frequency {w}"),
@@ -107,74 +107,6 @@ pub(crate) fn singular_values(g: &CMat) -> Result<Vec<f64>, LtiError> {
 /// Largest singular value σ̄ of a complex matrix (0 for an empty one).
 pub(crate) fn sigma_max(g: &CMat) -> Result<f64, LtiError> {
     Ok(singular_values(g)?.first().copied().unwrap_or(0.0))
-}
-
-/// Diagonal similarity `T` (powers of two, so exact) balancing the rows and columns of `A` in the
-/// spirit of LAPACK `dgebal` (Parlett & Reinsch 1969, no permutation): returns `t` with
-/// `T⁻¹ A T` balanced, `T = diag(t)`.
-pub(crate) fn balance_scaling(a: &Mat) -> DVector<f64> {
-    let n = a.nrows();
-    let mut a = a.clone();
-    let mut t = DVector::from_element(n, 1.0);
-    const RADIX: f64 = 2.0;
-    for _sweep in 0..200 {
-        let mut converged = true;
-        for i in 0..n {
-            let mut c = 0.0;
-            let mut r = 0.0;
-            for k in 0..n {
-                if k != i {
-                    c += a[(k, i)].abs();
-                    r += a[(i, k)].abs();
-                }
-            }
-            if c == 0.0 || r == 0.0 {
-                continue;
-            }
-            let s = c + r;
-            let mut f = 1.0;
-            let (mut cc, mut rr) = (c, r);
-            while cc < rr / RADIX && f < 1e150 {
-                cc *= RADIX;
-                rr /= RADIX;
-                f *= RADIX;
-            }
-            while cc >= rr * RADIX && f > 1e-150 {
-                cc /= RADIX;
-                rr *= RADIX;
-                f /= RADIX;
-            }
-            if cc + rr < 0.95 * s {
-                converged = false;
-                t[i] *= f;
-                for k in 0..n {
-                    a[(k, i)] *= f;
-                    a[(i, k)] /= f;
-                }
-            }
-        }
-        if converged {
-            break;
-        }
-    }
-    t
-}
-
-/// The system `(T⁻¹AT, T⁻¹B, CT, D)` for the balancing `T` of [`balance_scaling`].
-pub(crate) fn balance_system(a: &Mat, b: &Mat, c: &Mat) -> (Mat, Mat, Mat) {
-    let t = balance_scaling(a);
-    let n = a.nrows();
-    let mut ab = a.clone();
-    let mut bb = b.clone();
-    let mut cb = c.clone();
-    for i in 0..n {
-        for j in 0..n {
-            ab[(i, j)] *= t[j] / t[i];
-        }
-        bb.row_mut(i).scale_mut(1.0 / t[i]);
-        cb.column_mut(i).scale_mut(t[i]);
-    }
-    (ab, bb, cb)
 }
 
 /// A system prepared for many evaluations: balanced, `H = QᵀAQ` upper Hessenberg, `B̃ = QᵀB`,

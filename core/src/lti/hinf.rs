@@ -5,9 +5,9 @@ use nalgebra::linalg::{Cholesky, Hessenberg};
 use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
-use super::c2d::{check_system, lu_checked, lu_solve, norm1};
-use super::freq::{balance_system, sigma_max, HessForm};
-use super::ss::{Domain, LtiError, Mat, StateSpace};
+use super::freq::{sigma_max, HessForm};
+use super::linalg::{balance_system, lu_checked, lu_solve, norm1};
+use super::ss::{check_system, Domain, LtiError, Mat, StateSpace};
 
 /// A pole `λ` of a continuous system counts as on the imaginary axis when
 /// `|Re λ| ≤ BOUNDARY_TOL·max(1, |λ|)`; a pole `z` of a discrete one as on the unit circle when
@@ -50,7 +50,7 @@ pub struct NormResult {
 /// unit circle ([`LtiError::InfiniteNorm`], see [`BOUNDARY_TOL`]).
 pub fn linfnorm(sys: &StateSpace, rtol: f64) -> Result<NormResult, LtiError> {
     check_rtol(rtol)?;
-    check_system(sys)?;
+    check_system(None, sys)?;
     let nodyn = sys.nstates() == 0
         || sys.b.iter().all(|v| *v == 0.0)
         || sys.c.iter().all(|v| *v == 0.0)
@@ -125,7 +125,7 @@ pub fn linfnorm(sys: &StateSpace, rtol: f64) -> Result<NormResult, LtiError> {
 /// those of the given realisation (unstable uncontrollable/unobservable modes count).
 pub fn hinfnorm(sys: &StateSpace, rtol: f64) -> Result<NormResult, LtiError> {
     check_rtol(rtol)?;
-    check_system(sys)?;
+    check_system(None, sys)?;
     if sys.nstates() > 0 {
         let (a, _, _) = balance_system(&sys.a, &sys.b, &sys.c);
         let poles = eigenvalues(&a)?;

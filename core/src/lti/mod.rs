@@ -6,20 +6,22 @@ mod c2d;
 mod connect;
 mod freq;
 mod hinf;
+mod linalg;
 mod minreal;
 mod ss;
 mod tf;
 mod zeros;
 
-pub(crate) use analysis::{balance_scaling, pbh_modes, real_schur};
 pub use analysis::{
     eigenvalues, is_detectable, is_stabilizable, is_stable, poles, try_eigenvalues,
     undetectable_modes, unstabilizable_modes,
 };
+pub(crate) use analysis::{pbh_modes, real_schur};
 pub use c2d::{c2d, expm, integral_expm, zoh, C2dMethod};
 pub use connect::{append, feedback, hstack, negate, parallel, series, vstack};
 pub use freq::{evalfr, freqresp, logspace, sigma, CMat};
 pub use hinf::{hinfnorm, linfnorm, NormResult, BOUNDARY_TOL};
+pub(crate) use linalg::{balance_scaling, inverse_with_cond, norm1};
 pub use minreal::{
     controllable_staircase, kalman_decomposition, minreal, KalmanDecomposition, Staircase,
 };

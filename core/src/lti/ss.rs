@@ -130,6 +130,82 @@ pub(crate) fn check_square(what: &str, m: &Mat) -> Result<(), LtiError> {
     }
 }
 
+/// Check a system whose fields may have been set directly (they are public): consistent shapes,
+/// finite entries, a valid sample time. Without `context` the errors are those of
+/// [`StateSpace::new`]; with it (e.g. "series: first system") every matrix is named
+/// "context: A" … and checked in turn, shape then entries.
+pub(crate) fn check_system(context: Option<&str>, sys: &StateSpace) -> Result<(), LtiError> {
+    match context {
+        None => check_parts(&sys.a, &sys.b, &sys.c, &sys.d, sys.domain),
+        Some(what) => check_named(what, sys),
+    }
+}
+
+/// The rules of [`StateSpace::new`]: `A` square, `B`, `C`, `D` of matching shapes (all shapes
+/// first), finite entries, a valid sample time.
+fn check_parts(a: &Mat, b: &Mat, c: &Mat, d: &Mat, domain: Domain) -> Result<(), LtiError> {
+    check_square("A", a)?;
+    let n = a.nrows();
+    if b.nrows() != n {
+        return Err(LtiError::Shape {
+            what: "B".into(),
+            expected_rows: n,
+            expected_cols: b.ncols(),
+            rows: b.nrows(),
+            cols: b.ncols(),
+        });
+    }
+    if c.ncols() != n {
+        return Err(LtiError::Shape {
+            what: "C".into(),
+            expected_rows: c.nrows(),
+            expected_cols: n,
+            rows: c.nrows(),
+            cols: c.ncols(),
+        });
+    }
+    check_shape("D", d, c.nrows(), b.ncols())?;
+    for (what, m) in [("A", a), ("B", b), ("C", c), ("D", d)] {
+        check_finite(what, m)?;
+    }
+    if let Domain::Discrete { ts } = domain {
+        if !(ts.is_finite() && ts > 0.0) {
+            return Err(LtiError::SampleTime(ts));
+        }
+    }
+    Ok(())
+}
+
+/// The contextual form of [`check_system`]: each matrix, shape then entries, named "what: X".
+fn check_named(what: &str, sys: &StateSpace) -> Result<(), LtiError> {
+    let n = sys.a.nrows();
+    let (m, p) = (sys.b.ncols(), sys.c.nrows());
+    let shapes = [
+        ("A", &sys.a, n, n),
+        ("B", &sys.b, n, m),
+        ("C", &sys.c, p, n),
+        ("D", &sys.d, p, m),
+    ];
+    for (name, mat, r, c) in shapes {
+        if mat.nrows() != r || mat.ncols() != c {
+            return Err(LtiError::Shape {
+                what: format!("{what}: {name}"),
+                expected_rows: r,
+                expected_cols: c,
+                rows: mat.nrows(),
+                cols: mat.ncols(),
+            });
+        }
+        check_finite(&format!("{what}: {name}"), mat)?;
+    }
+    if let Some(ts) = sys.sample_time() {
+        if !(ts.is_finite() && ts > 0.0) {
+            return Err(LtiError::SampleTime(ts));
+        }
+    }
+    Ok(())
+}
+
 /// A state-space system `(A, B, C, D)` in continuous or discrete time.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StateSpace {
@@ -148,35 +224,7 @@ pub struct StateSpace {
 impl StateSpace {
     /// Build a system, checking shapes, finiteness and the sample time.
     pub fn new(a: Mat, b: Mat, c: Mat, d: Mat, domain: Domain) -> Result<Self, LtiError> {
-        check_square("A", &a)?;
-        let n = a.nrows();
-        if b.nrows() != n {
-            return Err(LtiError::Shape {
-                what: "B".into(),
-                expected_rows: n,
-                expected_cols: b.ncols(),
-                rows: b.nrows(),
-                cols: b.ncols(),
-            });
-        }
-        if c.ncols() != n {
-            return Err(LtiError::Shape {
-                what: "C".into(),
-                expected_rows: c.nrows(),
-                expected_cols: n,
-                rows: c.nrows(),
-                cols: c.ncols(),
-            });
-        }
-        check_shape("D", &d, c.nrows(), b.ncols())?;
-        for (what, m) in [("A", &a), ("B", &b), ("C", &c), ("D", &d)] {
-            check_finite(what, m)?;
-        }
-        if let Domain::Discrete { ts } = domain {
-            if !(ts.is_finite() && ts > 0.0) {
-                return Err(LtiError::SampleTime(ts));
-            }
-        }
+        check_parts(&a, &b, &c, &d, domain)?;
         Ok(Self { a, b, c, d, domain })
     }
 

@@ -8,9 +8,8 @@
 //! system, which leaves `D` square and invertible, then a column compression of `[C D]` giving a
 //! regular pencil `A_f − λ B_f` whose generalized eigenvalues (QZ, `faer`) are the zeros.
 
-use super::connect::check_system;
-use super::minreal::{balance, compress_rows, full_svd, rank_of};
-use super::ss::{LtiError, Mat, StateSpace};
+use super::linalg::{balance_system_matrix, compress_rows, full_svd, rank_of};
+use super::ss::{check_system, LtiError, Mat, StateSpace};
 use num_complex::Complex64;
 
 /// A system `(A, B, C, D)` being reduced.
@@ -176,7 +175,7 @@ fn finite_generalized_eigenvalues(a: &Mat, b: &Mat) -> Result<Vec<Complex64>, Lt
 /// `√((n+p)(n+m))·ε`, which misses zeros of some connections, see `gen_structure.py`), and the
 /// compressions are pivoted Householder QRs, which keep exact zeros (block structure) exact.
 pub fn zeros(sys: &StateSpace) -> Result<Vec<Complex64>, LtiError> {
-    check_system("zeros", sys)?;
+    check_system(Some("zeros"), sys)?;
     let (n, m, p) = (sys.nstates(), sys.ninputs(), sys.noutputs());
     if n == 0 {
         return Ok(Vec::new());
@@ -184,7 +183,7 @@ pub fn zeros(sys: &StateSpace) -> Result<Vec<Complex64>, LtiError> {
     // Balancing by an exact diagonal state scaling leaves the zeros unchanged and makes the rank
     // decisions and the QZ meaningful for badly scaled systems (AB08ND with EQUIL = 'S').
     let (mut a, mut b, mut c) = (sys.a.clone(), sys.b.clone(), sys.c.clone());
-    balance(&mut a, &mut b, &mut c);
+    balance_system_matrix(&mut a, &mut b, &mut c);
     let d = sys.d.clone();
     let svlmax = (a.norm_squared() + b.norm_squared() + c.norm_squared() + d.norm_squared()).sqrt();
     let tol = ((n + p) * (n + m)) as f64 * f64::EPSILON;

@@ -1,7 +1,7 @@
 //! Lyapunov and Stein equations by the Bartels–Stewart method on nalgebra's real Schur form,
 //! after a diagonal balancing of `A`.
 
-use super::RiccatiError;
+use super::error::RiccatiError;
 use crate::lti::{balance_scaling, real_schur, Mat};
 
 /// Which linear matrix equation is solved.

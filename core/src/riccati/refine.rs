@@ -10,7 +10,8 @@
 //! is of the order of eps² times the terms, far below the rounding of `X` itself; the Newton
 //! corrections (Kleinman / Hewer) then converge to the solution rounded to double precision.
 
-use super::{solve_lyapunov, solve_stein, sym, Kind};
+use super::common::{sym, Kind};
+use super::lyapunov::{solve_lyapunov, solve_stein};
 use crate::lti::Mat;
 use nalgebra::Cholesky;
 
