@@ -7,6 +7,8 @@
 //! input, `x̂(k+1|k) = A x̂(k|k−1) + B u(k) + L e` (with the scheduled gain `B(u(k−1))` of §4.4
 //! when a schedule is given). No allocation per step.
 
+use std::sync::Arc;
+
 use crate::lti::Mat;
 use crate::mpc::{GainSchedule, LawError};
 use crate::tuning::{DiscreteObserver, EstimateForm};
@@ -41,9 +43,9 @@ pub enum Summation {
     ByTerm,
 }
 
-/// One discrete observer: its matrices, `x̂(k|k−1)`, `u(k−1)` and the work buffers.
+/// The fixed part of an observer, shared by the clones of an [`Estimator`].
 #[derive(Debug, Clone)]
-pub struct Estimator {
+struct Model {
     a: Mat,
     b: Mat,
     c: Mat,
@@ -52,6 +54,13 @@ pub struct Estimator {
     form: EstimateForm,
     summation: Summation,
     schedule: Option<GainSchedule>,
+}
+
+/// One discrete observer: its matrices (shared by clones), `x̂(k|k−1)`, `u(k−1)` and the work
+/// buffers.
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    model: Arc<Model>,
     /// `x̂(k|k−1)`.
     xi: Vec<f64>,
     /// `u(k−1)`.
@@ -118,14 +127,16 @@ impl Estimator {
         );
         let (nx, ny, nu) = (a.nrows(), c.nrows(), b.ncols());
         Self {
-            a,
-            b,
-            c,
-            l,
-            m: observer.filter_gain.clone(),
-            form,
-            summation: Summation::Running,
-            schedule: None,
+            model: Arc::new(Model {
+                a,
+                b,
+                c,
+                l,
+                m: observer.filter_gain.clone(),
+                form,
+                summation: Summation::Running,
+                schedule: None,
+            }),
             xi: vec![0.0; nx],
             u_prev: vec![0.0; nu],
             e: vec![0.0; ny],
@@ -139,13 +150,13 @@ impl Estimator {
 
     /// Predict with the scheduled input gain `B(u(k−1)) = B diag(factors(u(k−1)))` (§4.4).
     pub fn with_schedule(mut self, schedule: Option<GainSchedule>) -> Self {
-        self.schedule = schedule;
+        Arc::make_mut(&mut self.model).schedule = schedule;
         self
     }
 
     /// Use `summation` for the sums of the updates.
     pub fn with_summation(mut self, summation: Summation) -> Self {
-        self.summation = summation;
+        Arc::make_mut(&mut self.model).summation = summation;
         self
     }
 
@@ -192,16 +203,17 @@ impl Estimator {
     /// returns the estimate the MPC uses (`x̂(k|k)` filtered, `x̂(k|k−1)` predicted).
     pub fn correct(&mut self, y: &[f64]) -> Result<&[f64], EstimatorError> {
         check_len("y", y, self.e.len())?;
-        matvec(&self.c, &self.xi, &mut self.e);
+        let md = &*self.model;
+        matvec(&md.c, &self.xi, &mut self.e);
         for (e, &yv) in self.e.iter_mut().zip(y) {
             *e = yv - *e;
         }
         self.x_hat.copy_from_slice(&self.xi);
-        if self.form == EstimateForm::Filtered {
-            match self.summation {
-                Summation::Running => matvec_acc(&self.m, &self.e, &mut self.x_hat),
+        if md.form == EstimateForm::Filtered {
+            match md.summation {
+                Summation::Running => matvec_acc(&md.m, &self.e, &mut self.x_hat),
                 Summation::ByTerm => {
-                    matvec(&self.m, &self.e, &mut self.term);
+                    matvec(&md.m, &self.e, &mut self.term);
                     add_into(&mut self.x_hat, &self.term);
                 }
             }
@@ -214,7 +226,8 @@ impl Estimator {
     /// changes.
     pub fn predict(&mut self, u: &[f64]) -> Result<(), EstimatorError> {
         check_len("u", u, self.u_prev.len())?;
-        match &self.schedule {
+        let md = &*self.model;
+        match &md.schedule {
             Some(s) => s
                 .factors(&self.u_prev, &mut self.factors)
                 .map_err(EstimatorError::Schedule)?,
@@ -223,16 +236,16 @@ impl Estimator {
         for ((us, &ui), &f) in self.u_scaled.iter_mut().zip(u).zip(&self.factors) {
             *us = ui * f;
         }
-        matvec(&self.a, &self.xi, &mut self.x_next);
-        match self.summation {
+        matvec(&md.a, &self.xi, &mut self.x_next);
+        match md.summation {
             Summation::Running => {
-                matvec_acc(&self.b, &self.u_scaled, &mut self.x_next);
-                matvec_acc(&self.l, &self.e, &mut self.x_next);
+                matvec_acc(&md.b, &self.u_scaled, &mut self.x_next);
+                matvec_acc(&md.l, &self.e, &mut self.x_next);
             }
             Summation::ByTerm => {
-                matvec(&self.b, &self.u_scaled, &mut self.term);
+                matvec(&md.b, &self.u_scaled, &mut self.term);
                 add_into(&mut self.x_next, &self.term);
-                matvec(&self.l, &self.e, &mut self.term);
+                matvec(&md.l, &self.e, &mut self.term);
                 add_into(&mut self.x_next, &self.term);
             }
         }
@@ -242,5 +255,67 @@ impl Estimator {
         std::mem::swap(&mut self.xi, &mut self.x_next);
         self.u_prev.copy_from_slice(u);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// n = 2, d = 1, l = 2, m = 1, with made-up gains.
+    fn observer() -> DiscreteObserver {
+        let m = |r, c, v: &[f64]| Mat::from_row_slice(r, c, v);
+        DiscreteObserver {
+            ts: 0.1,
+            a_nk: m(2, 2, &[1.0, 0.1, 0.0, 0.9]),
+            b_nk: m(2, 1, &[0.005, 0.1]),
+            c_meas: m(2, 2, &[1.0, 0.0, 0.0, 1.0]),
+            c_dk: m(2, 1, &[0.0, 0.0]),
+            a_dk: m(1, 1, &[1.0]),
+            x_k: m(2, 1, &[0.0, 0.1]),
+            l_nk: m(2, 2, &[0.5, 0.01, 0.02, 0.4]),
+            l_dk: m(1, 2, &[0.03, 0.2]),
+            filter_gain: m(3, 2, &[0.4, 0.0, 0.01, 0.3, 0.02, 0.1]),
+        }
+    }
+
+    #[test]
+    fn correct_and_predict_follow_eq_8() {
+        let obs = observer();
+        for summation in [Summation::Running, Summation::ByTerm] {
+            let mut est = Estimator::new(&obs, EstimateForm::Filtered).with_summation(summation);
+            est.set_state(&[0.1, -0.2, 0.3], &[0.0]).unwrap();
+            let xi = nalgebra::DVector::from_column_slice(&[0.1, -0.2, 0.3]);
+            let y = nalgebra::DVector::from_column_slice(&[0.5, 0.25]);
+            let e = &y - obs.c_aug() * &xi;
+            let filtered = &xi + &obs.filter_gain * &e;
+            let got = est.correct(y.as_slice()).unwrap().to_vec();
+            for (g, w) in got.iter().zip(filtered.iter()) {
+                assert!((g - w).abs() <= 1e-15, "{got:?} vs {filtered}");
+            }
+            est.predict(&[0.7]).unwrap();
+            let next = obs.a_aug() * &xi + obs.b_aug() * 0.7 + obs.l_aug() * &e;
+            for (g, w) in est.predicted().iter().zip(next.iter()) {
+                assert!((g - w).abs() <= 1e-15);
+            }
+            assert_eq!(est.previous_input(), &[0.7]);
+        }
+        let mut pred = Estimator::new(&obs, EstimateForm::Predicted);
+        pred.set_state(&[0.1, -0.2, 0.3], &[0.0]).unwrap();
+        assert_eq!(pred.correct(&[0.5, 0.25]).unwrap(), &[0.1, -0.2, 0.3]);
+    }
+
+    #[test]
+    fn errors_change_nothing() {
+        let mut est = Estimator::new(&observer(), EstimateForm::Filtered);
+        assert!(matches!(
+            est.correct(&[1.0]),
+            Err(EstimatorError::Length { what: "y", .. })
+        ));
+        est.correct(&[1.0, 0.0]).unwrap();
+        assert_eq!(est.predict(&[f64::INFINITY]), Err(EstimatorError::Overflow));
+        assert_eq!(est.predicted(), &[0.0, 0.0, 0.0]);
+        assert_eq!(est.previous_input(), &[0.0]);
+        assert!(est.set_state(&[0.0; 2], &[0.0]).is_err());
     }
 }

@@ -664,9 +664,7 @@ pub fn record_tracking_with(
         session
             .use_clarabel_settings(settings)
             .map_err(|e| match e {
-                crate::session::SessionError::Invalid { field, reason } => {
-                    SequenceError::Invalid(FieldError::new(field, reason))
-                }
+                crate::session::SessionError::Invalid(e) => SequenceError::Invalid(e),
                 other => SequenceError::Numerical(other.to_string()),
             })?;
     }
@@ -696,11 +694,7 @@ pub fn record_tracking_with(
             .last_solve()
             .ok_or_else(|| SequenceError::Numerical("the law kept no QP record".into()))?;
         let info = StepInfo {
-            status: match out.status {
-                crate::session::SolveStatus::Optimal => StepStatus::Optimal,
-                crate::session::SolveStatus::MaxIterations => StepStatus::MaxIterations,
-                crate::session::SolveStatus::Fallback => StepStatus::Fallback,
-            },
+            status: out.status,
             iterations: out.iterations,
             solve_time_us: out.solve_time_us,
             unconstrained_feasible: out.unconstrained_feasible,

@@ -10,6 +10,7 @@
 use std::sync::Arc;
 use std::time::Instant;
 
+use crate::error::FieldError;
 use crate::estimator::Estimator;
 use crate::mpc::StepStatus;
 use crate::mpc::{
@@ -29,20 +30,12 @@ pub enum SolverKind {
     OsqpQp,
 }
 
-/// The former name of a step's solve outcome, [`StepStatus`] (kept for old paths).
-pub use crate::mpc::StepStatus as SolveStatus;
-
 /// Errors of a step or of opening a session.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SessionError {
     /// Malformed per-step input (field and reason).
-    #[error("{field}: {reason}")]
-    Invalid {
-        /// Field name as in the API.
-        field: &'static str,
-        /// Why.
-        reason: String,
-    },
+    #[error(transparent)]
+    Invalid(#[from] FieldError),
     /// The sequence number is not the next one; nothing changed.
     #[error("sequence {got} is not the next step of this session (expected {expected}); nothing changed")]
     Sequence {
@@ -219,16 +212,16 @@ fn osqp_unavailable() -> SessionError {
 
 fn check_values(field: &'static str, v: &[f64], len: usize) -> Result<(), SessionError> {
     if v.len() != len {
-        return Err(SessionError::Invalid {
+        return Err(SessionError::Invalid(FieldError::new(
             field,
-            reason: format!("expected {len} values, got {}", v.len()),
-        });
+            format!("expected {len} values, got {}", v.len()),
+        )));
     }
     if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-        return Err(SessionError::Invalid {
+        return Err(SessionError::Invalid(FieldError::new(
             field,
-            reason: format!("value {i} is {}", v[i]),
-        });
+            format!("value {i} is {}", v[i]),
+        )));
     }
     Ok(())
 }
@@ -297,10 +290,10 @@ impl Session {
         settings: ClarabelSettings,
     ) -> Result<(), SessionError> {
         let law = ClarabelLaw::new(self.prep.qp.clone(), settings).map_err(|e| match e {
-            LawError::Settings(reason) => SessionError::Invalid {
-                field: "clarabel_settings",
+            LawError::Settings(reason) => SessionError::Invalid(FieldError::new(
+                "clarabel_settings",
                 reason,
-            },
+            )),
             other => SessionError::Numerical(other.to_string()),
         })?;
         self.laws[law_index(SolverKind::ClarabelQp)] = Some(Box::new(law));
@@ -340,22 +333,22 @@ impl Session {
         check_values("y_measured", y, p.ny)?;
         if p.is_tracking() {
             if reference.len() != p.np && reference.len() != p.np * p.horizon {
-                return Err(SessionError::Invalid {
-                    field: "reference",
-                    reason: format!(
+                return Err(SessionError::Invalid(FieldError::new(
+                    "reference",
+                    format!(
                         "expected {} values (held) or {} (N·p preview, row i = r(k+i)), got {}",
                         p.np,
                         p.np * p.horizon,
                         reference.len()
                     ),
-                });
+                )));
             }
             check_values("reference", reference, reference.len())?;
         } else if !reference.is_empty() {
-            return Err(SessionError::Invalid {
-                field: "reference",
-                reason: "the regulator form takes no reference".into(),
-            });
+            return Err(SessionError::Invalid(FieldError::new(
+                "reference",
+                "the regulator form takes no reference",
+            )));
         }
         let idx = law_index(solver);
         if self.laws[idx].is_none() {

@@ -19,7 +19,8 @@ mod ltr;
 mod prediction;
 mod tracking;
 
-use crate::reference::{Reference, ReferenceError};
+use crate::error::FieldError;
+use crate::reference::Reference;
 use crate::session::SessionError;
 use crate::session::SolverKind;
 use crate::sim::{SimError, TruePlant};
@@ -38,14 +39,9 @@ pub use tracking::{
 /// Errors of a study: a malformed request, a tuning that failed, or numerical trouble in a run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StudyError {
-    /// Malformed request: the field and why.
-    #[error("{field}: {reason}")]
-    Invalid {
-        /// Field path, e.g. `reference.waypoints.points[1][0]`.
-        field: String,
-        /// Why.
-        reason: String,
-    },
+    /// Malformed request: the field (e.g. `reference.waypoints.points[1][0]`) and why.
+    #[error(transparent)]
+    Invalid(#[from] FieldError),
     /// The progress callback asked to stop.
     #[error("the study was cancelled")]
     Cancelled,
@@ -76,7 +72,7 @@ impl StudyError {
     /// True when the request itself is malformed (INVALID_ARGUMENT).
     pub fn is_invalid_argument(&self) -> bool {
         match self {
-            StudyError::Invalid { .. } => true,
+            StudyError::Invalid(_) => true,
             StudyError::Tuning { source, .. } => source.is_invalid_argument(),
             _ => false,
         }
@@ -84,19 +80,7 @@ impl StudyError {
 }
 
 pub(super) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> StudyError {
-    StudyError::Invalid {
-        field: field.into(),
-        reason: reason.into(),
-    }
-}
-
-impl From<ReferenceError> for StudyError {
-    fn from(e: ReferenceError) -> Self {
-        StudyError::Invalid {
-            field: e.field,
-            reason: e.reason,
-        }
-    }
+    StudyError::Invalid(FieldError::new(field, reason))
 }
 
 impl From<SimError> for StudyError {

@@ -238,14 +238,14 @@ fn ltr_study_sweeps_rho() {
     )
     .unwrap_err();
     assert!(
-        matches!(e, StudyError::Invalid { ref field, .. } if field == "rhos[1]"),
+        matches!(e, StudyError::Invalid(ref f) if f.field == "rhos[1]"),
         "{e}"
     );
 }
 
 fn field_of(e: StudyError) -> String {
     match e {
-        StudyError::Invalid { field, .. } => field,
+        StudyError::Invalid(f) => f.field,
         other => panic!("expected a field error, got {other}"),
     }
 }

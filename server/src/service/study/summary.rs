@@ -8,6 +8,7 @@ use tonic::Status;
 
 use super::StudyJob;
 use crate::service::convert::invalid;
+use ltrmpc::error::FieldError;
 use ltrmpc::session::SolverKind;
 use ltrmpc::study::{self, LtrReport, PredictionReport, StudyError, TrackingReport};
 
@@ -60,7 +61,7 @@ fn to_json<T: serde::Serialize>(v: &T) -> Result<String, Status> {
 /// runner handles).
 pub(super) fn study_status(kind: &str, e: StudyError) -> Status {
     match e {
-        StudyError::Invalid { field, reason } => {
+        StudyError::Invalid(FieldError { field, reason }) => {
             if field.starts_with("spec.") || field.starts_with("controller.") {
                 // About the stored controller, not a request field.
                 Status::failed_precondition(format!(

@@ -270,10 +270,7 @@ fn prediction_and_ltr_names() {
     // the domain's rhos[i] is renamed to the proto's rho[i]
     let s = study_status(
         "ltr",
-        StudyError::Invalid {
-            field: "rhos[2]".into(),
-            reason: "r".into(),
-        },
+        StudyError::Invalid(ltrmpc::error::FieldError::new("rhos[2]", "r")),
     );
     assert_eq!(s.message(), "ltr.rho[2]: r");
 }
