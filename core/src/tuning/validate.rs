@@ -138,19 +138,19 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
         }
         if t.abs_input[0] != 0.0 {
             return Err(FieldError::new(
-                &format!("{f}.abs_input"),
+                format!("{f}.abs_input"),
                 "must start at 0",
             ));
         }
         if t.abs_input.windows(2).any(|w| w[1] <= w[0]) {
             return Err(FieldError::new(
-                &format!("{f}.abs_input"),
+                format!("{f}.abs_input"),
                 "must be strictly increasing",
             ));
         }
         if t.relative_gain.iter().any(|&g| g <= 0.0) {
             return Err(FieldError::new(
-                &format!("{f}.relative_gain"),
+                format!("{f}.relative_gain"),
                 "gains must be > 0",
             ));
         }
@@ -179,32 +179,32 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
             let f = "spec.observer.loop_shaping";
             if !(bandwidth.is_finite() && *bandwidth > 0.0) {
                 return Err(FieldError::new(
-                    &format!("{f}.bandwidth"),
+                    format!("{f}.bandwidth"),
                     format!("ω_B must be finite and > 0 rad/s, got {bandwidth}"),
                 ));
             }
             let nyquist = std::f64::consts::PI / spec.sample_time;
             if *bandwidth >= nyquist {
                 return Err(FieldError::new(
-                    &format!("{f}.bandwidth"),
+                    format!("{f}.bandwidth"),
                     format!("ω_B = {bandwidth} rad/s is at or above the Nyquist frequency {nyquist:.4} rad/s"),
                 ));
             }
             if !(integral_bandwidth.is_finite() && *integral_bandwidth > 0.0) {
                 return Err(FieldError::new(
-                    &format!("{f}.integral_bandwidth"),
+                    format!("{f}.integral_bandwidth"),
                     format!("ω_I must be finite and > 0, got {integral_bandwidth}"),
                 ));
             }
             if !(gamma_factor.is_finite() && *gamma_factor > 1.0) {
                 return Err(FieldError::new(
-                    &format!("{f}.gamma_factor"),
+                    format!("{f}.gamma_factor"),
                     format!("must be > 1, got {gamma_factor}"),
                 ));
             }
             if *preset == WeightPreset::Custom && w1.is_none() {
                 return Err(FieldError::new(
-                    &format!("{f}.w1"),
+                    format!("{f}.w1"),
                     "the custom preset needs W1",
                 ));
             }
@@ -222,14 +222,14 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
                 if let Some(q) = mat {
                     if q.nrows() != q.ncols() {
                         return Err(FieldError::new(
-                            &format!("{f}.{name}"),
+                            format!("{f}.{name}"),
                             format!("must be square, got {}x{}", q.nrows(), q.ncols()),
                         ));
                     }
                     finite(&format!("{f}.{name}"), q)?;
                     let asym = (q - q.transpose()).amax();
                     if asym > 1e-9 * q.amax().max(1.0) {
-                        return Err(FieldError::new(&format!("{f}.{name}"), "must be symmetric"));
+                        return Err(FieldError::new(format!("{f}.{name}"), "must be symmetric"));
                     }
                 }
             }
