@@ -290,10 +290,9 @@ impl Session {
         settings: ClarabelSettings,
     ) -> Result<(), SessionError> {
         let law = ClarabelLaw::new(self.prep.qp.clone(), settings).map_err(|e| match e {
-            LawError::Settings(reason) => SessionError::Invalid(FieldError::new(
-                "clarabel_settings",
-                reason,
-            )),
+            LawError::Settings(reason) => {
+                SessionError::Invalid(FieldError::new("clarabel_settings", reason))
+            }
             other => SessionError::Numerical(other.to_string()),
         })?;
         self.laws[law_index(SolverKind::ClarabelQp)] = Some(Box::new(law));

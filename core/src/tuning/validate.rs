@@ -137,10 +137,7 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
             return Err(FieldError::new(&f, "contains NaN or Inf"));
         }
         if t.abs_input[0] != 0.0 {
-            return Err(FieldError::new(
-                format!("{f}.abs_input"),
-                "must start at 0",
-            ));
+            return Err(FieldError::new(format!("{f}.abs_input"), "must start at 0"));
         }
         if t.abs_input.windows(2).any(|w| w[1] <= w[0]) {
             return Err(FieldError::new(
