@@ -137,6 +137,7 @@ fn aggressive_ipm_recording() -> (
 }
 
 #[test]
+#[cfg_attr(not(feature = "osqp"), allow(unused_variables))]
 fn aggressive_waypoint_run_every_clarabel_answer_is_a_kkt_point_and_agrees_with_osqp() {
     use ltrmpc::qp_sequence::StepMethod;
 

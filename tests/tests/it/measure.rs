@@ -1,5 +1,5 @@
 //! Measurements behind the numbers of `docs/operations.md` (ignored: run them on purpose with
-//! `cargo test -p ltrmpc-tests --test measure -- --ignored --nocapture`). `MEASURE_CASES` overrides
+//! `cargo test -p ltrmpc-tests --test it measure:: -- --ignored --nocapture`). `MEASURE_CASES` overrides
 //! the plant sizes: `n,m,l,N;n,m,l,N;…`; `MEASURE_SESSIONS=0` measures the tuning alone. The size
 //! limits are lifted here, so that sizes beyond them can be measured too.
 
