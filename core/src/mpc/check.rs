@@ -31,6 +31,7 @@ pub(crate) fn check_shape(what: &str, m: &Mat, rows: usize, cols: usize) -> Resu
 }
 
 /// Error unless `v` has `expected` entries, all finite.
+#[inline]
 pub(crate) fn check_vec(what: &'static str, v: &[f64], expected: usize) -> Result<(), MpcError> {
     if v.len() != expected {
         return Err(MpcError::Length {
@@ -47,6 +48,7 @@ pub(crate) fn check_vec(what: &'static str, v: &[f64], expected: usize) -> Resul
 }
 
 /// Error unless an output buffer has `expected` entries.
+#[inline]
 pub(crate) fn check_out(what: &'static str, v: &[f64], expected: usize) -> Result<(), MpcError> {
     if v.len() == expected {
         Ok(())
