@@ -2,6 +2,7 @@
 """Import circles between the source files of a Rust crate.
 
 Usage: check_import_cycles.py SRC_DIR [SRC_DIR ...]   (e.g. core/src server/src client/src)
+       check_import_cycles.py --self-test            (the checker on small crates it writes)
 
 Builds the graph "file A uses an item defined in file B" from the `use` declarations and the
 inline `crate::…` / `super::…` / `self::…` paths of every file, resolving a path through the
@@ -204,7 +205,47 @@ def sccs(edges):
     return out
 
 
+def self_test():
+    """The checker on made-up crates: circles it must find and structure it must not flag."""
+    import tempfile
+
+    cases = {
+        # a uses b through a `use`, b uses a through an inline path: a circle
+        "circle": ({"lib.rs": "mod a; mod b;", "a.rs": "use crate::b::B; pub struct A;",
+                    "b.rs": "pub struct B; fn f() -> crate::a::A { crate::a::A }"}, True),
+        # resolved through a parent's re-export: m/x uses m::Y (defined in m/y), m/y uses m/x
+        "reexport": ({"lib.rs": "mod m;", "m/mod.rs": "mod x; mod y; pub use y::Y; pub use x::X;",
+                      "m/x.rs": "use super::Y; pub struct X;",
+                      "m/y.rs": "use super::X; pub struct Y;"}, True),
+        # a parent declaring and re-exporting its children, a child using a sibling: no circle
+        "tree": ({"lib.rs": "pub mod m; pub use m::X;", "m/mod.rs": "mod x; mod y; pub use x::X;",
+                  "m/x.rs": "use super::y::helper; pub struct X;", "m/y.rs": "pub fn helper() {}"},
+                 False),
+        # a path inside a comment or a string is not an import
+        "comments": ({"lib.rs": "mod a; mod b;", "a.rs": "use crate::b::B; pub struct A;",
+                      "b.rs": "// crate::a::A\nconst S: &str = \"crate::a::A\"; pub struct B;"},
+                     False),
+    }
+    failed = 0
+    for name, (files, circle) in cases.items():
+        with tempfile.TemporaryDirectory() as d:
+            for rel, text in files.items():
+                path = os.path.join(d, rel)
+                os.makedirs(os.path.dirname(path), exist_ok=True)
+                with open(path, "w") as f:
+                    f.write(text)
+            _, edges = graph(d)
+            found = any(len(c) > 1 for c in sccs(edges))
+            if found != circle:
+                failed += 1
+                print(f"self-test {name}: expected circle={circle}, found {found}")
+    print(f"self-test: {len(cases) - failed} passed, {failed} failed")
+    return 1 if failed else 0
+
+
 def main():
+    if sys.argv[1:] == ["--self-test"]:
+        return self_test()
     bad = 0
     for src in sys.argv[1:]:
         files, edges = graph(src)
