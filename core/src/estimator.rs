@@ -76,7 +76,7 @@ pub struct Estimator {
 }
 
 /// Dense `out = m · x` (column-major nalgebra storage), no allocation.
-fn matvec(m: &Mat, x: &[f64], out: &mut [f64]) {
+pub(crate) fn matvec(m: &Mat, x: &[f64], out: &mut [f64]) {
     out.iter_mut().for_each(|v| *v = 0.0);
     matvec_acc(m, x, out);
 }
@@ -97,7 +97,7 @@ fn matvec_acc(m: &Mat, x: &[f64], out: &mut [f64]) {
 }
 
 /// `acc += v`.
-fn add_into(acc: &mut [f64], v: &[f64]) {
+pub(crate) fn add_into(acc: &mut [f64], v: &[f64]) {
     for (a, b) in acc.iter_mut().zip(v) {
         *a += b;
     }

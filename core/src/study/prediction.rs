@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::estimator::{Estimator, Summation};
+use crate::estimator::{add_into, matvec, Estimator, Summation};
 use crate::lti::Mat;
 use crate::reference::{Reference, ReferenceSpec};
 use crate::session::{Prepared, Session, SolverKind};
@@ -287,22 +287,6 @@ fn tune_design(
     tuning::tune_without_sweep(plant, &spec).map_err(wrap)
 }
 
-fn matvec(m: &Mat, x: &[f64]) -> Vec<f64> {
-    let mut out = vec![0.0; m.nrows()];
-    for (j, &xj) in x.iter().enumerate() {
-        for (i, o) in out.iter_mut().enumerate() {
-            *o += m[(i, j)] * xj;
-        }
-    }
-    out
-}
-
-fn add_into(acc: &mut [f64], v: &[f64]) {
-    for (a, b) in acc.iter_mut().zip(v) {
-        *a += b;
-    }
-}
-
 /// The `prediction` study (paper Fig. 3): drive `truth` in closed loop with the `driver` controller
 /// following the reference; run every design's observer (eq. 8, fed the measured outputs and the
 /// applied inputs) on the same data; at every instant after the warm-up open the observer loop and
@@ -519,16 +503,20 @@ pub fn prediction(
         }
         let mut se = vec![vec![0.0; ny]; horizon_steps.len()];
         let mut traces = Vec::new();
+        // open-loop rollout buffers: x, A x + B u, the B u term, the predicted output
+        let (mut x, mut x_next) = (vec![0.0; a.nrows()], vec![0.0; a.nrows()]);
+        let (mut term, mut yh) = (vec![0.0; a.nrows()], vec![0.0; ny]);
         for &k in &scored {
-            let mut x = xf[k].clone();
+            x.copy_from_slice(&xf[k]);
             let want_trace = trace_at.contains(&k);
             let mut pred = vec![Vec::with_capacity(h_max); ny];
             let mut act = vec![Vec::with_capacity(h_max); ny];
             for h in 1..=h_max {
-                let mut nx_ = matvec(&a, &x);
-                add_into(&mut nx_, &matvec(&b, &u_model[k + h - 1]));
-                x = nx_;
-                let yh = matvec(&c, &x);
+                matvec(&a, &x, &mut x_next);
+                matvec(&b, &u_model[k + h - 1], &mut term);
+                add_into(&mut x_next, &term);
+                std::mem::swap(&mut x, &mut x_next);
+                matvec(&c, &x, &mut yh);
                 for (hi, &hs) in horizon_steps.iter().enumerate() {
                     if hs == h {
                         for i in 0..ny {
