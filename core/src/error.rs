@@ -38,7 +38,15 @@ impl FieldError {
 /// The rule for the input weight `R = ρ I` (docs/method.md §4): ρ finite and `>= 0`. The error
 /// names the field `rho`; callers place it with [`FieldError::within`].
 pub fn check_rho(rho: f64) -> Result<(), FieldError> {
-    if rho.is_finite() && rho >= 0.0 {
+    if rho > crate::tuning::MAX_MAGNITUDE {
+        Err(FieldError::new(
+            "rho",
+            format!(
+                "must be at most {:e}, got {rho:e}",
+                crate::tuning::MAX_MAGNITUDE
+            ),
+        ))
+    } else if rho.is_finite() && rho >= 0.0 {
         Ok(())
     } else {
         Err(FieldError::new(

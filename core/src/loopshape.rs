@@ -1,7 +1,7 @@
 //! Glover–McFarlane H∞ loop-shaping synthesis (Skogestad & Postlethwaite, *Multivariable Feedback
 //! Control*, 2nd ed., Sec. 9.4) and the W1 weights of the observer-loop design (docs/method.md §2).
 
-use nalgebra::{Cholesky, SVD};
+use nalgebra::Cholesky;
 use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
@@ -240,7 +240,7 @@ pub fn pinv_full_row_rank(c: &Mat) -> Result<Mat, LoopShapeError> {
             "C_meas has more rows ({l}) than states ({n}): the measurements are redundant"
         )));
     }
-    let svd = SVD::new(c.clone(), true, true);
+    let svd = lti::svd(c, true, true)?;
     let smax = svd.singular_values.max();
     let smin = svd.singular_values.min();
     if smin.is_nan() || smin <= 1e-10 * smax.max(f64::MIN_POSITIVE) {
@@ -261,7 +261,7 @@ pub fn inverse_weight(an: &Mat, c_meas: &Mat, omega_b: f64) -> Result<StateSpace
     let n = an.nrows();
     let l = cp.ncols();
     let acp = an * &cp; // n×l
-    let svd = SVD::new(acp.clone(), true, true);
+    let svd = lti::svd(&acp, true, true)?;
     let (u, vt) = match (svd.u, svd.v_t) {
         (Some(u), Some(vt)) => (u, vt),
         _ => {
@@ -320,7 +320,7 @@ pub fn input_disturbance_weight(
         }
         rhs[(i, i)] = 1.0;
     }
-    let svd = SVD::new(lhs, true, true);
+    let svd = lti::svd(&lhs, true, true)?;
     let k = svd
         .solve(
             &rhs,

@@ -111,6 +111,14 @@ fn constrained_qp(ctrl: &TunedController) -> Result<ConstrainedQp, LawError> {
 }
 
 impl Prepared {
+    /// Estimated heap bytes of this prepared controller: the controller's condensed law, the QP
+    /// data's two copies of it (current and nominal), plus a fixed allowance for the observer,
+    /// the diagnostics and the small matrices (a memory-bounded cache charges this).
+    pub fn estimated_bytes(&self) -> usize {
+        const SMALL: usize = 256 << 10;
+        self.controller.law.heap_bytes() + self.qp.heap_bytes() + SMALL
+    }
+
     /// Prepare the per-step matrices and the QP data of a tuned controller.
     pub fn new(controller: Arc<TunedController>) -> Result<Self, SessionError> {
         let qp = constrained_qp(&controller).map_err(|e| SessionError::Numerical(e.to_string()))?;

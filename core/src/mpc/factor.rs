@@ -93,6 +93,16 @@ fn normal_solve_in_place(r: &Mat, b: &mut [f64]) {
 }
 
 impl HessianFactor {
+    /// Heap bytes of the factor (for memory accounting).
+    pub(crate) fn heap_bytes(&self) -> usize {
+        match &self.data {
+            FactorData::Triangular { r } => super::check::mat_bytes(&[r]),
+            FactorData::MinimumNorm { vectors, inv_values } => {
+                super::check::mat_bytes(&[vectors]) + 8 * inv_values.len()
+            }
+        }
+    }
+
     /// From the structured QR of the least-squares form: the factor of `H` and the first-move map
     /// `first = −(first m rows of A⁺ B)` on the right-hand-side columns carried through the QR.
     pub(crate) fn from_stacked(qr: StackedQr, m: usize) -> Result<(Self, Mat), MpcError> {

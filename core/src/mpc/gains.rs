@@ -38,6 +38,12 @@ fn first_columns_of_inverse(factor: &HessianFactor, m: usize) -> Result<Mat, Mpc
 }
 
 impl FirstMoveGains {
+    /// Heap bytes of the gains (for memory accounting).
+    pub(crate) fn heap_bytes(&self) -> usize {
+        super::check::mat_bytes(&[&self.g_x, &self.g_u, &self.g_r, &self.g_r_held])
+            + 8 * self.packed.len()
+    }
+
     /// Assemble the gains: `first_fixed = [G_x | G_u]` comes from the least-squares QR (accurate
     /// first rows of `−A⁺B`); `G_r = −(H⁻¹ E₀ᵀ)ᵀ F_r` with `E₀` selecting `u(0)`'s entries (`H`
     /// symmetric, so these are the first `m` rows of `−H⁻¹ F_r`, by `m` solves with the factor).

@@ -38,6 +38,14 @@ pub enum Condensed {
 }
 
 impl Condensed {
+    /// Estimated heap bytes of the condensed problem: its matrices, factor and gains.
+    pub fn heap_bytes(&self) -> usize {
+        match self {
+            Self::Regulator(q) => q.heap_bytes(),
+            Self::Tracking(q) => q.heap_bytes(),
+        }
+    }
+
     /// Condense `form` for `model` over `horizon` steps.
     pub fn build(model: &PredictionModel, form: &QpForm, horizon: usize) -> Result<Self, MpcError> {
         Ok(match form {
@@ -186,6 +194,11 @@ impl ConstrainedQp {
         }
         self.schedule = None;
         Ok(self)
+    }
+
+    /// Estimated heap bytes: the condensed problem and its nominal copy.
+    pub fn heap_bytes(&self) -> usize {
+        self.condensed.heap_bytes() + self.nominal.heap_bytes()
     }
 
     /// The model with the nominal `B_nk`.

@@ -73,6 +73,13 @@ pub struct RegulatorQp {
 }
 
 impl RegulatorQp {
+    /// Heap bytes of the condensed problem (for memory accounting).
+    pub(crate) fn heap_bytes(&self) -> usize {
+        super::check::mat_bytes(&[&self.h, &self.f_x])
+            + self.factor.heap_bytes()
+            + self.gains.heap_bytes()
+    }
+
     /// Build `H = 2(Γᵀ Q̄ Γ + I ⊗ R)` and `F_x = 2 Γᵀ Q̄ Φ` (eq. 5/6 condensed, `Q̄ = diag(Q, …, Q, P)`,
     /// `x_n(1..N) = Φ x + Γ U`), factor `H` once and compute the first-move gains.
     pub fn new(

@@ -81,6 +81,13 @@ pub struct TrackingQp {
 }
 
 impl TrackingQp {
+    /// Heap bytes of the condensed problem (for memory accounting).
+    pub(crate) fn heap_bytes(&self) -> usize {
+        super::check::mat_bytes(&[&self.h, &self.f_x, &self.f_u, &self.f_r, &self.f_r_held])
+            + self.factor.heap_bytes()
+            + self.gains.heap_bytes()
+    }
+
     /// Build the condensed eq. 15/16. With the step-response blocks
     /// `Θ_{i,j} = C_control Σ_{s≤i−1−j} A_nk^s B_nk`, `z(1..N) = Φ_z x + Θ (E₀ u_prev + ΔU)` (`u_prev`
     /// acts exactly like `Δu(0)`) and `W̄ = diag(Q_z, …, Q_z, P_z)`: `H = 2(Θᵀ W̄ Θ + I ⊗ R)`,

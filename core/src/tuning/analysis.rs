@@ -10,6 +10,7 @@ use super::discretize::{complementary, sigma_max};
 use super::observer::DiscreteObserver;
 use super::types::EstimateForm;
 use super::TuningError;
+use crate::deadline::Deadline;
 use crate::lti::{self, Mat, StateSpace};
 use crate::mpc::{FirstMoveGains, MoveKind};
 
@@ -155,13 +156,9 @@ pub fn nyquist_grid(lo: f64, ts: f64, points: usize) -> Vec<f64> {
     lti::logspace(lo.log10(), hi.log10(), points)
 }
 
-fn svals(m: &DMatrix<Complex64>) -> Vec<f64> {
-    if m.is_empty() {
-        return Vec::new();
-    }
-    let mut s: Vec<f64> = m.clone().singular_values().iter().copied().collect();
-    s.sort_by(|a, b| b.total_cmp(a));
-    s
+/// Singular values, descending (an error if the SVD does not converge).
+fn svals(m: &DMatrix<Complex64>) -> Result<Vec<f64>, TuningError> {
+    Ok(lti::complex_singular_values(m)?)
 }
 
 /// Sweep the desired and actual loops over `omega` (docs/method.md §6).
@@ -169,6 +166,16 @@ pub fn sweep(
     observer: &DiscreteObserver,
     k_u: &StateSpace,
     omega: &[f64],
+) -> Result<LoopSweep, TuningError> {
+    sweep_by(observer, k_u, omega, Deadline::none())
+}
+
+/// [`sweep`] that stops once `deadline` has passed (checked at each frequency).
+pub fn sweep_by(
+    observer: &DiscreteObserver,
+    k_u: &StateSpace,
+    omega: &[f64],
+    deadline: Deadline,
 ) -> Result<LoopSweep, TuningError> {
     let g = plant_loop(observer)?;
     let ldfl = lti::freqresp(&observer.loop_dfl()?, omega)?;
@@ -191,24 +198,25 @@ pub fn sweep(
     let mut peak_s_minus_t = 0.0_f64;
     let eye = DMatrix::<Complex64>::identity(l, l);
     for ((ld, gm), km) in ldfl.iter().zip(&gz).zip(&kz) {
+        deadline.check()?;
         // u = K_u y and negative-feedback convention K = −K_u: L_AFL = G K = −G K_u.
         let la = -(gm * km);
         let td = complementary(ld)?;
         let ta = complementary(&la)?;
         let sa = &eye - &ta;
-        out.ltr_error = out.ltr_error.max(sigma_max(&(&ta - &td)));
-        let sd = sigma_max(ld);
+        out.ltr_error = out.ltr_error.max(sigma_max(&(&ta - &td))?);
+        let sd = sigma_max(ld)?;
         if sd > 0.0 {
-            out.loop_error = out.loop_error.max(sigma_max(&(&la - ld)) / sd);
+            out.loop_error = out.loop_error.max(sigma_max(&(&la - ld))? / sd);
         }
-        out.peak_sensitivity = out.peak_sensitivity.max(sigma_max(&sa));
-        out.peak_complementary = out.peak_complementary.max(sigma_max(&ta));
-        peak_s_minus_t = peak_s_minus_t.max(sigma_max(&(&sa - &ta)));
-        out.sigma_l_dfl.push(svals(ld));
-        out.sigma_l_afl.push(svals(&la));
-        out.sigma_t_dfl.push(svals(&td));
-        out.sigma_t_afl.push(svals(&ta));
-        out.sigma_s_afl.push(svals(&sa));
+        out.peak_sensitivity = out.peak_sensitivity.max(sigma_max(&sa)?);
+        out.peak_complementary = out.peak_complementary.max(sigma_max(&ta)?);
+        peak_s_minus_t = peak_s_minus_t.max(sigma_max(&(&sa - &ta))?);
+        out.sigma_l_dfl.push(svals(ld)?);
+        out.sigma_l_afl.push(svals(&la)?);
+        out.sigma_t_dfl.push(svals(&td)?);
+        out.sigma_t_afl.push(svals(&ta)?);
+        out.sigma_s_afl.push(svals(&sa)?);
     }
     out.disk_margin = DiskMargin::from_peak(peak_s_minus_t);
     Ok(out)

@@ -88,11 +88,8 @@ pub(crate) fn complementary(l: &DMatrix<Complex64>) -> Result<DMatrix<Complex64>
 }
 
 /// Largest singular value of a complex matrix.
-pub(crate) fn sigma_max(m: &DMatrix<Complex64>) -> f64 {
-    if m.is_empty() {
-        return 0.0;
-    }
-    m.clone().singular_values().max()
+pub(crate) fn sigma_max(m: &DMatrix<Complex64>) -> Result<f64, TuningError> {
+    Ok(lti::complex_singular_values(m)?.first().copied().unwrap_or(0.0))
 }
 
 /// `max_ω σ̄(Φ_DFL(e^{jωTs}) − Φ_DFL(jω))` for `ω ≤ π/(10 Ts)` (docs/method.md §3), on a log grid.
@@ -112,7 +109,7 @@ pub fn dfl_discretization_error(
     let mut worst = 0.0_f64;
     for (a, b) in lc.iter().zip(&ld) {
         let diff = complementary(b)? - complementary(a)?;
-        worst = worst.max(sigma_max(&diff));
+        worst = worst.max(sigma_max(&diff)?);
     }
     Ok(worst)
 }

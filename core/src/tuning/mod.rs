@@ -14,6 +14,7 @@ mod validate;
 use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
+use crate::deadline::{Deadline, Expired};
 use crate::error::FieldError;
 use crate::loopshape::LoopShapeError;
 use crate::lti::{self, LtiError, Mat};
@@ -26,7 +27,7 @@ use crate::riccati;
 pub use analysis::{DiskMargin, LoopSweep};
 pub use observer::{DiscreteObserver, LoopShapedJ};
 pub use types::*;
-pub use validate::{input_bounds, validate};
+pub use validate::{input_bounds, validate, MAX_MAGNITUDE};
 
 /// Why a tuning request was refused, in the terms a control engineer uses.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -49,6 +50,9 @@ pub enum TuningError {
     /// Numerical trouble.
     #[error("numerical failure: {0}")]
     Numerical(String),
+    /// The caller's deadline passed first (the tuning stopped).
+    #[error("tuning {0}")]
+    Expired(#[from] Expired),
 }
 
 impl TuningError {
@@ -133,7 +137,17 @@ pub const SWEEP_POINTS: usize = 200;
 
 /// Tune, including the loop sweep on a log grid up to Nyquist (what `Tune` returns).
 pub fn tune(plant: &Plant, spec: &TuningSpec) -> Result<TunedController, TuningError> {
-    let mut ctrl = tune_without_sweep(plant, spec)?;
+    tune_by(plant, spec, Deadline::none())
+}
+
+/// [`tune`] that stops with [`TuningError::Expired`] once `deadline` has passed (checked between
+/// the stages and at each frequency of the sweeps).
+pub fn tune_by(
+    plant: &Plant,
+    spec: &TuningSpec,
+    deadline: Deadline,
+) -> Result<TunedController, TuningError> {
+    let mut ctrl = tune_without_sweep_by(plant, spec, deadline)?;
     let lo = match &spec.observer {
         ObserverSpec::LoopShaping { bandwidth, .. } => 1e-2 * bandwidth,
         ObserverSpec::Kalman { .. } => 1e-4 * std::f64::consts::PI / spec.sample_time,
@@ -141,16 +155,20 @@ pub fn tune(plant: &Plant, spec: &TuningSpec) -> Result<TunedController, TuningE
     let grid = analysis::nyquist_grid(lo, spec.sample_time, SWEEP_POINTS);
     let gains = ctrl.law.gains();
     let k_u = analysis::controller_map(&ctrl.observer, gains, spec.estimate)?;
-    let sweep = analysis::sweep(&ctrl.observer, &k_u, &grid)?;
+    deadline.check()?;
+    let sweep = analysis::sweep_by(&ctrl.observer, &k_u, &grid, deadline)?;
     let other = match spec.estimate {
         EstimateForm::Filtered => EstimateForm::Predicted,
         EstimateForm::Predicted => EstimateForm::Filtered,
     };
     let k_other = analysis::controller_map(&ctrl.observer, gains, other)?;
     // The other estimate's loop may be unstable or singular somewhere; report what can be computed.
-    ctrl.diagnostics.ltr_error_other_estimate = analysis::sweep(&ctrl.observer, &k_other, &grid)
-        .ok()
-        .map(|s| s.ltr_error);
+    ctrl.diagnostics.ltr_error_other_estimate =
+        match analysis::sweep_by(&ctrl.observer, &k_other, &grid, deadline) {
+            Ok(s) => Some(s.ltr_error),
+            Err(TuningError::Expired(e)) => return Err(e.into()),
+            Err(_) => None,
+        };
     ctrl.diagnostics.sweep = Some(sweep);
     Ok(ctrl)
 }
@@ -160,7 +178,17 @@ pub fn tune_without_sweep(
     plant: &Plant,
     spec: &TuningSpec,
 ) -> Result<TunedController, TuningError> {
+    tune_without_sweep_by(plant, spec, Deadline::none())
+}
+
+/// [`tune_without_sweep`] that stops once `deadline` has passed (checked between the stages).
+fn tune_without_sweep_by(
+    plant: &Plant,
+    spec: &TuningSpec,
+    deadline: Deadline,
+) -> Result<TunedController, TuningError> {
     validate(plant, spec)?;
+    deadline.check()?;
     let mut warnings = Vec::new();
     let ts = spec.sample_time;
     // 1. Observer design (§2) and discretisation (§3).
@@ -182,6 +210,7 @@ pub fn tune_without_sweep(
                 w2: w2.as_deref(),
             };
             let design = observer::design_j(plant, &params)?;
+            deadline.check()?;
             let obs = discretize::discretize_observer(
                 plant,
                 &design.j,
@@ -189,6 +218,7 @@ pub fn tune_without_sweep(
                 spec.discretization,
                 *bandwidth,
             )?;
+            deadline.check()?;
             let err = discretize::dfl_discretization_error(plant, &design.j, &obs, *bandwidth)?;
             let gm = (
                 design.synthesis.gamma_min,
@@ -230,6 +260,7 @@ pub fn tune_without_sweep(
             p.re, p.im
         )));
     }
+    deadline.check()?;
     // 2. Weights and the condensed MPC (§4).
     let model = prediction_model(&observer, plant)?;
     let (law, q, r, p) = match spec.formulation {
@@ -264,12 +295,17 @@ pub fn tune_without_sweep(
         }
     };
     if law.gains().method() != crate::mpc::SolveMethod::Cholesky {
-        warnings.push(
-            "the condensed Hessian is singular (ρ = 0 with a rank-deficient cost): the minimum-norm \
+        let rho = if spec.rho == 0.0 {
+            "ρ = 0".to_string()
+        } else {
+            format!("ρ = {:e}, negligible against Q,", spec.rho)
+        };
+        warnings.push(format!(
+            "the condensed Hessian is singular ({rho} with a rank-deficient cost): the minimum-norm \
              least-squares move is used"
-                .to_string(),
-        );
+        ));
     }
+    deadline.check()?;
     // 3. Poles of the actual loop (§6).
     let k_u = analysis::controller_map(&observer, law.gains(), spec.estimate)?;
     let g = analysis::plant_loop(&observer)?;

@@ -127,6 +127,9 @@ fn check_weight(w: &StateSpace, rows: usize, cols: usize, field: &str) -> Result
             "must be a continuous-time system",
         )));
     }
+    for (part, m) in [("a", &w.a), ("b", &w.b), ("c", &w.c), ("d", &w.d)] {
+        super::validate::finite(&format!("{field}.{part}"), m).map_err(TuningError::Invalid)?;
+    }
     if let Some(p) = lti::eigenvalues(&w.a).into_iter().find(|p| p.re >= 0.0) {
         return Err(TuningError::Invalid(FieldError::new(
             field,

@@ -5,11 +5,41 @@ use crate::error::{check_rho, FieldError};
 use crate::lti::Mat;
 use crate::mpc::InputBounds;
 
-fn finite(field: &str, m: &Mat) -> Result<(), FieldError> {
-    if m.iter().all(|v| v.is_finite()) {
+/// Largest magnitude of a model entry, bound or scalar the method accepts (docs/method.md §1):
+/// beyond it products of two entries overflow and the decompositions lose all accuracy, so such
+/// values are refused up front rather than met as an overflow deep in the numerics. Positive
+/// scalars (sample time, bandwidths, gains) must also be at least its reciprocal.
+pub const MAX_MAGNITUDE: f64 = 1e150;
+
+/// Every entry of `m` finite and within ±[`MAX_MAGNITUDE`]; the error names the field and entry.
+pub(crate) fn finite(field: &str, m: &Mat) -> Result<(), FieldError> {
+    if !m.iter().all(|v| v.is_finite()) {
+        return Err(FieldError::new(field, "contains NaN or Inf"));
+    }
+    match m.iter().position(|v| v.abs() > MAX_MAGNITUDE) {
+        None => Ok(()),
+        Some(k) => Err(FieldError::new(
+            field,
+            format!(
+                "entry ({}, {}) = {:e} is beyond ±{MAX_MAGNITUDE:e}, which the numerics cannot handle: \
+                 rescale the model's units",
+                k % m.nrows(),
+                k / m.nrows(),
+                m.as_slice()[k]
+            ),
+        )),
+    }
+}
+
+/// A positive scalar within [1/[`MAX_MAGNITUDE`], [`MAX_MAGNITUDE`]].
+fn moderate(field: &str, what: &str, v: f64) -> Result<(), FieldError> {
+    if (1.0 / MAX_MAGNITUDE..=MAX_MAGNITUDE).contains(&v) {
         Ok(())
     } else {
-        Err(FieldError::new(field, "contains NaN or Inf"))
+        Err(FieldError::new(
+            field,
+            format!("{what} = {v:e} is outside [{:e}, {MAX_MAGNITUDE:e}]", 1.0 / MAX_MAGNITUDE),
+        ))
     }
 }
 
@@ -52,6 +82,12 @@ fn check_bounds(lower: &[f64], upper: &[f64], ninputs: usize) -> Result<(), Fiel
             return Err(FieldError::new(
                 field,
                 format!("limits must be finite, got [{lo}, {hi}]"),
+            ));
+        }
+        if lo.abs().max(hi.abs()) > MAX_MAGNITUDE {
+            return Err(FieldError::new(
+                field,
+                format!("limits must be within ±{MAX_MAGNITUDE:e}, got [{lo:e}, {hi:e}]"),
             ));
         }
         if lo >= hi {
@@ -136,6 +172,15 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
         {
             return Err(FieldError::new(&f, "contains NaN or Inf"));
         }
+        if t.abs_input.iter().any(|v| v.abs() > MAX_MAGNITUDE) {
+            return Err(FieldError::new(
+                format!("{f}.abs_input"),
+                format!("breakpoints must be within {MAX_MAGNITUDE:e}"),
+            ));
+        }
+        for g in &t.relative_gain {
+            moderate(&format!("{f}.relative_gain"), "a gain", *g)?;
+        }
         if t.abs_input[0] != 0.0 {
             return Err(FieldError::new(format!("{f}.abs_input"), "must start at 0"));
         }
@@ -158,6 +203,7 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
             format!("must be finite and > 0 seconds, got {}", spec.sample_time),
         ));
     }
+    moderate("spec.sample_time", "Ts", spec.sample_time)?;
     if spec.horizon == 0 {
         return Err(FieldError::new("spec.horizon", "N must be at least 1"));
     }
@@ -180,6 +226,7 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
                     format!("ω_B must be finite and > 0 rad/s, got {bandwidth}"),
                 ));
             }
+            moderate(&format!("{f}.bandwidth"), "ω_B", *bandwidth)?;
             let nyquist = std::f64::consts::PI / spec.sample_time;
             if *bandwidth >= nyquist {
                 return Err(FieldError::new(
@@ -193,12 +240,14 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
                     format!("ω_I must be finite and > 0, got {integral_bandwidth}"),
                 ));
             }
+            moderate(&format!("{f}.integral_bandwidth"), "ω_I", *integral_bandwidth)?;
             if !(gamma_factor.is_finite() && *gamma_factor > 1.0) {
                 return Err(FieldError::new(
                     format!("{f}.gamma_factor"),
                     format!("must be > 1, got {gamma_factor}"),
                 ));
             }
+            moderate(&format!("{f}.gamma_factor"), "the factor", *gamma_factor)?;
             if *preset == WeightPreset::Custom && w1.is_none() {
                 return Err(FieldError::new(
                     format!("{f}.w1"),

@@ -7,6 +7,7 @@ mod common;
 mod qp_support;
 
 mod freq_fixtures;
+mod hardening;
 mod loopshape_fixtures;
 mod mpc_alloc;
 mod mpc_fixtures;
