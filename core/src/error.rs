@@ -35,10 +35,15 @@ impl FieldError {
     }
 }
 
-/// The rule for the input weight `R = ρ I` (docs/method.md §4): ρ finite and `>= 0`. The error
+/// The rule for the input weight `R = ρ I` (docs/method.md §4): ρ finite, `>= 0` and at most `1e150`. The error
 /// names the field `rho`; callers place it with [`FieldError::within`].
 pub fn check_rho(rho: f64) -> Result<(), FieldError> {
-    if rho > crate::tuning::MAX_MAGNITUDE {
+    if !(rho.is_finite() && rho >= 0.0) {
+        Err(FieldError::new(
+            "rho",
+            format!("must be finite and >= 0, got {rho}"),
+        ))
+    } else if rho > crate::tuning::MAX_MAGNITUDE {
         Err(FieldError::new(
             "rho",
             format!(
@@ -46,13 +51,8 @@ pub fn check_rho(rho: f64) -> Result<(), FieldError> {
                 crate::tuning::MAX_MAGNITUDE
             ),
         ))
-    } else if rho.is_finite() && rho >= 0.0 {
-        Ok(())
     } else {
-        Err(FieldError::new(
-            "rho",
-            format!("must be finite and >= 0, got {rho}"),
-        ))
+        Ok(())
     }
 }
 

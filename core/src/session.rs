@@ -96,7 +96,9 @@ fn constrained_qp(ctrl: &TunedController) -> Result<ConstrainedQp, LawError> {
         Condensed::Tracking(q) => QpForm::Tracking(q.weights().clone()),
     };
     let bounds = ctrl.spec.bounds.clone();
-    let qp = ConstrainedQp::new(model, form, ctrl.spec.horizon, bounds)?;
+    // The controller's law is the nominal condensed problem of this model and form.
+    let qp =
+        ConstrainedQp::from_condensed(model, form, ctrl.spec.horizon, bounds, ctrl.law.clone())?;
     if ctrl.plant.input_gain.is_empty() {
         Ok(qp)
     } else {

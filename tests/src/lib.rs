@@ -128,6 +128,56 @@ pub fn quadrotor_request(preset: pb::WeightPreset) -> pb::TuneRequest {
     }
 }
 
+fn row_major(r: usize, c: usize, f: impl Fn(usize, usize) -> f64) -> pb::Matrix {
+    let data = (0..r)
+        .flat_map(|i| (0..c).map(move |j| (i, j)))
+        .map(|(i, j)| f(i, j));
+    pb::Matrix {
+        rows: r as u32,
+        cols: c as u32,
+        data: data.collect(),
+    }
+}
+
+fn h(i: usize, j: usize, s: usize) -> f64 {
+    ((i * 7919 + j * 104_729 + s * 1_299_709) % 10_007) as f64 / 10_007.0 - 0.5
+}
+
+/// A stable n-state plant, m inputs, l outputs, Kalman observer, horizon N (the plants of the
+/// tuning-time and memory measurements).
+pub fn kalman_request(n: usize, m: usize, l: usize, horizon: u32) -> pb::TuneRequest {
+    let scale = 0.2 / (n as f64).sqrt();
+    pb::TuneRequest {
+        plant: Some(pb::Plant {
+            model: Some(pb::StateSpace {
+                a: Some(row_major(n, n, |i, j| {
+                    if i == j {
+                        -1.0 - 0.1 * i as f64
+                    } else {
+                        scale * h(i, j, 1)
+                    }
+                })),
+                b: Some(row_major(n, m, |i, j| h(i, j, 2))),
+                c: Some(row_major(l, n, |i, j| h(i, j, 3))),
+                d: None,
+            }),
+            ..Default::default()
+        }),
+        spec: Some(pb::TuningSpec {
+            sample_time: 0.05,
+            horizon,
+            rho: 0.01,
+            observer: Some(pb::ObserverDesign {
+                design: Some(pb::observer_design::Design::Kalman(pb::Kalman {
+                    disturbance: pb::DisturbanceModel::None as i32,
+                    ..Default::default()
+                })),
+            }),
+            ..Default::default()
+        }),
+    }
+}
+
 /// Row-major data of a proto matrix as a dense matrix.
 pub fn mat_of(m: &Option<pb::Matrix>) -> ltrmpc::lti::Mat {
     let m = m.as_ref().expect("matrix present");

@@ -287,15 +287,23 @@ pub(crate) fn full_svd(m: &Mat) -> Result<FullSvd, LtiError> {
 /// nalgebra's SVD of a real matrix with a bounded number of iterations (`SVD::new` has none: on
 /// entries near the overflow threshold it has been seen to iterate for minutes). Refuses
 /// non-finite entries; an error if the iteration does not converge.
-pub(crate) fn svd(m: &Mat, want_u: bool, want_v: bool) -> Result<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>, LtiError> {
+pub(crate) fn svd(
+    m: &Mat,
+    want_u: bool,
+    want_v: bool,
+) -> Result<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>, LtiError> {
     check_finite("matrix given to the SVD", m)?;
     let max_iter = 1000 + 100 * m.nrows().max(m.ncols());
     let svd = nalgebra::SVD::try_new(m.clone(), want_u, want_v, f64::EPSILON, max_iter)
-        .ok_or_else(|| LtiError::Numerical(format!("the SVD did not converge in {max_iter} iterations")))?;
+        .ok_or_else(|| {
+            LtiError::Numerical(format!("the SVD did not converge in {max_iter} iterations"))
+        })?;
     if svd.singular_values.iter().all(|s| s.is_finite()) {
         Ok(svd)
     } else {
-        Err(LtiError::Numerical("the SVD returned non-finite singular values".into()))
+        Err(LtiError::Numerical(
+            "the SVD returned non-finite singular values".into(),
+        ))
     }
 }
 

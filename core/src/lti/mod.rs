@@ -19,10 +19,10 @@ pub use analysis::{
 pub(crate) use analysis::{pbh_modes, real_schur};
 pub use c2d::{c2d, expm, integral_expm, zoh, C2dMethod};
 pub use connect::{append, feedback, hstack, negate, parallel, series, vstack};
-pub use freq::{evalfr, freqresp, logspace, sigma, CMat};
 pub(crate) use freq::singular_values as complex_singular_values;
-pub(crate) use linalg::svd;
+pub use freq::{evalfr, freqresp, logspace, sigma, CMat};
 pub use hinf::{hinfnorm, linfnorm, NormResult, BOUNDARY_TOL};
+pub(crate) use linalg::svd;
 pub(crate) use linalg::{balance_scaling, inverse_with_cond, norm1};
 pub use minreal::{
     controllable_staircase, kalman_decomposition, minreal, KalmanDecomposition, Staircase,

@@ -63,5 +63,7 @@ pub(crate) fn check_out(what: &'static str, v: &[f64], expected: usize) -> Resul
 
 /// Bytes held by the entries of the matrices `ms`.
 pub(crate) fn mat_bytes(ms: &[&crate::lti::Mat]) -> usize {
-    ms.iter().map(|m| m.len() * std::mem::size_of::<f64>()).sum()
+    ms.iter()
+        .map(|m| m.len() * std::mem::size_of::<f64>())
+        .sum()
 }

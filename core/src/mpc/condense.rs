@@ -289,7 +289,8 @@ pub(crate) fn scaled_rows(f: &Mat, d: &[f64], tail_cols: usize) -> Mat {
 /// An upper bound on `κ₂(H)` for `H = G + 2 I⊗R` with `G ⪰ 0`: `(‖G‖_∞ + 2λ_max(R)) /
 /// (2λ_min(R))` (`λ_min(H) ≥ 2λ_min(R)`, `λ_max(G) ≤ ‖G‖_∞`); infinite if `R` is singular.
 pub(crate) fn ridge_condition_bound(gram_norm: f64, r: &Mat) -> f64 {
-    let Some(eig) = nalgebra::SymmetricEigen::try_new(r.clone(), f64::EPSILON, 1000 + 100 * r.nrows())
+    let Some(eig) =
+        nalgebra::SymmetricEigen::try_new(r.clone(), f64::EPSILON, 1000 + 100 * r.nrows())
     else {
         return f64::INFINITY;
     };

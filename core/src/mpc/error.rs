@@ -78,6 +78,9 @@ pub enum MpcError {
     /// Numerical trouble: the result would not be trustworthy.
     #[error("numerical failure: {0}")]
     Numerical(String),
+    /// The caller's deadline passed while the problem was being condensed.
+    #[error("condensing {0}")]
+    Expired(#[from] crate::deadline::Expired),
 }
 
 /// Errors of the per-step laws, the constrained QP data and the gain schedule.

@@ -97,9 +97,10 @@ impl HessianFactor {
     pub(crate) fn heap_bytes(&self) -> usize {
         match &self.data {
             FactorData::Triangular { r } => super::check::mat_bytes(&[r]),
-            FactorData::MinimumNorm { vectors, inv_values } => {
-                super::check::mat_bytes(&[vectors]) + 8 * inv_values.len()
-            }
+            FactorData::MinimumNorm {
+                vectors,
+                inv_values,
+            } => super::check::mat_bytes(&[vectors]) + 8 * inv_values.len(),
         }
     }
 

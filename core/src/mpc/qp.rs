@@ -150,6 +150,25 @@ impl ConstrainedQp {
             )));
         }
         let condensed = Condensed::build(&model, &form, horizon)?;
+        Self::from_condensed(model, form, horizon, bounds, condensed)
+    }
+
+    /// As [`Self::new`] with `condensed` already built by `Condensed::build(&model, &form,
+    /// horizon)` (a tuned controller's law): the problem is not condensed a second time.
+    pub fn from_condensed(
+        model: PredictionModel,
+        form: QpForm,
+        horizon: usize,
+        bounds: InputBounds,
+        condensed: Condensed,
+    ) -> Result<Self, LawError> {
+        let m = model.ninputs();
+        if bounds.ninputs() != m {
+            return Err(LawError::Bounds(format!(
+                "bounds are given for {} inputs, the model has {m}",
+                bounds.ninputs()
+            )));
+        }
         let nominal = Arc::new(condensed.clone());
         let lower_rep = bounds.lower().repeat(horizon);
         let upper_rep = bounds.upper().repeat(horizon);

@@ -2,6 +2,7 @@
 //! (docs/method.md §8): the square-root route to the factor of `H`
 //! ([`HessianFactor`](super::HessianFactor)).
 
+use crate::deadline::{Deadline, Expired};
 use crate::lti::Mat;
 
 /// The weighted least-squares form of a condensed problem, `min ‖A U + B θ‖²`, given by blocks:
@@ -14,6 +15,8 @@ pub(crate) struct StackedLs<'a> {
     pub(crate) markov_wn: &'a [Mat],
     pub(crate) rhs: &'a [Mat],
     pub(crate) t_r: &'a Mat,
+    /// Checked at each eliminated block (the QR is most of a long condensing).
+    pub(crate) deadline: Deadline,
 }
 
 /// Result of the structured QR: `R` (upper triangular, decision entries in *reversed* order,
@@ -30,7 +33,7 @@ pub(crate) struct StackedQr {
 /// exactly zero in the columns already eliminated, so each reflection touches only the rows
 /// entered so far. Orthogonal transformations act on the un-squared data, so the accuracy is
 /// governed by `κ(A)`, not by `κ(H) = κ(A)²` as in a normal-equation solve.
-pub(crate) fn structured_qr(ls: &StackedLs<'_>) -> StackedQr {
+pub(crate) fn structured_qr(ls: &StackedLs<'_>) -> Result<StackedQr, Expired> {
     let m = ls.m;
     let n_h = ls.markov_w.len();
     let dim = n_h * m;
@@ -78,6 +81,7 @@ pub(crate) fn structured_qr(ls: &StackedLs<'_>) -> StackedQr {
     let mut v = vec![0.0; rows];
     let data = a.as_mut_slice();
     for (k, &end) in step_end.iter().enumerate() {
+        ls.deadline.check()?;
         for s in 0..m {
             let c = k * m + s;
             if c >= end {
@@ -129,5 +133,5 @@ pub(crate) fn structured_qr(ls: &StackedLs<'_>) -> StackedQr {
     let keep = dim.min(rows);
     c.view_mut((0, 0), (keep, n_rhs))
         .copy_from(&a.view((0, dim), (keep, n_rhs)));
-    StackedQr { r, c }
+    Ok(StackedQr { r, c })
 }

@@ -10,6 +10,7 @@ use super::gains::{FirstMoveGains, MoveKind};
 use super::input_map::{InputMap, InputMapKind};
 use super::qr::{structured_qr, StackedLs};
 use super::{HessianFactor, MpcError, PredictionModel, SolveMethod};
+use crate::deadline::Deadline;
 use crate::lti::Mat;
 use serde::{Deserialize, Serialize};
 
@@ -87,6 +88,17 @@ impl RegulatorQp {
         weights: &RegulatorWeights,
         horizon: usize,
     ) -> Result<Self, MpcError> {
+        Self::new_by(model, weights, horizon, Deadline::none())
+    }
+
+    /// [`Self::new`] that stops with [`MpcError::Expired`] once `deadline` has passed (checked
+    /// between the condensing steps).
+    pub fn new_by(
+        model: &PredictionModel,
+        weights: &RegulatorWeights,
+        horizon: usize,
+        deadline: Deadline,
+    ) -> Result<Self, MpcError> {
         if horizon == 0 {
             return Err(MpcError::Horizon(horizon));
         }
@@ -95,6 +107,7 @@ impl RegulatorQp {
         let rw = check_weight("R", &weights.r, m)?;
         let pw = check_weight("P", &weights.p, nn)?;
         let g = markov_nominal(model, horizon);
+        deadline.check()?;
         let h = toeplitz_gram(&g, &qw.w, &pw.w, &rw.w);
         let mres = free_response_nominal(model, horizon);
         let last = horizon - 1;
@@ -103,6 +116,7 @@ impl RegulatorQp {
             .enumerate()
             .map(|(i, mi)| mul(if i == last { &pw.w } else { &qw.w }, mi))
             .collect();
+        deadline.check()?;
         let f_x = adjoint_stack(model.a_nk(), model.b_nk(), &y);
         super::check::check_finite("H (condensed Hessian)", &h)?;
         super::check::check_finite("F_x", &f_x)?;
@@ -114,15 +128,19 @@ impl RegulatorQp {
             .enumerate()
             .map(|(i, mi)| mul(if i == last { &pw.s } else { &qw.s }, mi))
             .collect();
+        deadline.check()?;
         let qr = structured_qr(&StackedLs {
             m,
             markov_w: &mw,
             markov_wn: &mwn,
             rhs: &rhs,
             t_r: &rw.s,
-        });
+            deadline,
+        })?;
+        deadline.check()?;
         let (factor, first) = HessianFactor::from_stacked(qr, m)?;
         let empty = Mat::zeros(horizon * m, 0);
+        deadline.check()?;
         let gains =
             FirstMoveGains::assemble(MoveKind::Input, &factor, &first, nn + nd, &empty, &empty)?;
         let (q, r, p) = (qw.w, rw.w, pw.w);

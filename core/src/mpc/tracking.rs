@@ -13,6 +13,7 @@ use super::input_map::{InputMap, InputMapKind};
 use super::qr::{structured_qr, StackedLs};
 use super::regulator::check_rho;
 use super::{HessianFactor, MpcError, PredictionModel, SolveMethod};
+use crate::deadline::Deadline;
 use crate::lti::Mat;
 use serde::{Deserialize, Serialize};
 
@@ -98,6 +99,17 @@ impl TrackingQp {
         weights: &TrackingWeights,
         horizon: usize,
     ) -> Result<Self, MpcError> {
+        Self::new_by(model, weights, horizon, Deadline::none())
+    }
+
+    /// [`Self::new`] that stops with [`MpcError::Expired`] once `deadline` has passed (checked
+    /// between the condensing steps).
+    pub fn new_by(
+        model: &PredictionModel,
+        weights: &TrackingWeights,
+        horizon: usize,
+        deadline: Deadline,
+    ) -> Result<Self, MpcError> {
         if horizon == 0 {
             return Err(MpcError::Horizon(horizon));
         }
@@ -127,6 +139,7 @@ impl TrackingQp {
                 mul(c, &step)
             })
             .collect();
+        deadline.check()?;
         let h = toeplitz_gram(&psi, &qw.w, &pw.w, &rw.w);
 
         // F_x by the adjoint recursion on the tail sums of y_i = Cᵀ W_i C M_i
@@ -142,6 +155,7 @@ impl TrackingQp {
             let (head, tail) = y.split_at_mut(i + 1);
             head[i] += &tail[0];
         }
+        deadline.check()?;
         let f_x = adjoint_stack(model.a_nk(), model.b_nk(), &y);
 
         // u_prev enters every prediction exactly as Δu(0) does: F_u = (H − 2 I⊗R) E₀
@@ -152,6 +166,7 @@ impl TrackingQp {
         }
 
         // F_r: block (j, col) = −2 (W_{col+1} Ψ_{col−j})ᵀ for col ≥ j
+        deadline.check()?;
         let mut f_r = Mat::zeros(horizon * m, horizon * p);
         let wpsi: Vec<Mat> = psi.iter().map(|ps| mul(&qw.w, ps)).collect();
         let wnpsi: Vec<Mat> = psi.iter().map(|ps| mul(&pw.w, ps)).collect();
@@ -195,14 +210,18 @@ impl TrackingQp {
                 b
             })
             .collect();
+        deadline.check()?;
         let qr = structured_qr(&StackedLs {
             m,
             markov_w: &mw,
             markov_wn: &mwn,
             rhs: &rhs,
             t_r: &rw.s,
-        });
+            deadline,
+        })?;
+        deadline.check()?;
         let (factor, first) = HessianFactor::from_stacked(qr, m)?;
+        deadline.check()?;
         let gains =
             FirstMoveGains::assemble(MoveKind::Increment, &factor, &first, n, &f_r, &f_r_held)?;
         let (q_z, p_z, r) = (qw.w, pw.w, rw.w);

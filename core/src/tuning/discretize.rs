@@ -89,7 +89,10 @@ pub(crate) fn complementary(l: &DMatrix<Complex64>) -> Result<DMatrix<Complex64>
 
 /// Largest singular value of a complex matrix.
 pub(crate) fn sigma_max(m: &DMatrix<Complex64>) -> Result<f64, TuningError> {
-    Ok(lti::complex_singular_values(m)?.first().copied().unwrap_or(0.0))
+    Ok(lti::complex_singular_values(m)?
+        .first()
+        .copied()
+        .unwrap_or(0.0))
 }
 
 /// `max_ω σ̄(Φ_DFL(e^{jωTs}) − Φ_DFL(jω))` for `ω ≤ π/(10 Ts)` (docs/method.md §3), on a log grid.

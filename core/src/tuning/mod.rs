@@ -132,6 +132,14 @@ fn prediction_model(
     )
 }
 
+/// An MPC error as a tuning error, a passed deadline as [`TuningError::Expired`].
+fn expired_first(e: MpcError) -> TuningError {
+    match e {
+        MpcError::Expired(x) => TuningError::Expired(x),
+        e => TuningError::Mpc(e),
+    }
+}
+
 /// Number of points of the loop sweep.
 pub const SWEEP_POINTS: usize = 200;
 
@@ -283,13 +291,15 @@ fn tune_without_sweep_by(
                 })?
                 .x;
             let weights = RegulatorWeights::paper(&model, spec.rho, p)?;
-            let qp = RegulatorQp::new(&model, &weights, spec.horizon)?;
+            let qp = RegulatorQp::new_by(&model, &weights, spec.horizon, deadline)
+                .map_err(expired_first)?;
             let (q, r, p) = (weights.q.clone(), weights.r.clone(), weights.p.clone());
             (Condensed::Regulator(qp), q, r, p)
         }
         Formulation::Tracking => {
             let weights = TrackingWeights::paper(plant.ncontrolled(), plant.ninputs(), spec.rho)?;
-            let qp = TrackingQp::new(&model, &weights, spec.horizon)?;
+            let qp = TrackingQp::new_by(&model, &weights, spec.horizon, deadline)
+                .map_err(expired_first)?;
             let (q, r, p) = (weights.q_z.clone(), weights.r.clone(), weights.p_z.clone());
             (Condensed::Tracking(qp), q, r, p)
         }

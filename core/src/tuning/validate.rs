@@ -38,7 +38,10 @@ fn moderate(field: &str, what: &str, v: f64) -> Result<(), FieldError> {
     } else {
         Err(FieldError::new(
             field,
-            format!("{what} = {v:e} is outside [{:e}, {MAX_MAGNITUDE:e}]", 1.0 / MAX_MAGNITUDE),
+            format!(
+                "{what} = {v:e} is outside [{:e}, {MAX_MAGNITUDE:e}]",
+                1.0 / MAX_MAGNITUDE
+            ),
         ))
     }
 }
@@ -240,7 +243,11 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
                     format!("ω_I must be finite and > 0, got {integral_bandwidth}"),
                 ));
             }
-            moderate(&format!("{f}.integral_bandwidth"), "ω_I", *integral_bandwidth)?;
+            moderate(
+                &format!("{f}.integral_bandwidth"),
+                "ω_I",
+                *integral_bandwidth,
+            )?;
             if !(gamma_factor.is_finite() && *gamma_factor > 1.0) {
                 return Err(FieldError::new(
                     format!("{f}.gamma_factor"),

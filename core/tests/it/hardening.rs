@@ -10,38 +10,69 @@ use ltrmpc::mpc::InputBounds;
 use ltrmpc::quadrotor;
 use ltrmpc::session::Prepared;
 use ltrmpc::tuning::{
-    self, Discretization, EstimateForm, Formulation, ObserverSpec, Plant, TuningError,
-    TuningSpec, WeightPreset, MAX_MAGNITUDE,
+    self, Discretization, EstimateForm, Formulation, ObserverSpec, Plant, TuningError, TuningSpec,
+    WeightPreset, MAX_MAGNITUDE,
 };
 
 /// The plant of `shared/repro/tune_hang_request.txtpb` (a 4-state plant found by probing the
 /// server: the SVD of the inverse weight iterated for minutes on it), with its huge entries set
 /// to `huge` (the recorded request has 2^1023 ≈ 8.99e307 and 1e300).
+// The digits are those of the recorded request (protobuf text format prints 17 significant ones).
+#[allow(clippy::excessive_precision)]
 fn hang_plant(huge: f64) -> Plant {
     // column-major, as in the request
     let a = Mat::from_column_slice(
         4,
         4,
         &[
-            0.21166972546715757, huge, 924.56024232836785, huge, 1.0, -312.11448277882022,
-            -huge.min(1e300), 2167.5818484608981, 0.0077251405841076972, -156.25754433600423,
-            1.6406659507134734e-05, huge.min(1e300), -1.3933659201512336, 0.010261480957854561,
-            -1e-300, 0.54282707170721012,
+            0.21166972546715757,
+            huge,
+            924.56024232836785,
+            huge,
+            1.0,
+            -312.11448277882022,
+            -huge.min(1e300),
+            2167.5818484608981,
+            0.0077251405841076972,
+            -156.25754433600423,
+            1.6406659507134734e-05,
+            huge.min(1e300),
+            -1.3933659201512336,
+            0.010261480957854561,
+            -1e-300,
+            0.54282707170721012,
         ],
     );
     let b = Mat::from_column_slice(
         4,
         1,
-        &[15.672563633908039, 9.0741674426915e-05, -0.00063055712541281719, 4.94065645841247e-324],
+        &[
+            15.672563633908039,
+            9.0741674426915e-05,
+            -0.00063055712541281719,
+            4.94065645841247e-324,
+        ],
     );
     let c = Mat::from_column_slice(
         4,
         4,
         &[
-            -64.914303706524038, 0.0, 9.0329145357047089, -0.012170744033656228,
-            0.0041749833151397218, 0.14988053445360425, 604.43171152663683, 0.38952767039803754,
-            -0.0095694208850583135, -0.0, -944.39555522610385, 1.0, -0.00019939059654447395,
-            0.0013029889571548802, 1952.8837672509292, -0.0006872009606862003,
+            -64.914303706524038,
+            0.0,
+            9.0329145357047089,
+            -0.012170744033656228,
+            0.0041749833151397218,
+            0.14988053445360425,
+            604.43171152663683,
+            0.38952767039803754,
+            -0.0095694208850583135,
+            -0.0,
+            -944.39555522610385,
+            1.0,
+            -0.00019939059654447395,
+            0.0013029889571548802,
+            1952.8837672509292,
+            -0.0006872009606862003,
         ],
     );
     Plant {
@@ -80,7 +111,10 @@ fn the_recorded_hang_is_refused_up_front_naming_the_entry() {
         panic!("not a field error: {e}");
     };
     assert_eq!(f.field, "plant.model.a");
-    assert!(f.reason.contains("entry (1, 0)") && f.reason.contains("8.98846567431158e307"), "{f}");
+    assert!(
+        f.reason.contains("entry (1, 0)") && f.reason.contains("8.98846567431158e307"),
+        "{f}"
+    );
 }
 
 #[test]
@@ -100,7 +134,8 @@ fn entries_just_inside_the_limit_are_answered_not_iterated_forever() {
 #[test]
 fn scalars_beyond_the_limits_are_refused_with_their_field() {
     let plant = quadrotor::plant();
-    let cases: Vec<(&str, Box<dyn Fn(&mut TuningSpec)>)> = vec![
+    type Change = Box<dyn Fn(&mut TuningSpec)>;
+    let cases: Vec<(&str, Change)> = vec![
         ("spec.sample_time", Box::new(|s| s.sample_time = 1e-200)),
         ("spec.rho", Box::new(|s| s.rho = 1e200)),
         (
@@ -143,14 +178,20 @@ fn a_tuning_stops_at_its_deadline() {
     let mut stopped = 0;
     for k in 1..=4 {
         let d = Deadline::after(whole.mul_f64(0.2 * k as f64));
-        if matches!(tuning::tune_by(&plant, &spec, d), Err(TuningError::Expired(_))) {
+        if matches!(
+            tuning::tune_by(&plant, &spec, d),
+            Err(TuningError::Expired(_))
+        ) {
             stopped += 1;
         }
     }
-    assert!(stopped >= 1, "no tuning stopped at a deadline inside its run ({whole:?})");
+    assert!(
+        stopped >= 1,
+        "no tuning stopped at a deadline inside its run ({whole:?})"
+    );
     // and a distant deadline changes nothing
-    let far = tuning::tune_by(&plant, &spec, Deadline::after(Duration::from_secs(3600)))
-        .expect("tunes");
+    let far =
+        tuning::tune_by(&plant, &spec, Deadline::after(Duration::from_secs(3600))).expect("tunes");
     assert_eq!(far.law, tuning::tune(&plant, &spec).expect("tunes").law);
 }
 
@@ -170,9 +211,46 @@ fn the_memory_estimate_of_a_prepared_controller_follows_its_matrices() {
         assert!(law >= 8 * (2 * nm * nm + nm * horizon * p), "{law}");
         let prep = Prepared::new(std::sync::Arc::new(ctrl)).expect("prepares");
         let est = prep.estimated_bytes();
-        assert!(est >= 3 * law && est <= 3 * law + (1 << 20), "{est} vs {law}");
+        assert!(
+            est >= 3 * law && est <= 3 * law + (1 << 20),
+            "{est} vs {law}"
+        );
         sizes.push(law);
     }
     // (N·m)² growth: 4× the horizon, at least 10× the bytes
     assert!(sizes[1] > 10 * sizes[0], "{sizes:?}");
+}
+
+#[test]
+fn the_qp_data_reuse_the_controllers_law_exactly() {
+    // Prepared::new takes the controller's condensed law instead of condensing again: the
+    // result equals a fresh condensing of the same model, form and horizon, for both forms.
+    use ltrmpc::mpc::{Condensed, ConstrainedQp, QpForm};
+    let plant = quadrotor::plant();
+    for formulation in [Formulation::Tracking, Formulation::Regulator] {
+        let mut spec = quadrotor::spec(WeightPreset::InputDisturbance);
+        spec.formulation = formulation;
+        let ctrl = tuning::tune(&plant, &spec).expect("tunes");
+        let form = match &ctrl.law {
+            Condensed::Regulator(q) => QpForm::Regulator(q.weights().clone()),
+            Condensed::Tracking(q) => QpForm::Tracking(q.weights().clone()),
+        };
+        let model = ctrl.prediction_model().expect("model");
+        let fresh = ConstrainedQp::new(
+            model.clone(),
+            form.clone(),
+            spec.horizon,
+            spec.bounds.clone(),
+        )
+        .expect("condenses");
+        let reused = ConstrainedQp::from_condensed(
+            model,
+            form,
+            spec.horizon,
+            spec.bounds.clone(),
+            ctrl.law.clone(),
+        )
+        .expect("reuses");
+        assert!(fresh == reused, "{formulation:?}");
+    }
 }

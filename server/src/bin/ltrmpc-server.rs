@@ -58,9 +58,13 @@ struct Args {
     /// Most tunings running at once (default: the number of CPUs).
     #[arg(long)]
     tune_concurrency: Option<usize>,
-    /// A tuning not finished after this many seconds answers DEADLINE_EXCEEDED.
+    /// A tuning not finished after this many seconds answers DEADLINE_EXCEEDED (and stops).
     #[arg(long, default_value_t = 60)]
     tune_timeout_secs: u64,
+    /// Memory of the controller cache (estimated), MiB; least recently used evicted first
+    /// (default: a quarter of the machine's memory).
+    #[arg(long)]
+    max_cache_mib: Option<u64>,
     /// Serve TLS with this PEM certificate chain (needs --tls-key).
     #[arg(long, requires = "tls_key")]
     tls_cert: Option<PathBuf>,
@@ -127,6 +131,9 @@ async fn main() -> ExitCode {
         tls,
         tune_concurrency: args.tune_concurrency.unwrap_or(defaults.tune_concurrency),
         tune_timeout: Duration::from_secs(args.tune_timeout_secs.max(1)),
+        max_cache_bytes: args
+            .max_cache_mib
+            .map_or(defaults.max_cache_bytes, |mib| mib.saturating_mul(1 << 20)),
     };
     let shutdown = match shutdown_signal() {
         Ok(f) => f,

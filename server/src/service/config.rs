@@ -102,6 +102,8 @@ pub struct ServerConfig {
     pub tune_concurrency: usize,
     /// A tuning not finished (waiting included) after this long answers `DEADLINE_EXCEEDED`.
     pub tune_timeout: Duration,
+    /// Estimated memory of the controller cache, bytes (least recently used evicted first).
+    pub max_cache_bytes: u64,
 }
 
 impl Default for ServerConfig {
@@ -117,6 +119,7 @@ impl Default for ServerConfig {
             tls: None,
             tune_concurrency: std::thread::available_parallelism().map_or(2, |n| n.get()),
             tune_timeout: Duration::from_secs(60),
+            max_cache_bytes: super::cache::default_capacity(),
         }
     }
 }

@@ -6,6 +6,7 @@
 //! `Study` RPC in `study` and the serve loop in `serve`.
 
 mod auth;
+pub mod cache;
 mod config;
 mod control;
 pub mod convert;
@@ -17,6 +18,7 @@ mod status;
 mod step;
 pub mod study;
 
+use std::collections::HashMap;
 use std::pin::Pin;
 use std::sync::Arc;
 
@@ -32,10 +34,12 @@ pub use limits::Limits;
 pub use serve::{bind, serve_service, serve_with_shutdown};
 
 use crate::store::{controller_id, Store};
+use cache::ControllerCache;
 use control::ControlSteps;
+use ltrmpc::deadline::Deadline;
 use ltrmpc::session::{Prepared, Session, SolverKind};
 use ltrmpc::tuning;
-use sessions::{ControllerCache, Full, Sessions};
+use sessions::{Full, Sessions};
 use status::{blocking, session_status, store_status, tuning_status};
 use step::{check_qp_size, memory_exhausted, solver_bytes, solver_from, StepContext};
 
@@ -48,7 +52,15 @@ pub struct LtrMpcService {
     sessions: Arc<Sessions>,
     studies: Arc<study::Studies>,
     tune_permits: Arc<tokio::sync::Semaphore>,
+    /// Tunings in flight by controller id: identical concurrent requests share one.
+    inflight: std::sync::Mutex<HashMap<String, Arc<Inflight>>>,
+    /// Tunings started (each `Tune` or re-tuning that ran the method, not one served from the
+    /// cache or shared with an identical one in flight).
+    tunings: Arc<std::sync::atomic::AtomicU64>,
 }
+
+/// The shared result of one tuning in flight.
+type Inflight = tokio::sync::OnceCell<Result<Arc<Prepared>, Status>>;
 
 impl LtrMpcService {
     /// A service with the given configuration, opening the store under `data_dir`.
@@ -57,11 +69,13 @@ impl LtrMpcService {
         let permits = config.tune_concurrency.max(1);
         Ok(Self {
             store,
-            cache: Arc::new(ControllerCache::default()),
+            cache: Arc::new(ControllerCache::new(config.max_cache_bytes)),
             sessions: Arc::new(Sessions::default()),
             studies: Arc::new(study::Studies::new(config.max_studies)),
             config,
             tune_permits: Arc::new(tokio::sync::Semaphore::new(permits)),
+            inflight: std::sync::Mutex::new(HashMap::new()),
+            tunings: Arc::default(),
         })
     }
 
@@ -75,23 +89,45 @@ impl LtrMpcService {
         Arc::clone(&self.sessions)
     }
 
+    /// Tunings running now (holding a permit).
+    pub fn tunings_in_flight(&self) -> usize {
+        self.config
+            .tune_concurrency
+            .max(1)
+            .saturating_sub(self.tune_permits.available_permits())
+    }
+
+    /// Tunings started since the service was created.
+    pub fn tunings_started(&self) -> u64 {
+        self.tunings.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// The controllers in the cache (for tests and operators).
+    pub fn cache(&self) -> &ControllerCache {
+        &self.cache
+    }
+
     /// Run a tuning `f` on the blocking pool, at most `tune_concurrency` at once, answering
-    /// `DEADLINE_EXCEEDED` after `tune_timeout` (the work itself, bounded by the size limits, runs to
-    /// its end and keeps its permit until then, so the memory of tunings in flight stays bounded).
+    /// `DEADLINE_EXCEEDED` after `tune_timeout` (waiting included). `f` gets that deadline and
+    /// stops at it (`tuning::tune_by`), so a tuning past its deadline frees its permit within one
+    /// stage; the permit is held until then, so the memory of tunings in flight stays bounded.
     async fn tuning_work<T, F>(&self, f: F) -> Result<T, Status>
     where
         T: Send + 'static,
-        F: FnOnce() -> Result<T, Status> + Send + 'static,
+        F: FnOnce(Deadline) -> Result<T, Status> + Send + 'static,
     {
         let timeout = self.config.tune_timeout;
+        let deadline = Deadline::after(timeout);
         let permits = Arc::clone(&self.tune_permits);
+        let started = Arc::clone(&self.tunings);
         let work = async move {
             let permit = permits
                 .acquire_owned()
                 .await
                 .map_err(|_| Status::unavailable("the server is shutting down"))?;
             blocking(move || {
-                let r = f();
+                started.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let r = f(deadline);
                 drop(permit);
                 r
             })
@@ -119,6 +155,37 @@ impl LtrMpcService {
         auth::tenant(self.config.token.as_deref(), req)
     }
 
+    /// The prepared controller of `id`: from the cache, else from the tuning of `id` in flight,
+    /// else by `work` (run by [`Self::tuning_work`]) — so identical concurrent requests tune once
+    /// and share the answer, failures included. A success is cached.
+    async fn coalesced<F>(&self, id: &str, work: F) -> Result<Arc<Prepared>, Status>
+    where
+        F: FnOnce(Deadline) -> Result<Prepared, Status> + Send + 'static,
+    {
+        if let Some(p) = self.cache.get(id) {
+            return Ok(p);
+        }
+        let cell = {
+            let mut inflight = self.inflight.lock().unwrap_or_else(|p| p.into_inner());
+            Arc::clone(inflight.entry(id.to_string()).or_default())
+        };
+        let result = cell
+            .get_or_init(|| async {
+                let r = self.tuning_work(work).await.map(Arc::new);
+                if let Ok(p) = &r {
+                    self.cache.insert(id.to_string(), Arc::clone(p));
+                }
+                r
+            })
+            .await
+            .clone();
+        let mut inflight = self.inflight.lock().unwrap_or_else(|p| p.into_inner());
+        if inflight.get(id).is_some_and(|c| Arc::ptr_eq(c, &cell)) {
+            inflight.remove(id);
+        }
+        result
+    }
+
     /// The prepared controller of `id`: from the cache, or re-tuned from the store.
     async fn prepared(&self, id: &str) -> Result<Arc<Prepared>, Status> {
         if let Some(p) = self.cache.get(id) {
@@ -132,15 +199,12 @@ impl LtrMpcService {
                 "controller_id {id}: no such controller"
             )));
         };
-        let prep = self
-            .tuning_work(move || {
-                let ctrl = tuning::tune(&record.plant, &record.spec).map_err(tuning_status)?;
-                Prepared::new(Arc::new(ctrl)).map_err(session_status)
-            })
-            .await?;
-        let prep = Arc::new(prep);
-        self.cache.insert(id.to_string(), Arc::clone(&prep));
-        Ok(prep)
+        self.coalesced(id, move |deadline| {
+            let ctrl =
+                tuning::tune_by(&record.plant, &record.spec, deadline).map_err(tuning_status)?;
+            Prepared::new(Arc::new(ctrl)).map_err(session_status)
+        })
+        .await
     }
 
     fn step_once(
@@ -164,23 +228,18 @@ impl LtrMpc for LtrMpcService {
         let req = request.into_inner();
         let (plant, spec) = convert::tune_request(&req, &limits)?;
         let id = controller_id(&plant, &spec);
-        if let Some(p) = self.cache.get(&id) {
-            return Ok(Response::new(convert::tune_response(&id, &p.controller)));
-        }
         let store = Arc::clone(&self.store);
         let id2 = id.clone();
-        let prep: Prepared = self
-            .tuning_work(move || {
-                let ctrl = tuning::tune(&plant, &spec).map_err(tuning_status)?;
+        let prep = self
+            .coalesced(&id, move |deadline| {
+                let ctrl = tuning::tune_by(&plant, &spec, deadline).map_err(tuning_status)?;
                 let prep = Prepared::new(Arc::new(ctrl)).map_err(session_status)?;
                 store.put(&id2, &plant, &spec).map_err(store_status)?;
+                tracing::info!(controller_id = %id2, "tuned");
                 Ok(prep)
             })
             .await?;
-        let resp = convert::tune_response(&id, &prep.controller);
-        self.cache.insert(id.clone(), Arc::new(prep));
-        tracing::info!(controller_id = %id, "tuned");
-        Ok(Response::new(resp))
+        Ok(Response::new(convert::tune_response(&id, &prep.controller)))
     }
 
     async fn get_controller(

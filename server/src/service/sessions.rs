@@ -1,5 +1,5 @@
 //! The session table: ids (128-bit random), ownership by token, idle expiry, the memory budget of
-//! all open sessions, and the controller cache shared by sessions. The table lock is never held
+//! all open sessions. The table lock is never held
 //! across a step.
 
 use std::collections::HashMap;
@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use ltrmpc::session::{Prepared, Session, SolverKind};
+use ltrmpc::session::{Session, SolverKind};
 
 /// A session and the token that opened it.
 #[derive(Debug)]
@@ -209,34 +209,10 @@ impl Sessions {
     }
 }
 
-/// Cache of prepared controllers by id.
-#[derive(Debug, Default)]
-pub struct ControllerCache {
-    map: Mutex<HashMap<String, Arc<Prepared>>>,
-}
-
-impl ControllerCache {
-    /// The prepared controller of `id`, if cached.
-    pub fn get(&self, id: &str) -> Option<Arc<Prepared>> {
-        self.map
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .get(id)
-            .cloned()
-    }
-
-    /// Cache a prepared controller.
-    pub fn insert(&self, id: String, prep: Arc<Prepared>) {
-        self.map
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .insert(id, prep);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ltrmpc::session::Prepared;
     use ltrmpc::tuning::{tune, WeightPreset};
 
     fn session() -> Session {

@@ -22,7 +22,11 @@ pub(super) fn session_status(e: SessionError) -> Status {
 }
 
 pub(super) fn tuning_status(e: tuning::TuningError) -> Status {
-    if e.is_invalid_argument() {
+    if let tuning::TuningError::Expired(_) = e {
+        Status::deadline_exceeded(format!(
+            "{e} (the server's tune timeout; the tuning was abandoned)"
+        ))
+    } else if e.is_invalid_argument() {
         Status::invalid_argument(e.to_string())
     } else {
         Status::failed_precondition(e.to_string())

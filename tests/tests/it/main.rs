@@ -7,6 +7,7 @@ mod budgets;
 mod concurrency;
 mod example_file;
 mod fuzz_requests;
+mod hardening;
 mod load;
 mod malformed;
 mod measure;

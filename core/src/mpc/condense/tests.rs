@@ -39,7 +39,9 @@ fn structured_qr_reproduces_the_normal_matrix() {
         markov_wn: &mwn,
         rhs: &rhs,
         t_r: &rs.s,
-    });
+        deadline: crate::deadline::Deadline::none(),
+    })
+    .expect("no deadline");
     let dim = 8;
     let hr = (qr.r.transpose() * &qr.r) * 2.0;
     // un-reverse
