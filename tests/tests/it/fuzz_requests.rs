@@ -484,6 +484,7 @@ fn fixture(rt: &tokio::runtime::Runtime, dir: &std::path::Path) -> Fixture {
     let svc = Arc::new(
         LtrMpcService::new(ServerConfig {
             data_dir: dir.to_path_buf(),
+            tune_timeout: CALL_DEADLINE,
             ..ServerConfig::default()
         })
         .expect("service"),
@@ -951,4 +952,178 @@ fn raw_bytes_over_loopback_answer_a_status_and_the_server_stays_up() {
             .expect("still serving");
         srv.stop().await;
     });
+}
+
+/// A finite value of any magnitude up to ±f64::MAX: a mantissa in [1, 10) times 10^e, e uniform
+/// in [−`e_max`, `e_max`] (so a matrix drawn with a small `e_max` stays within what the method
+/// accepts and reaches the numerics), or an extreme.
+fn huge_value(e_max: i32) -> impl Strategy<Value = f64> {
+    let scaled = (1.0..10.0f64, -e_max..=e_max, any::<bool>()).prop_map(|(m, e, neg)| {
+        let v = (m * 10f64.powi(e)).min(f64::MAX);
+        if neg {
+            -v
+        } else {
+            v
+        }
+    });
+    prop_oneof![
+        300 => scaled,
+        1 => Just(f64::MAX),
+        1 => Just(-f64::MAX),
+        1 => Just(f64::MIN_POSITIVE),
+        1 => Just(5e-324),
+        1 => Just(1e150),
+        1 => Just(-1.0000001e150),
+    ]
+}
+
+/// An `r`×`c` matrix of [`huge_value`]s whose magnitude range is drawn per matrix (from ordinary
+/// to ±1.7e308).
+fn huge_matrix(r: usize, c: usize) -> impl Strategy<Value = Option<pb::Matrix>> {
+    prop_oneof![
+        3 => Just(2),
+        3 => Just(20),
+        2 => Just(60),
+        2 => Just(100),
+        2 => Just(150),
+        1 => Just(160),
+        1 => Just(308),
+    ]
+    .prop_flat_map(move |e_max| {
+        prop::collection::vec(huge_value(e_max), r * c..=r * c).prop_map(move |data| {
+            Some(pb::Matrix {
+                rows: r as u32,
+                cols: c as u32,
+                data,
+            })
+        })
+    })
+}
+
+/// Well-shaped plants with finite values of every magnitude, with a sensible spec whose scalars
+/// are sometimes huge or tiny too.
+fn huge_tune() -> impl Strategy<Value = pb::TuneRequest> {
+    (1usize..5, 1usize..3, 1usize..4)
+        .prop_flat_map(|(n, m, l)| {
+            (
+                huge_matrix(n, n),
+                huge_matrix(n, m),
+                huge_matrix(l, n),
+                prop::option::of(huge_matrix(l.min(2), n)),
+                tame_spec(),
+                prop_oneof![4 => Just(None), 1 => huge_value(308).prop_map(Some)],
+                0usize..4,
+                Just(m),
+            )
+        })
+        .prop_map(|(a, b, c, cc, mut spec, scalar, which, m)| {
+            if let (Some(s), Some(v)) = (spec.as_mut(), scalar) {
+                match which {
+                    0 => s.sample_time = v.abs(),
+                    1 => s.rho = v.abs(),
+                    2 => {
+                        if let Some(pb::observer_design::Design::LoopShaping(ls)) =
+                            s.observer.as_mut().and_then(|o| o.design.as_mut())
+                        {
+                            ls.bandwidth = v.abs();
+                        }
+                    }
+                    _ => {
+                        s.bounds = Some(pb::InputBounds {
+                            lower: vec![-v.abs(); m],
+                            upper: vec![v.abs(); m],
+                        })
+                    }
+                }
+            }
+            pb::TuneRequest {
+                plant: Some(pb::Plant {
+                    model: Some(pb::StateSpace { a, b, c, d: None }),
+                    measured_output: None,
+                    controlled_output: cc.flatten(),
+                    input_gain: Vec::new(),
+                }),
+                spec,
+            }
+        })
+}
+
+#[test]
+fn huge_finite_values_never_panic_and_every_tuning_answers_in_time() {
+    // Hardening II: 10,000 structured cases with finite values up to ±1.7e308 (8,000 tunings,
+    // 2,000 steps with huge measurements and references on open sessions): no panic (INTERNAL),
+    // every answer within the per-call deadline (the tune timeout is 5 s here, as in the
+    // issue's acceptance, and `timed` fails any call that takes longer).
+    let started = Instant::now();
+    let rt = runtime();
+    let dir = fast_dir("fuzz-huge");
+    let fx = fixture(&rt, &dir);
+    let tally = Tally::default();
+    let svc = &fx.svc;
+    let t = Instant::now();
+    runner(8000)
+        .run(&huge_tune(), |req| {
+            rt.block_on(async {
+                let r = timed("tune", svc.tune(Request::new(req))).await?;
+                tally.record("tune", &r)
+            })
+        })
+        .expect("huge tune requests");
+    tally.report("huge tune", t);
+    let late = tally
+        .codes
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .get("DeadlineExceeded")
+        .copied();
+    assert_eq!(late, None, "tunings past their deadline");
+
+    let t = Instant::now();
+    let pool: Vec<String> = rt.block_on(async {
+        let mut v = Vec::new();
+        for solver in [pb::Solver::UnconstrainedLs, pb::Solver::ClarabelQp] {
+            let req = pb::OpenSessionRequest {
+                controller_id: fx.tracking_id.clone(),
+                solver: solver as i32,
+                ..Default::default()
+            };
+            let o = svc.open_session(Request::new(req)).await.expect("opens");
+            v.push(o.into_inner().session_id);
+        }
+        v
+    });
+    let next: Mutex<Vec<u64>> = Mutex::new(vec![1; pool.len()]);
+    let step = (
+        0usize..pool.len(),
+        prop::collection::vec(huge_value(308), 4..=4),
+        prop::collection::vec(huge_value(308), 2..=2),
+    );
+    runner(2000)
+        .run(&step, |(which, y, reference)| {
+            rt.block_on(async {
+                let sequence = next.lock().unwrap_or_else(|p| p.into_inner())[which];
+                let req = pb::StepRequest {
+                    session_id: pool[which].clone(),
+                    sequence,
+                    y_measured: y,
+                    reference,
+                    solver: 0,
+                };
+                let r = timed("step", svc.step(Request::new(req))).await?;
+                tally.record("step", &r)?;
+                if let Ok(resp) = &r {
+                    prop_assert!(resp.u.iter().all(|v| v.is_finite()), "{:?}", resp.u);
+                    next.lock().unwrap_or_else(|p| p.into_inner())[which] = sequence + 1;
+                }
+                Ok(())
+            })
+        })
+        .expect("huge steps");
+    tally.report("huge steps", t);
+    assert!(
+        tally.requests.load(Ordering::Relaxed) >= 10_000,
+        "{} requests",
+        tally.requests.load(Ordering::Relaxed)
+    );
+    eprintln!("huge-value fuzz: {:.1} s", started.elapsed().as_secs_f64());
 }
