@@ -91,6 +91,10 @@ async fn a_tuning_past_its_deadline_stops_and_frees_its_slot() {
         "slot freed {freed:?} after the answer ({:?} in all)",
         t.elapsed()
     );
+    eprintln!(
+        "deadline 1 s: slot free {:.2} s after the start",
+        t.elapsed().as_secs_f64()
+    );
     svc.tune(Request::new(quadrotor_request(
         pb::WeightPreset::InputDisturbance,
     )))
