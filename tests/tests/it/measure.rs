@@ -178,3 +178,56 @@ async fn scheduled_quadrotor_step() {
         );
     }
 }
+
+/// Hardening II's cache acceptance: eight distinct large controllers (n = 64, m = 2, l = 32,
+/// N = 400, Kalman; distinct ρ) tuned on a server whose cache holds `MEASURE_CACHE_MIB` (256),
+/// then `GetController` on every id: the resident size after, against the cache bound plus the
+/// peak of one tuning.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore]
+async fn cache_bound_with_large_controllers() {
+    let mib: u64 = std::env::var("MEASURE_CACHE_MIB")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(256);
+    let svc = LtrMpcService::new(ServerConfig {
+        data_dir: temp_dir("measure-cache"),
+        max_cache_bytes: mib << 20,
+        ..Default::default()
+    })
+    .expect("service");
+    let start = status_kib("VmRSS");
+    let mut ids = Vec::new();
+    for k in 0..8 {
+        let mut req = request(64, 2, 32, 400);
+        if let Some(s) = req.spec.as_mut() {
+            s.rho = 0.01 * (1.0 + k as f64);
+        }
+        let t = Instant::now();
+        let r = svc.tune(Request::new(req)).await.expect("tunes");
+        ids.push(r.into_inner().controller_id);
+        println!(
+            "tune {k}: {:.2?}, resident {} MiB, cache {} controllers / {} MiB estimated",
+            t.elapsed(),
+            status_kib("VmRSS") >> 10,
+            svc.cache().len(),
+            svc.cache().bytes() >> 20
+        );
+    }
+    for id in &ids {
+        svc.get_controller(Request::new(pb::GetControllerRequest {
+            controller_id: id.clone(),
+        }))
+        .await
+        .expect("every id answers");
+    }
+    println!(
+        "--max-cache-mib {mib}: resident {} MiB at the start, {} MiB after 8 tunings and 8 \
+         GetController (peak {} MiB); cache {} controllers / {} MiB estimated",
+        start >> 10,
+        status_kib("VmRSS") >> 10,
+        status_kib("VmHWM") >> 10,
+        svc.cache().len(),
+        svc.cache().bytes() >> 20
+    );
+}
