@@ -182,3 +182,27 @@ async fn the_controller_cache_stays_within_its_bound_and_evicted_ids_still_answe
         "evicted controllers were re-tuned"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_bounds_are_refused_before_the_numerics_with_their_field() {
+    // ±inf and lower = upper used to be refused after the tuning, without a field path.
+    let svc = service(Duration::from_secs(60), 2, 1 << 30);
+    for (lower, upper, reason) in [
+        (vec![-1.0, f64::NEG_INFINITY], vec![1.0, 1.0], "finite"),
+        (vec![-1.0, 0.5], vec![1.0, 0.5], "below the upper limit"),
+        (vec![-1.0, -1e200], vec![1.0, 1.0], "within"),
+    ] {
+        let mut req = quadrotor_request(pb::WeightPreset::Inverse);
+        if let Some(s) = req.spec.as_mut() {
+            s.bounds = Some(pb::InputBounds { lower, upper });
+        }
+        let e = svc.tune(Request::new(req)).await.expect_err("refused");
+        assert_eq!(e.code(), Code::InvalidArgument);
+        assert!(
+            e.message().starts_with("spec.bounds[1]: ") && e.message().contains(reason),
+            "{}",
+            e.message()
+        );
+    }
+    assert_eq!(svc.tunings_started(), 0, "refused before any tuning ran");
+}
