@@ -133,6 +133,19 @@ pub struct ConstrainedQp {
     refactored: u64,
 }
 
+/// One pair of bounds per input of `model`.
+fn check_bound_inputs(model: &PredictionModel, bounds: &InputBounds) -> Result<(), LawError> {
+    let m = model.ninputs();
+    if bounds.ninputs() == m {
+        Ok(())
+    } else {
+        Err(LawError::Bounds(format!(
+            "bounds are given for {} inputs, the model has {m}",
+            bounds.ninputs()
+        )))
+    }
+}
+
 impl ConstrainedQp {
     /// Condense `form` for `model` (its `B_nk` is the nominal, unscheduled input matrix) over
     /// `horizon` steps with input `bounds`.
@@ -142,13 +155,7 @@ impl ConstrainedQp {
         horizon: usize,
         bounds: InputBounds,
     ) -> Result<Self, LawError> {
-        let m = model.ninputs();
-        if bounds.ninputs() != m {
-            return Err(LawError::Bounds(format!(
-                "bounds are given for {} inputs, the model has {m}",
-                bounds.ninputs()
-            )));
-        }
+        check_bound_inputs(&model, &bounds)?;
         let condensed = Condensed::build(&model, &form, horizon)?;
         Self::from_condensed(model, form, horizon, bounds, condensed)
     }
@@ -162,13 +169,8 @@ impl ConstrainedQp {
         bounds: InputBounds,
         condensed: Condensed,
     ) -> Result<Self, LawError> {
+        check_bound_inputs(&model, &bounds)?;
         let m = model.ninputs();
-        if bounds.ninputs() != m {
-            return Err(LawError::Bounds(format!(
-                "bounds are given for {} inputs, the model has {m}",
-                bounds.ninputs()
-            )));
-        }
         let nominal = Arc::new(condensed.clone());
         let lower_rep = bounds.lower().repeat(horizon);
         let upper_rep = bounds.upper().repeat(horizon);

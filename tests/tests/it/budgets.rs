@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_proto::v1::ltr_mpc_server::LtrMpc;
 use ltrmpc_server::service::{limits, Limits, LtrMpcService, ServerConfig};
-use ltrmpc_tests::{quadrotor_request, temp_dir};
+use ltrmpc_tests::{kalman_request, quadrotor_request, temp_dir};
 use tonic::{Code, Request};
 
 fn service(config: ServerConfig) -> LtrMpcService {
@@ -17,58 +17,6 @@ fn service(config: ServerConfig) -> LtrMpcService {
         ..config
     })
     .expect("service")
-}
-
-fn mat(r: usize, c: usize, f: impl Fn(usize, usize) -> f64) -> pb::Matrix {
-    let data = (0..r)
-        .flat_map(|i| (0..c).map(move |j| (i, j)))
-        .map(|(i, j)| f(i, j));
-    pb::Matrix {
-        rows: r as u32,
-        cols: c as u32,
-        data: data.collect(),
-    }
-}
-
-/// Deterministic pseudo-random entry in [−0.5, 0.5).
-fn h(i: usize, j: usize, s: usize) -> f64 {
-    ((i * 7919 + j * 104_729 + s * 1_299_709) % 10_007) as f64 / 10_007.0 - 0.5
-}
-
-/// A stable n-state plant with m inputs and l outputs, Kalman observer, horizon `horizon`.
-fn big_request(n: usize, m: usize, l: usize, horizon: u32) -> pb::TuneRequest {
-    let scale = 0.2 / (n as f64).sqrt();
-    let a = mat(n, n, |i, j| {
-        if i == j {
-            -1.0 - 0.1 * i as f64
-        } else {
-            scale * h(i, j, 1)
-        }
-    });
-    pb::TuneRequest {
-        plant: Some(pb::Plant {
-            model: Some(pb::StateSpace {
-                a: Some(a),
-                b: Some(mat(n, m, |i, j| h(i, j, 2))),
-                c: Some(mat(l, n, |i, j| h(i, j, 3))),
-                d: None,
-            }),
-            ..Default::default()
-        }),
-        spec: Some(pb::TuningSpec {
-            sample_time: 0.05,
-            horizon,
-            rho: 0.01,
-            observer: Some(pb::ObserverDesign {
-                design: Some(pb::observer_design::Design::Kalman(pb::Kalman {
-                    process_noise: None,
-                    measurement_noise: None,
-                    disturbance: pb::DisturbanceModel::None as i32,
-                })),
-            }),
-            ..Default::default()
-        }),
-    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -85,7 +33,7 @@ async fn the_largest_accepted_tuning_finishes_within_the_deadline() {
     for (n, m, l, horizon) in [(n, m, l, horizon), (n, 2, l, long)] {
         let t = Instant::now();
         let r = svc
-            .tune(Request::new(big_request(n, m, l, horizon)))
+            .tune(Request::new(kalman_request(n, m, l, horizon)))
             .await
             .expect("the largest accepted tuning succeeds");
         let took = t.elapsed();
@@ -102,7 +50,7 @@ async fn the_largest_accepted_tuning_finishes_within_the_deadline() {
     // One more step of horizon: refused before any numerics.
     let t = Instant::now();
     let e = svc
-        .tune(Request::new(big_request(n, m, l, horizon + 1)))
+        .tune(Request::new(kalman_request(n, m, l, horizon + 1)))
         .await
         .expect_err("over the limit");
     assert!(
