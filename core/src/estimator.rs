@@ -70,9 +70,13 @@ pub struct Estimator {
     /// The estimate the MPC uses (`x̂(k|k)` or `x̂(k|k−1)`).
     x_hat: Vec<f64>,
     x_next: Vec<f64>,
-    term: Vec<f64>,
-    u_scaled: Vec<f64>,
-    factors: Vec<f64>,
+    work: Work,
+    /// `x̂(k|k−1)`, `u(k−1)` and `e(k)` before the last [`Estimator::predict`] (to replay it
+    /// with another input), valid when `replayable`.
+    xi_before: Vec<f64>,
+    u_before: Vec<f64>,
+    e_before: Vec<f64>,
+    replayable: bool,
 }
 
 /// Dense `out = m · x` (column-major nalgebra storage), no allocation.
@@ -142,9 +146,15 @@ impl Estimator {
             e: vec![0.0; ny],
             x_hat: vec![0.0; nx],
             x_next: vec![0.0; nx],
-            term: vec![0.0; nx],
-            u_scaled: vec![0.0; nu],
-            factors: vec![1.0; nu],
+            work: Work {
+                term: vec![0.0; nx],
+                u_scaled: vec![0.0; nu],
+                factors: vec![1.0; nu],
+            },
+            xi_before: vec![0.0; nx],
+            u_before: vec![0.0; nu],
+            e_before: vec![0.0; ny],
+            replayable: false,
         }
     }
 
@@ -166,6 +176,33 @@ impl Estimator {
         check_len("previous input", u_prev, self.u_prev.len())?;
         self.xi.copy_from_slice(x);
         self.u_prev.copy_from_slice(u_prev);
+        self.replayable = false;
+        Ok(())
+    }
+
+    /// The input of the last [`Estimator::predict`] was not the one applied (an actuator
+    /// saturated, a clipped baseline): redo that prediction with `u_applied`, so that
+    /// `x̂(k|k−1)` and `u(k−1)` are exactly what a predict with `u_applied` would have given.
+    /// Without a prediction since [`Estimator::set_state`] only `u(k−1)` is replaced. Repeating
+    /// it is harmless; on an error nothing changes.
+    pub fn replace_last_input(&mut self, u_applied: &[f64]) -> Result<(), EstimatorError> {
+        check_len("applied input", u_applied, self.u_prev.len())?;
+        if self.replayable {
+            let from = Start {
+                xi: &self.xi_before,
+                u_prev: &self.u_before,
+                e: &self.e_before,
+            };
+            propagate(
+                &self.model,
+                from,
+                u_applied,
+                &mut self.work,
+                &mut self.x_next,
+            )?;
+            std::mem::swap(&mut self.xi, &mut self.x_next);
+        }
+        self.u_prev.copy_from_slice(u_applied);
         Ok(())
     }
 
@@ -213,8 +250,8 @@ impl Estimator {
             match md.summation {
                 Summation::Running => matvec_acc(&md.m, &self.e, &mut self.x_hat),
                 Summation::ByTerm => {
-                    matvec(&md.m, &self.e, &mut self.term);
-                    add_into(&mut self.x_hat, &self.term);
+                    matvec(&md.m, &self.e, &mut self.work.term);
+                    add_into(&mut self.x_hat, &self.work.term);
                 }
             }
         }
@@ -226,36 +263,72 @@ impl Estimator {
     /// changes.
     pub fn predict(&mut self, u: &[f64]) -> Result<(), EstimatorError> {
         check_len("u", u, self.u_prev.len())?;
-        let md = &*self.model;
-        match &md.schedule {
-            Some(s) => s
-                .factors(&self.u_prev, &mut self.factors)
-                .map_err(EstimatorError::Schedule)?,
-            None => self.factors.iter_mut().for_each(|f| *f = 1.0),
-        }
-        for ((us, &ui), &f) in self.u_scaled.iter_mut().zip(u).zip(&self.factors) {
-            *us = ui * f;
-        }
-        matvec(&md.a, &self.xi, &mut self.x_next);
-        match md.summation {
-            Summation::Running => {
-                matvec_acc(&md.b, &self.u_scaled, &mut self.x_next);
-                matvec_acc(&md.l, &self.e, &mut self.x_next);
-            }
-            Summation::ByTerm => {
-                matvec(&md.b, &self.u_scaled, &mut self.term);
-                add_into(&mut self.x_next, &self.term);
-                matvec(&md.l, &self.e, &mut self.term);
-                add_into(&mut self.x_next, &self.term);
-            }
-        }
-        if self.x_next.iter().any(|v| !v.is_finite()) {
-            return Err(EstimatorError::Overflow);
-        }
+        let from = Start {
+            xi: &self.xi,
+            u_prev: &self.u_prev,
+            e: &self.e,
+        };
+        propagate(&self.model, from, u, &mut self.work, &mut self.x_next)?;
+        self.xi_before.copy_from_slice(&self.xi);
+        self.u_before.copy_from_slice(&self.u_prev);
+        self.e_before.copy_from_slice(&self.e);
+        self.replayable = true;
         std::mem::swap(&mut self.xi, &mut self.x_next);
         self.u_prev.copy_from_slice(u);
         Ok(())
     }
+}
+
+/// Where a prediction starts: `x̂(k|k−1)`, `u(k−1)` (for the schedule) and `e(k)`.
+struct Start<'a> {
+    xi: &'a [f64],
+    u_prev: &'a [f64],
+    e: &'a [f64],
+}
+
+/// Work buffers of a prediction.
+#[derive(Debug, Clone)]
+struct Work {
+    term: Vec<f64>,
+    u_scaled: Vec<f64>,
+    factors: Vec<f64>,
+}
+
+/// `out = A x̂ + B(u(k−1)) u + L e` (eq. 8) from `from`, in the model's summation order; an
+/// error if the schedule refuses `u(k−1)` or the result is not finite.
+fn propagate(
+    md: &Model,
+    from: Start<'_>,
+    u: &[f64],
+    w: &mut Work,
+    out: &mut [f64],
+) -> Result<(), EstimatorError> {
+    match &md.schedule {
+        Some(s) => s
+            .factors(from.u_prev, &mut w.factors)
+            .map_err(EstimatorError::Schedule)?,
+        None => w.factors.iter_mut().for_each(|f| *f = 1.0),
+    }
+    for ((us, &ui), &f) in w.u_scaled.iter_mut().zip(u).zip(&w.factors) {
+        *us = ui * f;
+    }
+    matvec(&md.a, from.xi, out);
+    match md.summation {
+        Summation::Running => {
+            matvec_acc(&md.b, &w.u_scaled, out);
+            matvec_acc(&md.l, from.e, out);
+        }
+        Summation::ByTerm => {
+            matvec(&md.b, &w.u_scaled, &mut w.term);
+            add_into(out, &w.term);
+            matvec(&md.l, from.e, &mut w.term);
+            add_into(out, &w.term);
+        }
+    }
+    if out.iter().any(|v| !v.is_finite()) {
+        return Err(EstimatorError::Overflow);
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -177,6 +177,9 @@ pub struct Session {
     last_used: Instant,
     /// Laws by solver, set up on first use: unconstrained, Clarabel, OSQP.
     laws: [Option<Box<dyn Law + Send>>; 3],
+    /// The last answered input, kept while a step replaces it by the applied one (to restore it
+    /// if that step fails).
+    answered: Vec<f64>,
 }
 
 impl std::fmt::Debug for Session {
@@ -270,6 +273,7 @@ impl Session {
             next_sequence: 1,
             last_used: Instant::now(),
             laws: [None, None, None],
+            answered: vec![0.0; nu],
         })
     }
 
@@ -329,12 +333,54 @@ impl Session {
         reference: &[f64],
         solver: Option<SolverKind>,
     ) -> Result<StepOutput, SessionError> {
+        self.step_applied(sequence, y, reference, solver, None)
+    }
+
+    /// [`Session::step`] told the input actually applied at the previous sample
+    /// (`applied_input`, m values, after any actuator saturation): the observer's last prediction
+    /// and `u(k−1)` use it instead of the last answer (docs/method.md §5). Errors change nothing.
+    pub fn step_applied(
+        &mut self,
+        sequence: u64,
+        y: &[f64],
+        reference: &[f64],
+        solver: Option<SolverKind>,
+        applied_input: Option<&[f64]>,
+    ) -> Result<StepOutput, SessionError> {
         if sequence != self.next_sequence {
             return Err(SessionError::Sequence {
                 expected: self.next_sequence,
                 got: sequence,
             });
         }
+        let Some(applied) = applied_input else {
+            return self.step_inner(sequence, y, reference, solver);
+        };
+        check_values("applied_input", applied, self.prep.nu)?;
+        self.answered
+            .copy_from_slice(self.estimator.previous_input());
+        self.estimator
+            .replace_last_input(applied)
+            .map_err(|e| SessionError::Numerical(format!("applied_input: {e}")))?;
+        let r = self.step_inner(sequence, y, reference, solver);
+        if r.is_err() {
+            // back to the answered input: the same arithmetic as before, so the same state
+            let answered = std::mem::take(&mut self.answered);
+            let restored = self.estimator.replace_last_input(&answered);
+            self.answered = answered;
+            restored.map_err(|e| SessionError::Numerical(e.to_string()))?;
+        }
+        r
+    }
+
+    /// The step after the sequence check (and the applied input).
+    fn step_inner(
+        &mut self,
+        sequence: u64,
+        y: &[f64],
+        reference: &[f64],
+        solver: Option<SolverKind>,
+    ) -> Result<StepOutput, SessionError> {
         let solver = solver.unwrap_or(self.solver);
         check_solver(solver)?;
         let prep = Arc::clone(&self.prep);

@@ -3,6 +3,7 @@
 //! One test binary per package (one link instead of one per file): each module is one subject.
 
 mod alloc_count;
+mod applied_input;
 mod common;
 mod qp_support;
 
