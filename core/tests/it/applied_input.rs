@@ -34,7 +34,7 @@ fn a_session_fed_the_applied_input_matches_an_independent_observer() {
     for k in 1..=120u64 {
         let t = k as f64 * 0.06;
         // an aggressive square reference makes the law ask beyond ±1
-        let r = if (t / 3.0) as u64 % 2 == 0 {
+        let r = if ((t / 3.0) as u64).is_multiple_of(2) {
             [2.0, 1.0]
         } else {
             [-2.0, -1.0]
