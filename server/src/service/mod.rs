@@ -142,14 +142,6 @@ impl LtrMpcService {
         self.cache.insert(id.to_string(), Arc::clone(&prep));
         Ok(prep)
     }
-
-    fn step_once(
-        &self,
-        req: &pb::StepRequest,
-        token: Option<&str>,
-    ) -> Result<pb::StepResponse, Status> {
-        self.step_context().step(req, token)
-    }
 }
 
 type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
@@ -236,7 +228,11 @@ impl LtrMpc for LtrMpcService {
     ) -> Result<Response<pb::StepResponse>, Status> {
         let owner = self.owner(&request);
         let req = request.into_inner();
-        self.step_once(&req, owner.as_deref()).map(Response::new)
+        // A QP step runs on the blocking pool, the unconstrained law in place.
+        self.step_context()
+            .step(req, owner.as_deref())
+            .await
+            .map(Response::new)
     }
 
     type ControlStream = BoxStream<pb::StepResponse>;

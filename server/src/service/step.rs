@@ -86,9 +86,30 @@ pub(super) fn memory_exhausted(bytes: u64, limits: &Limits) -> Status {
 }
 
 /// What a streaming task needs to run steps.
+#[derive(Clone)]
 pub(super) struct StepContext {
     pub(super) sessions: Arc<Sessions>,
     pub(super) limits: Limits,
+}
+
+/// How one step runs: the unconstrained law in place (microseconds), a QP solver on the blocking
+/// pool (tens of milliseconds at the QP size limit: too long for an async worker).
+pub(super) enum StepRun {
+    /// Answered in place.
+    Done(Result<pb::StepResponse, Status>),
+    /// Running on the blocking pool.
+    Blocking(tokio::task::JoinHandle<Result<pb::StepResponse, Status>>),
+}
+
+/// The status of a step whose blocking task failed (it panicked outside the step's own guard, or
+/// the runtime is shutting down).
+pub(super) fn join_status(e: tokio::task::JoinError) -> Status {
+    if e.is_cancelled() {
+        Status::unavailable("the server is shutting down")
+    } else {
+        tracing::error!(error = %e, "step task panicked");
+        Status::internal("internal error while handling the step")
+    }
 }
 
 impl StepContext {
@@ -102,13 +123,41 @@ impl StepContext {
         })
     }
 
-    pub(super) fn step(
+    /// The unary `Step`: a QP step runs on the blocking pool, the unconstrained law in place.
+    pub(super) async fn step(
         &self,
-        req: &pb::StepRequest,
+        req: pb::StepRequest,
         token: Option<&str>,
     ) -> Result<pb::StepResponse, Status> {
-        let entry = self.lookup(req, token)?;
-        self.step_entry(&entry, req)
+        let entry = self.lookup(&req, token)?;
+        match self.start(entry, req) {
+            StepRun::Done(r) => r,
+            StepRun::Blocking(handle) => handle.await.map_err(join_status)?,
+        }
+    }
+
+    /// Start the step `req` on `entry`: answered in place for the unconstrained law, handed to the
+    /// blocking pool for a QP solver (the request's override, else the session's solver).
+    pub(super) fn start(&self, entry: Arc<sessions::Entry>, req: pb::StepRequest) -> StepRun {
+        let solver = match solver_from(req.solver, "solver") {
+            Ok(s) => s,
+            Err(e) => return StepRun::Done(Err(e)),
+        };
+        let kind = match solver {
+            Some(kind) => kind,
+            None => entry
+                .session
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .solver(),
+        };
+        if kind == SolverKind::UnconstrainedLs {
+            return StepRun::Done(self.step_entry(&entry, &req));
+        }
+        let ctx = self.clone();
+        StepRun::Blocking(tokio::task::spawn_blocking(move || {
+            ctx.step_entry(&entry, &req)
+        }))
     }
 
     pub(super) fn step_entry(

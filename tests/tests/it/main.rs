@@ -5,6 +5,7 @@
 mod access;
 mod budgets;
 mod concurrency;
+mod control_stream;
 mod example_file;
 mod fuzz_requests;
 mod load;
