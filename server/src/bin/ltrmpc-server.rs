@@ -67,6 +67,30 @@ struct Args {
     /// The PEM private key of --tls-cert.
     #[arg(long, requires = "tls_cert")]
     tls_key: Option<PathBuf>,
+    /// Drop a finished study's report not delivered to its client within this many seconds (and
+    /// free its study slot).
+    #[arg(long, default_value_t = 60)]
+    study_delivery_secs: u64,
+    /// After SIGTERM or SIGINT, calls in flight get this many seconds; then the connections still
+    /// open are closed and the server exits.
+    #[arg(long, default_value_t = 10)]
+    shutdown_grace_secs: u64,
+    /// Ping every connection this often, seconds (HTTP/2 keepalive); 0 = never.
+    #[arg(long, default_value_t = 60)]
+    http2_keepalive_secs: u64,
+    /// Close a connection whose keepalive ping is not acknowledged within this many seconds.
+    #[arg(long, default_value_t = 20)]
+    http2_keepalive_timeout_secs: u64,
+    /// Most calls (HTTP/2 streams) open at once on one connection.
+    #[arg(long, default_value_t = 256)]
+    max_concurrent_streams: u32,
+    /// Close a connection whose TLS handshake has not finished within this many seconds.
+    #[arg(long, default_value_t = 10)]
+    tls_handshake_timeout_secs: u64,
+    /// Close connections older than this many seconds gracefully (calls in flight finish, clients
+    /// reconnect); default: no limit.
+    #[arg(long)]
+    max_connection_age_secs: Option<u64>,
 }
 
 /// Register SIGTERM and SIGINT handlers now (before the address is printed, so a signal sent
@@ -84,8 +108,22 @@ fn shutdown_signal() -> std::io::Result<impl std::future::Future<Output = ()>> {
     })
 }
 
-#[tokio::main]
-async fn main() -> ExitCode {
+fn main() -> ExitCode {
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let code = runtime.block_on(run());
+    // The serve loop has returned (after the shutdown grace at the latest): a tuning or study
+    // still running on the blocking pool does not hold up the exit.
+    runtime.shutdown_timeout(Duration::from_secs(1));
+    code
+}
+
+async fn run() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
@@ -127,6 +165,14 @@ async fn main() -> ExitCode {
         tls,
         tune_concurrency: args.tune_concurrency.unwrap_or(defaults.tune_concurrency),
         tune_timeout: Duration::from_secs(args.tune_timeout_secs.max(1)),
+        study_delivery_timeout: Duration::from_secs(args.study_delivery_secs.max(1)),
+        shutdown_grace: Duration::from_secs(args.shutdown_grace_secs),
+        http2_keepalive_interval: (args.http2_keepalive_secs > 0)
+            .then(|| Duration::from_secs(args.http2_keepalive_secs)),
+        http2_keepalive_timeout: Duration::from_secs(args.http2_keepalive_timeout_secs.max(1)),
+        max_concurrent_streams: args.max_concurrent_streams.max(1),
+        tls_handshake_timeout: Duration::from_secs(args.tls_handshake_timeout_secs.max(1)),
+        max_connection_age: args.max_connection_age_secs.map(Duration::from_secs),
     };
     let shutdown = match shutdown_signal() {
         Ok(f) => f,

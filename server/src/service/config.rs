@@ -102,6 +102,24 @@ pub struct ServerConfig {
     pub tune_concurrency: usize,
     /// A tuning not finished (waiting included) after this long answers `DEADLINE_EXCEEDED`.
     pub tune_timeout: Duration,
+    /// A finished study's report not handed to the client's connection within this long is
+    /// dropped (the stream is reset) and its study slot freed.
+    pub study_delivery_timeout: Duration,
+    /// After the shutdown signal, calls in flight get this long to finish; then the connections
+    /// still open (and their streams) are closed and the serve loop returns.
+    pub shutdown_grace: Duration,
+    /// Ping every connection this often (HTTP/2 keepalive, also while it carries no call);
+    /// `None`: never.
+    pub http2_keepalive_interval: Option<Duration>,
+    /// A keepalive ping not acknowledged within this long closes the connection.
+    pub http2_keepalive_timeout: Duration,
+    /// Most calls (HTTP/2 streams) open at once on one connection; the client queues the rest.
+    pub max_concurrent_streams: u32,
+    /// A TLS handshake not finished within this long closes the connection.
+    pub tls_handshake_timeout: Duration,
+    /// Connections older than this are closed gracefully (GOAWAY: calls in flight finish, clients
+    /// reconnect for new ones); `None`: no limit.
+    pub max_connection_age: Option<Duration>,
 }
 
 impl Default for ServerConfig {
@@ -117,6 +135,13 @@ impl Default for ServerConfig {
             tls: None,
             tune_concurrency: std::thread::available_parallelism().map_or(2, |n| n.get()),
             tune_timeout: Duration::from_secs(60),
+            study_delivery_timeout: Duration::from_secs(60),
+            shutdown_grace: Duration::from_secs(10),
+            http2_keepalive_interval: Some(Duration::from_secs(60)),
+            http2_keepalive_timeout: Duration::from_secs(20),
+            max_concurrent_streams: 256,
+            tls_handshake_timeout: Duration::from_secs(10),
+            max_connection_age: None,
         }
     }
 }

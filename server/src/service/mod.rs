@@ -65,9 +65,14 @@ impl LtrMpcService {
         })
     }
 
-    /// Studies running now (their threads have not returned).
+    /// Studies holding a slot now: running, or their report not yet delivered.
     pub fn running_studies(&self) -> usize {
         self.studies.running()
+    }
+
+    /// The study slots (running studies and undelivered reports), shared with the service.
+    pub fn studies(&self) -> Arc<study::Studies> {
+        Arc::clone(&self.studies)
     }
 
     /// The session table (for the expiry task).
@@ -286,7 +291,12 @@ impl LtrMpc for LtrMpcService {
             slot,
             self.config.study_timeout,
             limits.max_report_bytes,
+            self.config.study_delivery_timeout,
         );
-        Ok(Response::new(Box::pin(updates)))
+        // The delivery holds the slot until the report is delivered (serve's `DeliveryService`).
+        let delivery = updates.delivery();
+        let mut resp = Response::new(Box::pin(updates) as Self::StudyStream);
+        resp.extensions_mut().insert(delivery);
+        Ok(resp)
     }
 }

@@ -14,3 +14,4 @@ mod measure;
 mod server_smoke;
 mod service;
 mod study;
+mod transport;

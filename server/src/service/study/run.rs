@@ -1,17 +1,22 @@
 //! Running a study: the concurrency limit, and the task that runs a [`StudyJob`] on the blocking
-//! pool and streams its progress and report, stopping it when the client goes away or the
-//! server's study timeout passes.
+//! pool and streams its progress and last message, stopping it when the client goes away or the
+//! server's study timeout passes, and dropping its report when the client does not take it within
+//! the delivery deadline ([`super::delivery`]).
 
 use std::cell::{Cell, RefCell};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::future::Future;
+use std::pin::Pin;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
+use std::task::{Context, Poll};
 use std::time::{Duration, Instant};
 
 use ltrmpc_proto::v1 as pb;
-use tokio::sync::{mpsc, OwnedSemaphorePermit, Semaphore};
-use tokio_stream::wrappers::ReceiverStream;
+use tokio::sync::{mpsc, oneshot, OwnedSemaphorePermit, Semaphore};
+use tokio_stream::Stream;
 use tonic::Status;
 
+use super::delivery::{Delivery, DeliveryHandle, SlotHold};
 use super::StudyJob;
 
 /// Progress updates buffered for a slow client before further ones are dropped.
@@ -24,11 +29,20 @@ const PROGRESS_PERIOD: Duration = Duration::from_millis(100);
 /// Fraction a study must advance before the next progress update (within [`PROGRESS_PERIOD`]).
 const PROGRESS_STEP: f64 = 0.01;
 
-/// The concurrency limit of studies: a slot is held by the study's thread until it returns.
+/// The concurrency limit of studies: a slot is held until the study's thread has returned and its
+/// last message (the report) is delivered or dropped at the delivery deadline.
 #[derive(Debug)]
 pub struct Studies {
     slots: Arc<Semaphore>,
     max: usize,
+    undelivered: Arc<AtomicU64>,
+}
+
+/// A study slot, from [`Studies::try_start`].
+#[derive(Debug)]
+pub struct Slot {
+    permit: OwnedSemaphorePermit,
+    undelivered: Arc<AtomicU64>,
 }
 
 impl Studies {
@@ -38,22 +52,32 @@ impl Studies {
         Self {
             slots: Arc::new(Semaphore::new(max)),
             max,
+            undelivered: Arc::new(AtomicU64::new(0)),
         }
     }
 
     /// A slot, or `RESOURCE_EXHAUSTED` when `max` studies run.
-    pub fn try_start(&self) -> Result<OwnedSemaphorePermit, Status> {
-        Arc::clone(&self.slots).try_acquire_owned().map_err(|_| {
+    pub fn try_start(&self) -> Result<Slot, Status> {
+        let permit = Arc::clone(&self.slots).try_acquire_owned().map_err(|_| {
             Status::resource_exhausted(format!(
                 "{} studies are running (the limit); try again when one has finished",
                 self.max
             ))
+        })?;
+        Ok(Slot {
+            permit,
+            undelivered: Arc::clone(&self.undelivered),
         })
     }
 
-    /// Studies running now (their threads have not returned).
+    /// Studies holding a slot now: running, or their report not yet delivered.
     pub fn running(&self) -> usize {
         self.max - self.slots.available_permits()
+    }
+
+    /// Bytes of finished studies' reports (their JSON) not yet delivered to their clients.
+    pub fn undelivered_bytes(&self) -> u64 {
+        self.undelivered.load(Ordering::Relaxed)
     }
 }
 
@@ -121,31 +145,39 @@ impl<'a> ProgressSink<'a> {
 
 /// Run `job` on the blocking pool holding `slot`, and stream its progress then its report (or an
 /// error status). The study stops when the client drops the stream or after `timeout`
-/// (`DEADLINE_EXCEEDED`); a panic is `INTERNAL`.
+/// (`DEADLINE_EXCEEDED`); a panic is `INTERNAL`. The slot is freed when the study's thread has
+/// returned and the last message is delivered, or `delivery_timeout` after the study ended (the
+/// report is then dropped).
 pub fn spawn(
     job: StudyJob,
-    slot: OwnedSemaphorePermit,
+    slot: Slot,
     timeout: Duration,
     max_report_bytes: usize,
-) -> ReceiverStream<Result<pb::StudyUpdate, Status>> {
+    delivery_timeout: Duration,
+) -> StudyUpdates {
     let (tx, rx) = mpsc::channel(PROGRESS_BUFFER);
     let started = Instant::now();
     let deadline = started + timeout;
     let stop = Arc::new(AtomicBool::new(false));
     let kind = job.kind();
+    let hold = Arc::new(SlotHold(slot.permit));
+    let delivery = Delivery::new(Arc::clone(&hold), slot.undelivered);
+    let (ready_tx, ready_rx) = oneshot::channel();
     let (tx_thread, stop_thread) = (tx.clone(), Arc::clone(&stop));
     let handle = tokio::task::spawn_blocking(move || {
-        let _slot = slot; // freed when this thread returns (or unwinds)
+        let _hold = hold; // the thread's share of the slot, until it returns (or unwinds)
         let sink = ProgressSink::new(&tx_thread, &stop_thread, deadline);
         let progress = |f: f64, stage: &str| sink.update(f, stage);
         job.run(&progress, max_report_bytes)
     });
+    let task_delivery = Arc::clone(&delivery);
     tokio::spawn(async move {
+        let delivery = task_delivery;
         let outcome = tokio::select! {
             r = handle => Some(r),
             _ = tokio::time::sleep_until(deadline.into()) => None,
         };
-        let sent = match outcome {
+        let last = match outcome {
             Some(Ok(Ok(mut report))) => {
                 report.elapsed_seconds = started.elapsed().as_secs_f64();
                 tracing::info!(kind, elapsed_s = report.elapsed_seconds, "study done");
@@ -156,6 +188,7 @@ pub fn spawn(
             Some(Ok(Err(status))) if status.code() == tonic::Code::Cancelled => {
                 if tx.is_closed() {
                     tracing::info!(kind, "study cancelled: the client went away");
+                    delivery.finish(false);
                     return;
                 }
                 Err(deadline_status(kind, timeout))
@@ -168,14 +201,85 @@ pub fn spawn(
                 )))
             }
             None => {
-                // The thread stops at its next progress point and then frees its slot.
+                // The thread stops at its next progress point and then lets go of the slot.
                 stop.store(true, Ordering::Relaxed);
                 Err(deadline_status(kind, timeout))
             }
         };
-        let _ = tx.send(sent).await;
+        drop(tx);
+        if !delivery.set_last(last) {
+            return; // the client went away meanwhile
+        }
+        let _ = ready_tx.send(());
+        tokio::select! {
+            () = delivery.finished() => {}
+            _ = tokio::time::sleep(delivery_timeout) => {
+                if delivery.finish(true) {
+                    tracing::warn!(
+                        kind,
+                        delivery_timeout_s = delivery_timeout.as_secs_f64(),
+                        "study report not delivered within the delivery deadline: dropped"
+                    );
+                }
+            }
+        }
     });
-    ReceiverStream::new(rx)
+    StudyUpdates {
+        progress: rx,
+        ready: Some(ready_rx),
+        delivery,
+        done: false,
+    }
+}
+
+/// The response stream of `Study`: progress, then the last message from its [`Delivery`].
+#[derive(Debug)]
+pub struct StudyUpdates {
+    progress: mpsc::Receiver<Result<pb::StudyUpdate, Status>>,
+    ready: Option<oneshot::Receiver<()>>,
+    delivery: Arc<Delivery>,
+    done: bool,
+}
+
+impl StudyUpdates {
+    /// The delivery of this study's last message, for the response's extensions.
+    pub fn delivery(&self) -> DeliveryHandle {
+        DeliveryHandle(Arc::clone(&self.delivery))
+    }
+}
+
+impl Stream for StudyUpdates {
+    type Item = Result<pb::StudyUpdate, Status>;
+
+    fn poll_next(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Option<Self::Item>> {
+        if self.done {
+            return Poll::Ready(None);
+        }
+        if let Poll::Ready(Some(update)) = self.progress.poll_recv(cx) {
+            return Poll::Ready(Some(update));
+        }
+        let Some(ready) = self.ready.as_mut() else {
+            return Poll::Ready(None);
+        };
+        let r = std::task::ready!(Pin::new(ready).poll(cx));
+        self.ready = None;
+        self.done = true;
+        match r {
+            Ok(()) => Poll::Ready(Some(self.delivery.take_last().unwrap_or_else(|| {
+                Err(Status::deadline_exceeded(
+                    "the study report was not read within the server's delivery deadline",
+                ))
+            }))),
+            // The study task ended without a last message (the study was cancelled).
+            Err(_) => Poll::Ready(None),
+        }
+    }
+}
+
+impl Drop for StudyUpdates {
+    fn drop(&mut self) {
+        self.delivery.stream_dropped();
+    }
 }
 
 fn deadline_status(kind: &str, timeout: Duration) -> Status {
