@@ -79,9 +79,14 @@ impl LtrMpcService {
         })
     }
 
-    /// Studies running now (their threads have not returned).
+    /// Studies holding a slot now: running, or their report not yet delivered.
     pub fn running_studies(&self) -> usize {
         self.studies.running()
+    }
+
+    /// The study slots (running studies and undelivered reports), shared with the service.
+    pub fn studies(&self) -> Arc<study::Studies> {
+        Arc::clone(&self.studies)
     }
 
     /// The session table (for the expiry task).
@@ -206,14 +211,6 @@ impl LtrMpcService {
         })
         .await
     }
-
-    fn step_once(
-        &self,
-        req: &pb::StepRequest,
-        token: Option<&str>,
-    ) -> Result<pb::StepResponse, Status> {
-        self.step_context().step(req, token)
-    }
 }
 
 type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
@@ -295,7 +292,11 @@ impl LtrMpc for LtrMpcService {
     ) -> Result<Response<pb::StepResponse>, Status> {
         let owner = self.owner(&request);
         let req = request.into_inner();
-        self.step_once(&req, owner.as_deref()).map(Response::new)
+        // A QP step runs on the blocking pool, the unconstrained law in place.
+        self.step_context()
+            .step(req, owner.as_deref())
+            .await
+            .map(Response::new)
     }
 
     type ControlStream = BoxStream<pb::StepResponse>;
@@ -349,7 +350,12 @@ impl LtrMpc for LtrMpcService {
             slot,
             self.config.study_timeout,
             limits.max_report_bytes,
+            self.config.study_delivery_timeout,
         );
-        Ok(Response::new(Box::pin(updates)))
+        // The delivery holds the slot until the report is delivered (serve's `DeliveryService`).
+        let delivery = updates.delivery();
+        let mut resp = Response::new(Box::pin(updates) as Self::StudyStream);
+        resp.extensions_mut().insert(delivery);
+        Ok(resp)
     }
 }

@@ -5,6 +5,7 @@
 mod access;
 mod budgets;
 mod concurrency;
+mod control_stream;
 mod example_file;
 mod fuzz_requests;
 mod hardening;
@@ -14,3 +15,4 @@ mod measure;
 mod server_smoke;
 mod service;
 mod study;
+mod transport;
