@@ -7,7 +7,9 @@ use std::process::ExitCode;
 use clap::Parser;
 use std::time::Duration;
 
-use ltrmpc_server::service::{bind, serve_service, Limits, LtrMpcService, ServerConfig, TlsConfig};
+use ltrmpc_server::service::{
+    bind, serve_service, Auth, Limits, LtrMpcService, ServerConfig, TlsConfig,
+};
 
 /// Tune output-feedback MPC by the frequency-domain method and run it step by step, over gRPC.
 #[derive(Parser, Debug)]
@@ -69,6 +71,19 @@ struct Args {
     tls_key: Option<PathBuf>,
 }
 
+/// The bearer-token setting of `LTRMPC_TOKEN`: `None` when unset; refused (the message says why)
+/// when set but not UTF-8 or yielding no usable token, so authentication never fails open.
+fn token_from_env() -> Result<Option<String>, String> {
+    let Some(v) = std::env::var_os("LTRMPC_TOKEN") else {
+        return Ok(None);
+    };
+    let v = v
+        .into_string()
+        .map_err(|_| "LTRMPC_TOKEN: set but not valid UTF-8".to_string())?;
+    Auth::new(Some(&v)).map_err(|e| format!("LTRMPC_TOKEN: {e}"))?;
+    Ok(Some(v))
+}
+
 /// Register SIGTERM and SIGINT handlers now (before the address is printed, so a signal sent
 /// right after never meets the default action) and return a future that resolves on either.
 fn shutdown_signal() -> std::io::Result<impl std::future::Future<Output = ()>> {
@@ -115,10 +130,17 @@ async fn main() -> ExitCode {
         },
         _ => None,
     };
+    let token = match token_from_env() {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let defaults = ServerConfig::default();
     let config = ServerConfig {
         data_dir: args.data_dir,
-        token: std::env::var("LTRMPC_TOKEN").ok().filter(|t| !t.is_empty()),
+        token,
         limits,
         session_idle: Duration::from_secs(args.session_idle_secs.max(1)),
         max_sessions: args.max_sessions,

@@ -14,6 +14,9 @@ pub enum ServeError {
     /// Reflection service could not be built.
     #[error("reflection: {0}")]
     Reflection(#[from] tonic_reflection::server::Error),
+    /// The bearer-token setting yields no usable token.
+    #[error("bearer token (LTRMPC_TOKEN): {0}")]
+    Token(#[from] super::auth::TokenError),
     /// The store could not be opened.
     #[error("{0}")]
     Store(#[from] StoreError),

@@ -25,7 +25,7 @@ use ltrmpc_proto::v1::ltr_mpc_server::LtrMpc;
 use tokio_stream::Stream;
 use tonic::{Request, Response, Status, Streaming};
 
-pub use auth::Auth;
+pub use auth::{Auth, TokenError};
 pub use config::{ServerConfig, TlsConfig};
 pub use error::ServeError;
 pub use limits::Limits;
@@ -51,8 +51,10 @@ pub struct LtrMpcService {
 }
 
 impl LtrMpcService {
-    /// A service with the given configuration, opening the store under `data_dir`.
+    /// A service with the given configuration, opening the store under `data_dir`; refused when
+    /// `config.token` is set but yields no usable token.
     pub fn new(config: ServerConfig) -> Result<Self, ServeError> {
+        Auth::new(config.token.as_deref())?;
         let store = Arc::new(Store::open(&config.data_dir)?);
         let permits = config.tune_concurrency.max(1);
         Ok(Self {

@@ -53,7 +53,7 @@ where
         .register_encoded_file_descriptor_set(ltrmpc_proto::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()?;
-    let auth = Auth::new(config.token.as_deref());
+    let auth = Auth::new(config.token.as_deref())?;
     let max_msg = config.limits.max_message_bytes;
     let idle = config.session_idle;
     let sessions = service.sessions();
