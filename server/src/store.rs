@@ -1,8 +1,14 @@
 //! The embedded controller store (redb): tuning requests under their content-addressed id, so ids
 //! survive restarts. A stored request is re-tuned on demand; the method is deterministic, so the
 //! same id always gives the same controller.
+//!
+//! Every read re-hashes the stored bytes: a record whose content does not hash to its id (an
+//! altered byte on disk) is reported as corrupt and never decoded into a controller. After a
+//! failed write redb refuses every later operation until the database is reopened
+//! ([`Store::reopen`]).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::{PoisonError, RwLock};
 
 use redb::{Database, ReadableDatabase, TableDefinition};
 use serde::{Deserialize, Serialize};
@@ -11,6 +17,9 @@ use sha2::{Digest, Sha256};
 use ltrmpc::tuning::{Plant, TuningSpec};
 
 const CONTROLLERS: TableDefinition<&str, &[u8]> = TableDefinition::new("controllers");
+
+/// One key rewritten by [`Store::reopen`] to prove that the reopened file takes writes.
+const PROBE: TableDefinition<&str, u64> = TableDefinition::new("write_probe");
 
 /// Version of the stored record format (part of the id, so a format change never aliases).
 const RECORD_VERSION: u32 = 1;
@@ -24,9 +33,17 @@ pub enum StoreError {
     /// The database refused.
     #[error("controller store: {0}")]
     Db(String),
-    /// A stored record does not decode.
+    /// A stored record does not hash to its id or does not decode.
     #[error("controller store: record {id} is corrupt: {reason}")]
     Corrupt {
+        /// The id.
+        id: String,
+        /// Why.
+        reason: String,
+    },
+    /// A record could not be encoded, or was to be stored under an id that is not its hash.
+    #[error("controller store: cannot store {id}: {reason}")]
+    Encode {
         /// The id.
         id: String,
         /// Why.
@@ -49,28 +66,78 @@ pub struct StoredRequest {
     pub spec: TuningSpec,
 }
 
-/// The content-addressed id of a (normalised) plant and spec: the first 128 bits of the SHA-256 of
-/// their canonical JSON, in hex. The same plant and spec always give the same id.
-pub fn controller_id(plant: &Plant, spec: &TuningSpec) -> String {
-    let record = StoredRequest {
+/// The id of a record's bytes: the first 128 bits of their SHA-256, in hex.
+fn id_of_bytes(bytes: &[u8]) -> String {
+    let digest = Sha256::digest(bytes);
+    digest[..16].iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The canonical bytes of a record (its JSON), the content its id is the hash of.
+fn record_bytes(plant: &Plant, spec: &TuningSpec) -> Result<Vec<u8>, serde_json::Error> {
+    serde_json::to_vec(&StoredRequest {
         version: RECORD_VERSION,
         plant: plant.clone(),
         spec: spec.clone(),
-    };
+    })
+}
+
+/// The content-addressed id of a (normalised) plant and spec: the first 128 bits of the SHA-256 of
+/// their canonical JSON, in hex. The same plant and spec always give the same id.
+pub fn controller_id(plant: &Plant, spec: &TuningSpec) -> String {
     // Serialising plain data (matrices of finite f64, enums, vectors) cannot fail.
-    let bytes = serde_json::to_vec(&record).unwrap_or_default();
-    let digest = Sha256::digest(&bytes);
-    digest[..16].iter().map(|b| format!("{b:02x}")).collect()
+    id_of_bytes(&record_bytes(plant, spec).unwrap_or_default())
+}
+
+/// The record stored as `bytes` under `id`: refused as corrupt unless the bytes hash to the id and
+/// decode.
+fn decode_record(id: &str, bytes: &[u8]) -> Result<StoredRequest, StoreError> {
+    let corrupt = |reason: String| StoreError::Corrupt {
+        id: id.to_string(),
+        reason,
+    };
+    let actual = id_of_bytes(bytes);
+    if actual != id {
+        return Err(corrupt(format!(
+            "its content does not hash to its id (it hashes to {actual})"
+        )));
+    }
+    serde_json::from_slice(bytes).map_err(|e| corrupt(format!("it does not decode: {e}")))
+}
+
+/// A stored record that failed the integrity check.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CorruptRecord {
+    /// Its id (the key it is stored under).
+    pub id: String,
+    /// Why it is refused.
+    pub reason: String,
+}
+
+/// What [`Store::integrity_report`] found.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct IntegrityReport {
+    /// Records that hash to their id and decode.
+    pub sound: u64,
+    /// Records refused (never served).
+    pub corrupt: Vec<CorruptRecord>,
+    /// True when redb's own check had to repair the file.
+    pub repaired: bool,
 }
 
 /// The controller store.
 pub struct Store {
-    db: Database,
+    path: PathBuf,
+    /// `None` after a failed [`Store::reopen`] (every operation fails until one succeeds).
+    db: RwLock<Option<Database>>,
+    #[cfg(test)]
+    faults: fault::Switch,
 }
 
 impl std::fmt::Debug for Store {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Store").finish_non_exhaustive()
+        f.debug_struct("Store")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
     }
 }
 
@@ -78,55 +145,102 @@ impl Store {
     /// Open (or create) the store in `dir` (file `controllers.redb`).
     pub fn open(dir: &Path) -> Result<Self, StoreError> {
         std::fs::create_dir_all(dir)?;
-        let db = Database::create(dir.join("controllers.redb")).map_err(db_err)?;
+        let path = dir.join("controllers.redb");
+        #[cfg(test)]
+        let faults = fault::Switch::default();
+        #[cfg(test)]
+        let db = fault::create(&path, &faults)?;
+        #[cfg(not(test))]
+        let db = Database::create(&path).map_err(db_err)?;
         let txn = db.begin_write().map_err(db_err)?;
         txn.open_table(CONTROLLERS).map_err(db_err)?;
         txn.commit().map_err(db_err)?;
-        Ok(Self { db })
+        Ok(Self {
+            path,
+            db: RwLock::new(Some(db)),
+            #[cfg(test)]
+            faults,
+        })
     }
 
-    /// Store a request under its id (durable when this returns).
+    /// Open the store in `dir` and run [`Store::integrity_report`]: corrupt records are logged
+    /// (warn, with their ids) and stay refused by [`Store::get`]; only a file redb cannot open or
+    /// check is an error.
+    pub fn open_checked(dir: &Path) -> Result<Self, StoreError> {
+        let mut store = Self::open(dir)?;
+        let report = store.integrity_report()?;
+        if report.repaired {
+            tracing::warn!(path = %store.path.display(), "redb's integrity check repaired the controller store");
+        }
+        for c in &report.corrupt {
+            tracing::warn!(controller_id = %c.id, reason = %c.reason, "corrupt record in the controller store: it will not be served");
+        }
+        tracing::info!(
+            records = report.sound,
+            corrupt = report.corrupt.len(),
+            "controller store checked"
+        );
+        Ok(store)
+    }
+
+    /// Run `f` on the open database (an error while it is closed after a failed reopen).
+    fn with_db<T>(
+        &self,
+        f: impl FnOnce(&Database) -> Result<T, StoreError>,
+    ) -> Result<T, StoreError> {
+        let guard = self.db.read().unwrap_or_else(PoisonError::into_inner);
+        let db = guard.as_ref().ok_or_else(|| {
+            StoreError::Db("the database is closed after a failure (not yet reopened)".into())
+        })?;
+        f(db)
+    }
+
+    /// Store a request under its id (durable when this returns). `id` must be
+    /// [`controller_id`]`(plant, spec)`.
     pub fn put(&self, id: &str, plant: &Plant, spec: &TuningSpec) -> Result<(), StoreError> {
-        let record = StoredRequest {
-            version: RECORD_VERSION,
-            plant: plant.clone(),
-            spec: spec.clone(),
-        };
-        let bytes = serde_json::to_vec(&record).map_err(|e| StoreError::Corrupt {
+        let bytes = record_bytes(plant, spec).map_err(|e| StoreError::Encode {
             id: id.to_string(),
             reason: e.to_string(),
         })?;
-        let txn = self.db.begin_write().map_err(db_err)?;
-        {
-            let mut table = txn.open_table(CONTROLLERS).map_err(db_err)?;
-            table.insert(id, bytes.as_slice()).map_err(db_err)?;
+        let actual = id_of_bytes(&bytes);
+        if actual != id {
+            return Err(StoreError::Encode {
+                id: id.to_string(),
+                reason: format!("the record hashes to {actual}"),
+            });
         }
-        txn.commit().map_err(db_err)?;
-        Ok(())
+        self.with_db(|db| {
+            let txn = db.begin_write().map_err(db_err)?;
+            {
+                let mut table = txn.open_table(CONTROLLERS).map_err(db_err)?;
+                table.insert(id, bytes.as_slice()).map_err(db_err)?;
+            }
+            txn.commit().map_err(db_err)
+        })
     }
 
-    /// The stored request of `id`, if any.
+    /// The stored request of `id`, if any; [`StoreError::Corrupt`] when the stored bytes do not
+    /// hash to `id` or do not decode.
     pub fn get(&self, id: &str) -> Result<Option<StoredRequest>, StoreError> {
         use redb::ReadableTable;
-        let txn = self.db.begin_read().map_err(db_err)?;
-        let table = txn.open_table(CONTROLLERS).map_err(db_err)?;
-        let Some(guard) = table.get(id).map_err(db_err)? else {
-            return Ok(None);
-        };
-        let record: StoredRequest =
-            serde_json::from_slice(guard.value()).map_err(|e| StoreError::Corrupt {
-                id: id.to_string(),
-                reason: e.to_string(),
-            })?;
-        Ok(Some(record))
+        self.with_db(|db| {
+            let txn = db.begin_read().map_err(db_err)?;
+            let table = txn.open_table(CONTROLLERS).map_err(db_err)?;
+            let Some(guard) = table.get(id).map_err(db_err)? else {
+                return Ok(None);
+            };
+            decode_record(id, guard.value()).map(Some)
+        })
     }
 
     /// Number of stored controllers.
     pub fn len(&self) -> Result<u64, StoreError> {
         use redb::ReadableTableMetadata;
-        let txn = self.db.begin_read().map_err(db_err)?;
-        let table = txn.open_table(CONTROLLERS).map_err(db_err)?;
-        table.len().map_err(db_err)
+        self.with_db(|db| {
+            let txn = db.begin_read().map_err(db_err)?;
+            let table = txn.open_table(CONTROLLERS).map_err(db_err)?;
+            table.len().map_err(db_err)
+        })
     }
 
     /// True when nothing is stored.
@@ -134,33 +248,235 @@ impl Store {
         Ok(self.len()? == 0)
     }
 
-    /// redb's own integrity check, then every record decodes and re-hashes to its id.
-    pub fn check_integrity(&mut self) -> Result<u64, StoreError> {
+    /// redb's own integrity check (repairing the file if it must), then every record: those that
+    /// do not hash to their id or do not decode are listed, the others counted.
+    pub fn integrity_report(&mut self) -> Result<IntegrityReport, StoreError> {
         use redb::ReadableTable;
-        if !self.db.check_integrity().map_err(db_err)? {
+        let slot = self.db.get_mut().unwrap_or_else(PoisonError::into_inner);
+        let db = slot.as_mut().ok_or_else(|| {
+            StoreError::Db("the database is closed after a failure (not yet reopened)".into())
+        })?;
+        let repaired = !db.check_integrity().map_err(db_err)?;
+        let txn = db.begin_read().map_err(db_err)?;
+        let table = txn.open_table(CONTROLLERS).map_err(db_err)?;
+        let mut report = IntegrityReport {
+            repaired,
+            ..IntegrityReport::default()
+        };
+        for item in table.iter().map_err(db_err)? {
+            let (k, v) = item.map_err(db_err)?;
+            match decode_record(k.value(), v.value()) {
+                Ok(_) => report.sound += 1,
+                Err(StoreError::Corrupt { id, reason }) => {
+                    report.corrupt.push(CorruptRecord { id, reason })
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(report)
+    }
+
+    /// [`Store::integrity_report`] as a pass or fail: the number of records, or an error when redb
+    /// had to repair the file or a record is corrupt (the first one).
+    pub fn check_integrity(&mut self) -> Result<u64, StoreError> {
+        let report = self.integrity_report()?;
+        if report.repaired {
             return Err(StoreError::Db(
                 "redb integrity check repaired the file".into(),
             ));
         }
-        let txn = self.db.begin_read().map_err(db_err)?;
-        let table = txn.open_table(CONTROLLERS).map_err(db_err)?;
-        let mut count = 0;
-        for item in table.iter().map_err(db_err)? {
-            let (k, v) = item.map_err(db_err)?;
-            let id = k.value().to_string();
-            let record: StoredRequest =
-                serde_json::from_slice(v.value()).map_err(|e| StoreError::Corrupt {
-                    id: id.clone(),
-                    reason: e.to_string(),
-                })?;
-            if controller_id(&record.plant, &record.spec) != id {
-                return Err(StoreError::Corrupt {
-                    id,
-                    reason: "content does not hash to its id".into(),
-                });
-            }
-            count += 1;
+        if let Some(c) = report.corrupt.into_iter().next() {
+            return Err(StoreError::Corrupt {
+                id: c.id,
+                reason: c.reason,
+            });
         }
-        Ok(count)
+        Ok(report.sound)
+    }
+
+    /// Close the database and open it again (redb refuses every operation after a failed write
+    /// until then), and prove it takes a write. On failure the store stays closed (every operation
+    /// fails) until a later reopen succeeds. Waits for the reads and writes in flight.
+    pub fn reopen(&self) -> Result<(), StoreError> {
+        let mut slot = self.db.write().unwrap_or_else(PoisonError::into_inner);
+        // The old handle holds the file lock: drop it before opening the file again.
+        *slot = None;
+        #[cfg(test)]
+        let db = fault::create(&self.path, &self.faults)?;
+        #[cfg(not(test))]
+        let db = Database::create(&self.path).map_err(db_err)?;
+        let probe = || -> Result<(), StoreError> {
+            let txn = db.begin_write().map_err(db_err)?;
+            {
+                txn.open_table(CONTROLLERS).map_err(db_err)?;
+                let mut t = txn.open_table(PROBE).map_err(db_err)?;
+                let now = std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_secs());
+                t.insert("reopened", now).map_err(db_err)?;
+            }
+            txn.commit().map_err(db_err)
+        };
+        probe()?;
+        *slot = Some(db);
+        Ok(())
+    }
+
+    /// Make every write to the file fail (`true`) or work again (`false`): tests of the failure
+    /// handling only.
+    #[cfg(test)]
+    pub(crate) fn fail_writes(&self, fail: bool) {
+        self.faults.set(fail);
+    }
+}
+
+/// Fault injection for the tests: the database file behind a redb backend whose writes can be
+/// made to fail, as a full or failing disk would.
+#[cfg(test)]
+mod fault {
+    use std::ops::Bound;
+    use std::path::Path;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+
+    use redb::backends::FileBackend;
+    use redb::{BackendError, Database, StorageBackend};
+
+    use super::{db_err, StoreError};
+
+    /// Shared by the store and every backend it opens.
+    #[derive(Debug, Clone, Default)]
+    pub(super) struct Switch(Arc<AtomicBool>);
+
+    impl Switch {
+        pub(super) fn set(&self, fail: bool) {
+            self.0.store(fail, Ordering::SeqCst);
+        }
+
+        fn check(&self) -> Result<(), BackendError> {
+            if self.0.load(Ordering::SeqCst) {
+                Err(BackendError::Io(std::io::Error::other(
+                    "injected write failure",
+                )))
+            } else {
+                Ok(())
+            }
+        }
+    }
+
+    /// redb's file backend with failing writes while the switch is on.
+    #[derive(Debug)]
+    struct Faulty {
+        inner: FileBackend,
+        switch: Switch,
+    }
+
+    pub(super) fn create(path: &Path, switch: &Switch) -> Result<Database, StoreError> {
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)?;
+        let backend = Faulty {
+            inner: FileBackend::new(file),
+            switch: switch.clone(),
+        };
+        redb::Builder::new()
+            .create_with_backend(backend)
+            .map_err(db_err)
+    }
+
+    impl StorageBackend for Faulty {
+        fn len(&self) -> Result<u64, BackendError> {
+            self.inner.len()
+        }
+        fn read(&self, offset: u64, out: &mut [u8]) -> Result<(), BackendError> {
+            self.inner.read(offset, out)
+        }
+        fn set_len(&self, len: u64) -> Result<(), BackendError> {
+            self.switch.check()?;
+            self.inner.set_len(len)
+        }
+        fn sync_data(&self) -> Result<(), BackendError> {
+            self.switch.check()?;
+            self.inner.sync_data()
+        }
+        fn write(&self, offset: u64, data: &[u8]) -> Result<(), BackendError> {
+            self.switch.check()?;
+            self.inner.write(offset, data)
+        }
+        fn close(&self) -> Result<(), BackendError> {
+            self.inner.close()
+        }
+        fn try_lock_range(&self, s: Bound<u64>, e: Bound<u64>) -> Result<bool, BackendError> {
+            self.inner.try_lock_range(s, e)
+        }
+        fn try_lock_shared_range(
+            &self,
+            s: Bound<u64>,
+            e: Bound<u64>,
+        ) -> Result<bool, BackendError> {
+            self.inner.try_lock_shared_range(s, e)
+        }
+        fn lock_range(&self, s: Bound<u64>, e: Bound<u64>) -> Result<(), BackendError> {
+            self.inner.lock_range(s, e)
+        }
+        fn lock_shared_range(&self, s: Bound<u64>, e: Bound<u64>) -> Result<(), BackendError> {
+            self.inner.lock_shared_range(s, e)
+        }
+        fn unlock_range(&self, s: Bound<u64>, e: Bound<u64>) -> Result<(), BackendError> {
+            self.inner.unlock_range(s, e)
+        }
+        fn query_lock_range(&self, s: Bound<u64>, e: Bound<u64>) -> Result<bool, BackendError> {
+            self.inner.query_lock_range(s, e)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plant_and_spec(rho: f64) -> (Plant, TuningSpec) {
+        let plant = ltrmpc::quadrotor::plant();
+        let mut spec = ltrmpc::quadrotor::spec(ltrmpc::tuning::WeightPreset::Inverse);
+        spec.rho = rho;
+        (plant, spec)
+    }
+
+    #[test]
+    fn a_failed_write_fails_every_later_write_until_reopened() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let store = Store::open(dir.path()).expect("open");
+        let (plant, spec) = plant_and_spec(0.001);
+        let id = controller_id(&plant, &spec);
+        store.fail_writes(true);
+        assert!(store.put(&id, &plant, &spec).is_err(), "injected failure");
+        store.fail_writes(false);
+        // redb latches the failure: the disk works again, the handle does not.
+        let e = store.put(&id, &plant, &spec);
+        assert!(e.is_err(), "redb latches a failed write: {e:?}");
+        // A reopen while the disk still fails is refused and leaves the store closed.
+        store.fail_writes(true);
+        assert!(store.reopen().is_err());
+        assert!(store.get(&id).is_err());
+        store.fail_writes(false);
+        store.reopen().expect("reopen once the disk works");
+        store.put(&id, &plant, &spec).expect("write after reopen");
+        assert_eq!(
+            store.get(&id).expect("read").map(|r| r.spec.rho),
+            Some(0.001)
+        );
+    }
+
+    #[test]
+    fn put_refuses_an_id_that_is_not_the_records_hash() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let store = Store::open(dir.path()).expect("open");
+        let (plant, spec) = plant_and_spec(0.001);
+        let e = store.put(&"0".repeat(32), &plant, &spec);
+        assert!(matches!(e, Err(StoreError::Encode { .. })), "{e:?}");
+        assert!(store.is_empty().expect("len"));
     }
 }

@@ -36,7 +36,7 @@ use control::ControlSteps;
 use ltrmpc::session::{Prepared, Session, SolverKind};
 use ltrmpc::tuning;
 use sessions::{ControllerCache, Full, Sessions};
-use status::{blocking, session_status, store_status, tuning_status};
+use status::{blocking, session_status, tuning_status, StoreHealth};
 use step::{check_qp_size, memory_exhausted, solver_bytes, solver_from, StepContext};
 
 /// The `ltrmpc.v1.LtrMpc` service.
@@ -48,16 +48,20 @@ pub struct LtrMpcService {
     sessions: Arc<Sessions>,
     studies: Arc<study::Studies>,
     tune_permits: Arc<tokio::sync::Semaphore>,
+    /// The store's health (a failed write: `NOT_SERVING` until the store is reopened).
+    store_health: Arc<StoreHealth>,
 }
 
 impl LtrMpcService {
-    /// A service with the given configuration, opening the store under `data_dir`; refused when
-    /// `config.token` is set but yields no usable token.
+    /// A service with the given configuration, opening the store under `data_dir` and checking
+    /// it (corrupt records are logged and never served); refused when `config.token` is set but
+    /// yields no usable token.
     pub fn new(config: ServerConfig) -> Result<Self, ServeError> {
         Auth::new(config.token.as_deref())?;
-        let store = Arc::new(Store::open(&config.data_dir)?);
+        let store = Arc::new(Store::open_checked(&config.data_dir)?);
         let permits = config.tune_concurrency.max(1);
         Ok(Self {
+            store_health: StoreHealth::new(Arc::clone(&store)),
             store,
             cache: Arc::new(ControllerCache::default()),
             sessions: Arc::new(Sessions::default()),
@@ -70,6 +74,12 @@ impl LtrMpcService {
     /// Studies running now (their threads have not returned).
     pub fn running_studies(&self) -> usize {
         self.studies.running()
+    }
+
+    /// Report the health of the ltrmpc service to `reporter` (`NOT_SERVING` while the store is
+    /// being reopened after a failed write).
+    pub fn attach_health(&self, reporter: tonic_health::server::HealthReporter) {
+        self.store_health.attach(reporter);
     }
 
     /// The session table (for the expiry task).
@@ -128,7 +138,10 @@ impl LtrMpcService {
         }
         let store = Arc::clone(&self.store);
         let id_owned = id.to_string();
-        let record = blocking(move || store.get(&id_owned).map_err(store_status)).await?;
+        let record = match blocking(move || Ok(store.get(&id_owned))).await? {
+            Ok(r) => r,
+            Err(e) => return Err(self.store_health.status(e).await),
+        };
         let Some(record) = record else {
             return Err(Status::not_found(format!(
                 "controller_id {id}: no such controller"
@@ -169,16 +182,20 @@ impl LtrMpc for LtrMpcService {
         if let Some(p) = self.cache.get(&id) {
             return Ok(Response::new(convert::tune_response(&id, &p.controller)));
         }
+        // After a failed store write no tuning runs until the store is reopened.
+        self.store_health.writable()?;
         let store = Arc::clone(&self.store);
         let id2 = id.clone();
-        let prep: Prepared = self
+        let (prep, stored): (Prepared, _) = self
             .tuning_work(move || {
                 let ctrl = tuning::tune(&plant, &spec).map_err(tuning_status)?;
                 let prep = Prepared::new(Arc::new(ctrl)).map_err(session_status)?;
-                store.put(&id2, &plant, &spec).map_err(store_status)?;
-                Ok(prep)
+                Ok((prep, store.put(&id2, &plant, &spec)))
             })
             .await?;
+        if let Err(e) = stored {
+            return Err(self.store_health.status(e).await);
+        }
         let resp = convert::tune_response(&id, &prep.controller);
         self.cache.insert(id.clone(), Arc::new(prep));
         tracing::info!(controller_id = %id, "tuned");

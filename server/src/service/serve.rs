@@ -46,6 +46,7 @@ where
 {
     let config = service.config.clone();
     let (health_reporter, health_service) = tonic_health::server::health_reporter();
+    service.attach_health(health_reporter.clone());
     health_reporter
         .set_serving::<LtrMpcServer<LtrMpcService>>()
         .await;

@@ -1,15 +1,40 @@
 //! The gRPC status of a failure: of the store, a session or a tuning, and of a handler that
-//! panicked (the server stays up).
+//! panicked (the server stays up); and the store's effect on health (a failed write makes the
+//! service `NOT_SERVING` until the store is reopened).
 
+use std::sync::{Arc, Mutex, PoisonError, Weak};
+use std::time::Duration;
+
+use ltrmpc_proto::v1::ltr_mpc_server::SERVICE_NAME;
 use tonic::Status;
+use tonic_health::server::HealthReporter;
+use tonic_health::ServingStatus;
 
-use crate::store::StoreError;
+use crate::store::{Store, StoreError};
 use ltrmpc::session::SessionError;
 use ltrmpc::tuning;
 
+/// The status of a store failure: a corrupt record is `DATA_LOSS` naming its id, trouble with the
+/// file or the database `UNAVAILABLE` (see [`StoreHealth::status`], which also starts recovery).
 pub(super) fn store_status(e: StoreError) -> Status {
-    tracing::error!(error = %e, "controller store failure");
-    Status::internal(e.to_string())
+    match e {
+        StoreError::Corrupt { id, reason } => {
+            tracing::error!(controller_id = %id, %reason, "corrupt record in the controller store");
+            Status::data_loss(format!(
+                "controller_id {id}: the stored record is corrupt ({reason}); it is not served"
+            ))
+        }
+        StoreError::Encode { .. } => {
+            tracing::error!(error = %e, "controller store failure");
+            Status::internal(e.to_string())
+        }
+        StoreError::Io(_) | StoreError::Db(_) => {
+            tracing::error!(error = %e, "controller store failure");
+            Status::unavailable(format!(
+                "{e}; the server is reopening the store, retry later"
+            ))
+        }
+    }
 }
 
 pub(super) fn session_status(e: SessionError) -> Status {
@@ -54,5 +79,227 @@ pub(super) fn guarded<T>(f: impl FnOnce() -> Result<T, Status>) -> Result<T, Sta
             tracing::error!("step panicked");
             Err(Status::internal("internal error while handling the step"))
         }
+    }
+}
+
+// -------------------------------------------------------------------------------------------------
+// the store and health
+
+/// First wait before reopening the store after a failure; doubled after each failed reopen.
+const REOPEN_FIRST: Duration = Duration::from_millis(100);
+/// Longest wait between two reopen attempts.
+const REOPEN_MAX: Duration = Duration::from_secs(10);
+
+#[derive(Debug, Default)]
+struct Recovery {
+    /// The reporter of the health service (none when the service runs without `serve_service`).
+    reporter: Option<HealthReporter>,
+    /// The last failure while the store is being reopened (`None`: the store is healthy).
+    failure: Option<String>,
+    /// Failures seen so far: a reopen that raced a newer failure does not report recovery.
+    failures: u64,
+}
+
+/// The store's health: after a failed write (or read) of the database the `ltrmpc.v1.LtrMpc`
+/// service is `NOT_SERVING`, `Tune` answers `UNAVAILABLE`, and a task reopens the store with
+/// back-off until the reopened file takes a write; then the service is `SERVING` again.
+#[derive(Debug)]
+pub(super) struct StoreHealth {
+    store: Arc<Store>,
+    state: Mutex<Recovery>,
+}
+
+impl StoreHealth {
+    /// The health of `store` (healthy, no reporter yet).
+    pub(super) fn new(store: Arc<Store>) -> Arc<Self> {
+        Arc::new(Self {
+            store,
+            state: Mutex::default(),
+        })
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Recovery> {
+        self.state.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Report the service's health to `reporter` from now on.
+    pub(super) fn attach(&self, reporter: HealthReporter) {
+        self.lock().reporter = Some(reporter);
+    }
+
+    /// `UNAVAILABLE` while the store is being reopened after a failure (a `Tune` would not be
+    /// stored).
+    pub(super) fn writable(&self) -> Result<(), Status> {
+        match &self.lock().failure {
+            None => Ok(()),
+            Some(reason) => Err(Status::unavailable(format!(
+                "the controller store failed ({reason}) and is being reopened; retry later"
+            ))),
+        }
+    }
+
+    /// The status of a store failure. A database or file failure also makes the service
+    /// `NOT_SERVING` (before this returns) and starts the recovery task if it is not running.
+    pub(super) async fn status(self: &Arc<Self>, e: StoreError) -> Status {
+        if !matches!(e, StoreError::Io(_) | StoreError::Db(_)) {
+            return store_status(e);
+        }
+        let (reporter, start) = {
+            let mut s = self.lock();
+            let start = s.failure.is_none();
+            s.failure = Some(e.to_string());
+            s.failures += 1;
+            (s.reporter.clone(), start)
+        };
+        if let Some(r) = &reporter {
+            r.set_service_status(SERVICE_NAME, ServingStatus::NotServing)
+                .await;
+        }
+        if start {
+            tracing::warn!("controller store failed: health NOT_SERVING while it is reopened");
+            tokio::spawn(recover(Arc::downgrade(self)));
+        }
+        store_status(e)
+    }
+}
+
+/// Reopen the store until it takes a write, then report `SERVING`; ends early when the service is
+/// gone.
+async fn recover(health: Weak<StoreHealth>) {
+    let mut wait = REOPEN_FIRST;
+    loop {
+        tokio::time::sleep(wait).await;
+        let Some(h) = health.upgrade() else { return };
+        let seen = h.lock().failures;
+        let store = Arc::clone(&h.store);
+        let result = tokio::task::spawn_blocking(move || store.reopen())
+            .await
+            .unwrap_or_else(|e| Err(StoreError::Db(format!("reopen panicked: {e}"))));
+        match result {
+            Ok(()) => {
+                let reporter = {
+                    let mut s = h.lock();
+                    if s.failures != seen {
+                        // Failed again while reopening: try once more.
+                        None
+                    } else {
+                        s.failure = None;
+                        Some(s.reporter.clone())
+                    }
+                };
+                if let Some(reporter) = reporter {
+                    if let Some(r) = reporter {
+                        r.set_service_status(SERVICE_NAME, ServingStatus::Serving)
+                            .await;
+                    }
+                    tracing::info!("controller store reopened: health SERVING");
+                    return;
+                }
+                wait = REOPEN_FIRST;
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, retry_in = ?wait, "reopening the controller store failed");
+                h.lock().failure = Some(e.to_string());
+                wait = (wait * 2).min(REOPEN_MAX);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tonic::Code;
+
+    /// A write failure of the store: health `NOT_SERVING` (set before the failing `Tune`
+    /// answers) and `Tune` `UNAVAILABLE`; once the disk works again the store is reopened, health
+    /// is `SERVING` and `Tune` works. The failure is injected in redb's file backend
+    /// (`Store::fail_writes`), so redb's own latching of a failed write is what is recovered from.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_failed_store_write_is_not_serving_until_the_store_is_reopened() {
+        use tonic_health::pb::health_check_response::ServingStatus as Pb;
+        use tonic_health::pb::health_client::HealthClient;
+        use tonic_health::pb::HealthCheckRequest;
+
+        use super::super::{bind, serve_service, LtrMpcService, ServerConfig};
+
+        let dir = tempfile::tempdir().expect("temp dir");
+        let service = LtrMpcService::new(ServerConfig {
+            data_dir: dir.path().to_path_buf(),
+            ..ServerConfig::default()
+        })
+        .expect("service");
+        let store = Arc::clone(&service.store);
+        let (listener, addr) = bind("127.0.0.1:0".parse().expect("address"))
+            .await
+            .expect("bind");
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(serve_service(service, listener, async {
+            let _ = stopped.await;
+        }));
+        let url = format!("http://{addr}");
+        let mut client = ltrmpc_client::Client::connect(&url, None)
+            .await
+            .expect("connect");
+        let channel = tonic::transport::Endpoint::from_shared(url)
+            .expect("url")
+            .connect()
+            .await
+            .expect("channel");
+        let mut health = HealthClient::new(channel);
+        let ask = || HealthCheckRequest {
+            service: SERVICE_NAME.to_string(),
+        };
+        let mut watch = health.watch(ask()).await.expect("watch").into_inner();
+        let first = watch.message().await.expect("watch").expect("a status");
+        assert_eq!(first.status(), Pb::Serving);
+
+        let request = |rho: f64| {
+            let mut r = ltrmpc_client::load::quadrotor_example().expect("the example");
+            if let Some(s) = r.spec.as_mut() {
+                s.rho = rho;
+            }
+            r
+        };
+        store.fail_writes(true);
+        let e = client.tune(request(0.001)).await;
+        let Err(ltrmpc_client::ClientError::Status(s)) = &e else {
+            panic!("a status: {e:?}")
+        };
+        assert_eq!(s.code(), Code::Unavailable, "{}", s.message());
+        assert!(
+            s.message().contains("controller store") && s.message().contains("injected"),
+            "{}",
+            s.message()
+        );
+        let now = health.check(ask()).await.expect("check").into_inner();
+        assert_eq!(now.status(), Pb::NotServing);
+
+        // Recovery: the disk works again; the next reopen succeeds and health says so. The
+        // timeout only keeps a broken recovery from hanging the test (reopens back off to 10 s).
+        store.fail_writes(false);
+        tokio::time::timeout(Duration::from_secs(120), async {
+            loop {
+                let m = watch.message().await.expect("watch").expect("a status");
+                if m.status() == Pb::Serving {
+                    break;
+                }
+            }
+        })
+        .await
+        .expect("health SERVING again after the store is reopened");
+        let tuned = client
+            .tune(request(0.001))
+            .await
+            .expect("Tune after recovery");
+        client
+            .get_controller(&tuned.controller_id)
+            .await
+            .expect("stored and served");
+        assert!(store.get(&tuned.controller_id).expect("read").is_some());
+        // A graceful stop waits for open calls: end the watch (and the connections) first.
+        drop((watch, health, client));
+        let _ = stop.send(());
+        server.await.expect("server task").expect("server");
     }
 }
