@@ -21,6 +21,19 @@ pub fn field_status(path: &str, e: FieldError) -> Status {
     Status::invalid_argument(e.within(path).to_string())
 }
 
+/// Longest request value (characters) echoed in an error message.
+pub const ECHO_MAX_CHARS: usize = 64;
+
+/// A request value (an id, a name) as echoed in an error message: longer than
+/// [`ECHO_MAX_CHARS`] characters, its first [`ECHO_MAX_CHARS`] and "…", so an error never carries
+/// unbounded input back.
+pub fn echo(value: &str) -> String {
+    match value.char_indices().nth(ECHO_MAX_CHARS) {
+        None => value.to_string(),
+        Some((cut, _)) => format!("{}…", &value[..cut]),
+    }
+}
+
 /// `INVALID_ARGUMENT` with `field: reason` (a [`FieldError`] of the service's own checks).
 pub fn invalid(field: &str, reason: impl std::fmt::Display) -> Status {
     field_status("", FieldError::new(field, reason.to_string()))

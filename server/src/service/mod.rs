@@ -144,7 +144,8 @@ impl LtrMpcService {
         };
         let Some(record) = record else {
             return Err(Status::not_found(format!(
-                "controller_id {id}: no such controller"
+                "controller_id {}: no such controller",
+                convert::echo(id)
             )));
         };
         let prep = self
@@ -285,7 +286,8 @@ impl LtrMpc for LtrMpcService {
             Ok(Response::new(pb::CloseSessionResponse {}))
         } else {
             Err(Status::not_found(format!(
-                "session_id {id}: no such session"
+                "session_id {}: no such session",
+                convert::echo(&id)
             )))
         }
     }

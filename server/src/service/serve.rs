@@ -12,6 +12,7 @@ use tokio_stream::StreamExt;
 use super::auth::Auth;
 use super::config::ServerConfig;
 use super::error::ServeError;
+use super::status::CodecStatusLayer;
 use super::LtrMpcService;
 
 /// Bind `addr` (port 0 picks a free port) and return the listener and the address it got.
@@ -76,7 +77,8 @@ where
                 .max(16 << 20)
                 .max(config.limits.max_report_bytes.saturating_add(1 << 20)),
         );
-    let mut builder = tonic::transport::Server::builder();
+    // tonic's codec errors with their conventional codes (RESOURCE_EXHAUSTED, INVALID_ARGUMENT).
+    let mut builder = tonic::transport::Server::builder().layer(CodecStatusLayer);
     if let Some(tls) = &config.tls {
         let err = |reason: String| ServeError::Tls {
             what: "certificate and key",

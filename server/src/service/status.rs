@@ -1,15 +1,20 @@
 //! The gRPC status of a failure: of the store, a session or a tuning, and of a handler that
-//! panicked (the server stays up); and the store's effect on health (a failed write makes the
-//! service `NOT_SERVING` until the store is reopened).
+//! panicked (the server stays up); the store's effect on health (a failed write makes the service
+//! `NOT_SERVING` until the store is reopened); and the layer that gives tonic's codec errors the
+//! conventional codes.
 
+use std::pin::Pin;
 use std::sync::{Arc, Mutex, PoisonError, Weak};
+use std::task::{Context, Poll};
 use std::time::Duration;
 
 use ltrmpc_proto::v1::ltr_mpc_server::SERVICE_NAME;
-use tonic::Status;
+use tonic::codegen::http;
+use tonic::{Code, Status};
 use tonic_health::server::HealthReporter;
 use tonic_health::ServingStatus;
 
+use super::convert::echo;
 use crate::store::{Store, StoreError};
 use ltrmpc::session::SessionError;
 use ltrmpc::tuning;
@@ -21,7 +26,8 @@ pub(super) fn store_status(e: StoreError) -> Status {
         StoreError::Corrupt { id, reason } => {
             tracing::error!(controller_id = %id, %reason, "corrupt record in the controller store");
             Status::data_loss(format!(
-                "controller_id {id}: the stored record is corrupt ({reason}); it is not served"
+                "controller_id {}: the stored record is corrupt ({reason}); it is not served",
+                echo(&id)
             ))
         }
         StoreError::Encode { .. } => {
@@ -206,10 +212,188 @@ async fn recover(health: Weak<StoreHealth>) {
     }
 }
 
+// -------------------------------------------------------------------------------------------------
+// the codes of tonic's codec errors
+
+/// Messages of tonic's (and prost's) errors for request bytes that are not a message: the request
+/// is malformed, not the server.
+const DECODE_ERRORS: [&str; 3] = [
+    "failed to decode Protobuf message",
+    "Unexpected EOF decoding stream",
+    "Missing request message",
+];
+
+/// The conventional code of a status tonic's codec gives: a message over the size limit is
+/// `RESOURCE_EXHAUSTED` (tonic says `OUT_OF_RANGE`, which the service itself never answers), bytes
+/// that are not a message `INVALID_ARGUMENT` (tonic says `INTERNAL`, the code of a caught panic,
+/// which stays `INTERNAL`). `None`: keep the code.
+fn conventional(code: Code, message: &str) -> Option<Code> {
+    match code {
+        Code::OutOfRange => Some(Code::ResourceExhausted),
+        Code::Internal if DECODE_ERRORS.iter().any(|p| message.starts_with(p)) => {
+            Some(Code::InvalidArgument)
+        }
+        _ => None,
+    }
+}
+
+/// Rewrite the `grpc-status` in `headers` (response headers of a trailers-only answer, or
+/// trailers) by [`conventional`].
+fn remap(headers: &mut http::HeaderMap) {
+    let code = headers
+        .get("grpc-status")
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<i32>().ok())
+        .map(Code::from);
+    if !matches!(code, Some(Code::OutOfRange | Code::Internal)) {
+        return;
+    }
+    let Some(status) = Status::from_header_map(headers) else {
+        return;
+    };
+    if let Some(code) = conventional(status.code(), status.message()) {
+        headers.insert("grpc-status", http::HeaderValue::from(code as i32));
+    }
+}
+
+/// A tower layer over all served services that gives tonic's codec errors their conventional
+/// codes (see [`conventional`]), in trailers-only answers and in the trailers of streams.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct CodecStatusLayer;
+
+impl<S> tower_layer::Layer<S> for CodecStatusLayer {
+    type Service = CodecStatus<S>;
+    fn layer(&self, inner: S) -> CodecStatus<S> {
+        CodecStatus(inner)
+    }
+}
+
+/// The service of [`CodecStatusLayer`].
+#[derive(Debug, Clone)]
+pub(super) struct CodecStatus<S>(S);
+
+type BoxFuture<T> = Pin<Box<dyn std::future::Future<Output = T> + Send>>;
+
+impl<S, ReqBody, ResBody> tonic::codegen::Service<http::Request<ReqBody>> for CodecStatus<S>
+where
+    S: tonic::codegen::Service<http::Request<ReqBody>, Response = http::Response<ResBody>>,
+    S::Future: Send + 'static,
+{
+    type Response = http::Response<MapTrailers<ResBody>>;
+    type Error = S::Error;
+    type Future = BoxFuture<Result<Self::Response, S::Error>>;
+
+    fn poll_ready(&mut self, cx: &mut Context<'_>) -> Poll<Result<(), S::Error>> {
+        self.0.poll_ready(cx)
+    }
+
+    fn call(&mut self, req: http::Request<ReqBody>) -> Self::Future {
+        let fut = self.0.call(req);
+        Box::pin(async move {
+            let mut resp = fut.await?;
+            remap(resp.headers_mut());
+            Ok(resp.map(MapTrailers))
+        })
+    }
+}
+
+/// A response body whose trailers are rewritten by [`remap`].
+#[derive(Debug)]
+pub(super) struct MapTrailers<B>(B);
+
+impl<B: http_body::Body + Unpin> http_body::Body for MapTrailers<B> {
+    type Data = B::Data;
+    type Error = B::Error;
+
+    fn poll_frame(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+    ) -> Poll<Option<Result<http_body::Frame<B::Data>, B::Error>>> {
+        let mut polled = Pin::new(&mut self.0).poll_frame(cx);
+        if let Poll::Ready(Some(Ok(frame))) = &mut polled {
+            if let Some(t) = frame.trailers_mut() {
+                remap(t);
+            }
+        }
+        polled
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.0.is_end_stream()
+    }
+
+    fn size_hint(&self) -> http_body::SizeHint {
+        self.0.size_hint()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tonic::Code;
+
+    fn headers(code: Code, message: &str) -> http::HeaderMap {
+        let mut h = http::HeaderMap::new();
+        Status::new(code, message)
+            .add_header(&mut h)
+            .expect("status headers");
+        h
+    }
+
+    #[test]
+    fn codec_errors_get_the_conventional_codes_and_a_panic_stays_internal() {
+        let cases = [
+            (
+                Code::OutOfRange,
+                "Error, decoded message length too large: found 9 bytes, the limit is: 4 bytes",
+                Code::ResourceExhausted,
+            ),
+            (
+                Code::Internal,
+                "failed to decode Protobuf message: invalid varint",
+                Code::InvalidArgument,
+            ),
+            (
+                Code::Internal,
+                "Unexpected EOF decoding stream.",
+                Code::InvalidArgument,
+            ),
+            (
+                Code::Internal,
+                "internal error while handling the request",
+                Code::Internal,
+            ),
+            (
+                Code::Internal,
+                "protocol error: received message with compressed-flag but no grpc-encoding was \
+                 specified",
+                Code::Internal,
+            ),
+            (
+                Code::NotFound,
+                "session_id x: no such session",
+                Code::NotFound,
+            ),
+        ];
+        for (code, message, want) in cases {
+            let mut h = headers(code, message);
+            remap(&mut h);
+            let got = Status::from_header_map(&h).expect("a status");
+            assert_eq!(got.code(), want, "{code:?} {message}");
+            assert_eq!(got.message(), message);
+        }
+    }
+
+    #[test]
+    fn echoed_values_are_cut_to_a_short_prefix() {
+        use super::super::convert::{echo, ECHO_MAX_CHARS};
+        assert_eq!(echo("abc"), "abc");
+        let exact = "x".repeat(ECHO_MAX_CHARS);
+        assert_eq!(echo(&exact), exact);
+        let long = "ü".repeat(1 << 20);
+        let cut = echo(&long);
+        assert_eq!(cut.chars().count(), ECHO_MAX_CHARS + 1);
+        assert!(cut.ends_with('…') && cut.starts_with("üü"));
+    }
 
     /// A write failure of the store: health `NOT_SERVING` (set before the failing `Tune`
     /// answers) and `Tune` `UNAVAILABLE`; once the disk works again the store is reopened, health
@@ -301,5 +485,42 @@ mod tests {
         drop((watch, health, client));
         let _ = stop.send(());
         server.await.expect("server task").expect("server");
+    }
+
+    #[test]
+    fn the_trailers_of_a_stream_are_remapped() {
+        /// One data frame, then trailers with an `OUT_OF_RANGE` status.
+        struct Stream(u8);
+        impl http_body::Body for Stream {
+            type Data = tonic::codegen::Bytes;
+            type Error = std::convert::Infallible;
+            fn poll_frame(
+                mut self: Pin<&mut Self>,
+                _: &mut Context<'_>,
+            ) -> Poll<Option<Result<http_body::Frame<Self::Data>, Self::Error>>> {
+                self.0 += 1;
+                Poll::Ready(match self.0 {
+                    1 => Some(Ok(http_body::Frame::data(
+                        tonic::codegen::Bytes::from_static(b"x"),
+                    ))),
+                    2 => Some(Ok(http_body::Frame::trailers(headers(
+                        Code::OutOfRange,
+                        "Error, decoded message length too large",
+                    )))),
+                    _ => None,
+                })
+            }
+        }
+        let mut body = MapTrailers(Stream(0));
+        let waker = std::task::Waker::noop();
+        let mut cx = Context::from_waker(waker);
+        let mut poll = || match http_body::Body::poll_frame(Pin::new(&mut body), &mut cx) {
+            Poll::Ready(Some(Ok(f))) => f,
+            other => panic!("a frame: {:?}", other.is_ready()),
+        };
+        assert!(poll().is_data());
+        let trailers = poll().into_trailers().expect("trailers");
+        let status = Status::from_header_map(&trailers).expect("status");
+        assert_eq!(status.code(), Code::ResourceExhausted);
     }
 }

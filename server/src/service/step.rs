@@ -98,7 +98,10 @@ impl StepContext {
         token: Option<&str>,
     ) -> Result<Arc<sessions::Entry>, Status> {
         self.sessions.get(&req.session_id, token).ok_or_else(|| {
-            Status::not_found(format!("session_id {}: no such session", req.session_id))
+            Status::not_found(format!(
+                "session_id {}: no such session",
+                convert::echo(&req.session_id)
+            ))
         })
     }
 
@@ -119,7 +122,7 @@ impl StepContext {
         if entry.is_closed() {
             return Err(Status::not_found(format!(
                 "session_id {}: no such session (it was closed or expired)",
-                req.session_id
+                convert::echo(&req.session_id)
             )));
         }
         let solver = solver_from(req.solver, "solver")?;

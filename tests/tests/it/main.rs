@@ -12,4 +12,5 @@ mod malformed;
 mod measure;
 mod server_smoke;
 mod service;
+mod status_codes;
 mod study;

@@ -55,7 +55,8 @@ fn design(field: &str, name: &str) -> Result<ObserverDesign, Status> {
             invalid(
                 field,
                 format!(
-                    "unknown observer design {name:?} (expected one of {})",
+                    "unknown observer design {:?} (expected one of {})",
+                    crate::service::convert::echo(name),
                     names.join(", ")
                 ),
             )
