@@ -27,7 +27,7 @@ use ltrmpc_proto::v1::ltr_mpc_server::LtrMpc;
 use tokio_stream::Stream;
 use tonic::{Request, Response, Status, Streaming};
 
-pub use auth::Auth;
+pub use auth::{Auth, TokenError};
 pub use config::{ServerConfig, TlsConfig};
 pub use error::ServeError;
 pub use limits::Limits;
@@ -40,7 +40,7 @@ use ltrmpc::deadline::Deadline;
 use ltrmpc::session::{Prepared, Session, SolverKind};
 use ltrmpc::tuning;
 use sessions::{Full, Sessions};
-use status::{blocking, session_status, store_status, tuning_status};
+use status::{blocking, session_status, tuning_status, StoreHealth};
 use step::{check_qp_size, memory_exhausted, solver_bytes, solver_from, StepContext};
 
 /// The `ltrmpc.v1.LtrMpc` service.
@@ -57,17 +57,23 @@ pub struct LtrMpcService {
     /// Tunings started (each `Tune` or re-tuning that ran the method, not one served from the
     /// cache or shared with an identical one in flight).
     tunings: Arc<std::sync::atomic::AtomicU64>,
+    /// The store's health (a failed write: `NOT_SERVING` until the store is reopened).
+    store_health: Arc<StoreHealth>,
 }
 
 /// The shared result of one tuning in flight.
 type Inflight = tokio::sync::OnceCell<Result<Arc<Prepared>, Status>>;
 
 impl LtrMpcService {
-    /// A service with the given configuration, opening the store under `data_dir`.
+    /// A service with the given configuration, opening the store under `data_dir` and checking
+    /// it (corrupt records are logged and never served); refused when `config.token` is set but
+    /// yields no usable token.
     pub fn new(config: ServerConfig) -> Result<Self, ServeError> {
-        let store = Arc::new(Store::open(&config.data_dir)?);
+        Auth::new(config.token.as_deref())?;
+        let store = Arc::new(Store::open_checked(&config.data_dir)?);
         let permits = config.tune_concurrency.max(1);
         Ok(Self {
+            store_health: StoreHealth::new(Arc::clone(&store)),
             store,
             cache: Arc::new(ControllerCache::new(config.max_cache_bytes)),
             sessions: Arc::new(Sessions::default()),
@@ -87,6 +93,12 @@ impl LtrMpcService {
     /// The study slots (running studies and undelivered reports), shared with the service.
     pub fn studies(&self) -> Arc<study::Studies> {
         Arc::clone(&self.studies)
+    }
+
+    /// Report the health of the ltrmpc service to `reporter` (`NOT_SERVING` while the store is
+    /// being reopened after a failed write).
+    pub fn attach_health(&self, reporter: tonic_health::server::HealthReporter) {
+        self.store_health.attach(reporter);
     }
 
     /// The session table (for the expiry task).
@@ -198,10 +210,14 @@ impl LtrMpcService {
         }
         let store = Arc::clone(&self.store);
         let id_owned = id.to_string();
-        let record = blocking(move || store.get(&id_owned).map_err(store_status)).await?;
+        let record = match blocking(move || Ok(store.get(&id_owned))).await? {
+            Ok(r) => r,
+            Err(e) => return Err(self.store_health.status(e).await),
+        };
         let Some(record) = record else {
             return Err(Status::not_found(format!(
-                "controller_id {id}: no such controller"
+                "controller_id {}: no such controller",
+                convert::echo(id)
             )));
         };
         self.coalesced(id, move |deadline| {
@@ -225,17 +241,34 @@ impl LtrMpc for LtrMpcService {
         let req = request.into_inner();
         let (plant, spec) = convert::tune_request(&req, &limits)?;
         let id = controller_id(&plant, &spec);
+        if let Some(p) = self.cache.get(&id) {
+            return Ok(Response::new(convert::tune_response(&id, &p.controller)));
+        }
+        // After a failed store write no tuning runs until the store is reopened.
+        self.store_health.writable()?;
         let store = Arc::clone(&self.store);
         let id2 = id.clone();
-        let prep = self
+        // A failed write, kept for the health below (the work runs on the blocking pool).
+        let failed = Arc::new(std::sync::Mutex::new(None));
+        let failed2 = Arc::clone(&failed);
+        let result = self
             .coalesced(&id, move |deadline| {
                 let ctrl = tuning::tune_by(&plant, &spec, deadline).map_err(tuning_status)?;
                 let prep = Prepared::new(Arc::new(ctrl)).map_err(session_status)?;
-                store.put(&id2, &plant, &spec).map_err(store_status)?;
+                if let Err(e) = store.put(&id2, &plant, &spec) {
+                    let status = Status::unavailable(format!("the controller was not stored: {e}"));
+                    *failed2.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                    return Err(status);
+                }
                 tracing::info!(controller_id = %id2, "tuned");
                 Ok(prep)
             })
-            .await?;
+            .await;
+        let write_error = failed.lock().unwrap_or_else(|p| p.into_inner()).take();
+        if let Some(e) = write_error {
+            return Err(self.store_health.status(e).await);
+        }
+        let prep = result?;
         Ok(Response::new(convert::tune_response(&id, &prep.controller)))
     }
 
@@ -326,7 +359,8 @@ impl LtrMpc for LtrMpcService {
             Ok(Response::new(pb::CloseSessionResponse {}))
         } else {
             Err(Status::not_found(format!(
-                "session_id {id}: no such session"
+                "session_id {}: no such session",
+                convert::echo(&id)
             )))
         }
     }

@@ -25,6 +25,7 @@ use tonic::transport::server::Connected;
 use super::auth::Auth;
 use super::config::ServerConfig;
 use super::error::ServeError;
+use super::status::CodecStatusLayer;
 use super::study::DeliveryService;
 use super::LtrMpcService;
 
@@ -66,6 +67,7 @@ where
 {
     let config = service.config.clone();
     let (health_reporter, health_service) = tonic_health::server::health_reporter();
+    service.attach_health(health_reporter.clone());
     health_reporter
         .set_serving::<LtrMpcServer<LtrMpcService>>()
         .await;
@@ -73,7 +75,7 @@ where
         .register_encoded_file_descriptor_set(ltrmpc_proto::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()?;
-    let auth = Auth::new(config.token.as_deref());
+    let auth = Auth::new(config.token.as_deref())?;
     let max_msg = config.limits.max_message_bytes;
     let idle = config.session_idle;
     let sessions = service.sessions();
@@ -102,6 +104,8 @@ where
     if let Some(age) = config.max_connection_age {
         builder = builder.max_connection_age(age);
     }
+    // tonic's codec errors with their conventional codes (RESOURCE_EXHAUSTED, INVALID_ARGUMENT).
+    let mut builder = builder.layer(CodecStatusLayer);
     if let Some(tls) = &config.tls {
         let err = |reason: String| ServeError::Tls {
             what: "certificate and key",

@@ -14,5 +14,6 @@ mod malformed;
 mod measure;
 mod server_smoke;
 mod service;
+mod status_codes;
 mod study;
 mod transport;
