@@ -1,6 +1,12 @@
 //! The one error of a malformed field, shared by every domain module that validates input: the
 //! field's path (as in the API) and why. Transports map it to their own "invalid argument".
 
+/// Largest magnitude of a model entry, bound or scalar the method accepts (docs/method.md §1):
+/// beyond it products of two entries overflow and the decompositions lose all accuracy, so such
+/// values are refused up front rather than met as an overflow deep in the numerics. Positive
+/// scalars (sample time, bandwidths, gains) must also be at least its reciprocal.
+pub const MAX_MAGNITUDE: f64 = 1e150;
+
 /// A malformed field: its path (e.g. `spec.horizon`, `truth.gain_factor[1]`) and why.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{field}: {reason}")]
@@ -43,13 +49,10 @@ pub fn check_rho(rho: f64) -> Result<(), FieldError> {
             "rho",
             format!("must be finite and >= 0, got {rho}"),
         ))
-    } else if rho > crate::tuning::MAX_MAGNITUDE {
+    } else if rho > MAX_MAGNITUDE {
         Err(FieldError::new(
             "rho",
-            format!(
-                "must be at most {:e}, got {rho:e}",
-                crate::tuning::MAX_MAGNITUDE
-            ),
+            format!("must be at most {:e}, got {rho:e}", MAX_MAGNITUDE),
         ))
     } else {
         Ok(())

@@ -24,10 +24,11 @@ use crate::mpc::{
 };
 use crate::riccati;
 
+pub use crate::error::MAX_MAGNITUDE;
 pub use analysis::{DiskMargin, LoopSweep};
 pub use observer::{DiscreteObserver, LoopShapedJ};
 pub use types::*;
-pub use validate::{input_bounds, validate, MAX_MAGNITUDE};
+pub use validate::{input_bounds, validate};
 
 /// Why a tuning request was refused, in the terms a control engineer uses.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

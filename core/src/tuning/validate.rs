@@ -1,15 +1,9 @@
 //! Semantic checks of a plant and spec before any numerics; errors name the field as the API does.
 
 use super::types::{ObserverSpec, Plant, TuningSpec, WeightPreset};
-use crate::error::{check_rho, FieldError};
+use crate::error::{check_rho, FieldError, MAX_MAGNITUDE};
 use crate::lti::Mat;
 use crate::mpc::InputBounds;
-
-/// Largest magnitude of a model entry, bound or scalar the method accepts (docs/method.md §1):
-/// beyond it products of two entries overflow and the decompositions lose all accuracy, so such
-/// values are refused up front rather than met as an overflow deep in the numerics. Positive
-/// scalars (sample time, bandwidths, gains) must also be at least its reciprocal.
-pub const MAX_MAGNITUDE: f64 = 1e150;
 
 /// Every entry of `m` finite and within ±[`MAX_MAGNITUDE`]; the error names the field and entry.
 pub(crate) fn finite(field: &str, m: &Mat) -> Result<(), FieldError> {

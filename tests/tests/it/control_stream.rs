@@ -437,12 +437,9 @@ async fn an_unreadable_message_ends_the_stream_with_its_status() {
     let (answers, end) = raw_control(&srv.url(), vec![good, garbage]).await;
     assert_eq!(answers, 1, "the good step before it was answered");
     let e = end.expect_err("an undecodable message is not a clean end");
-    // tonic's decoding status (INTERNAL by gRPC's convention, or INVALID_ARGUMENT where the server
-    // maps it): anything but OK, and not a transport failure.
-    assert!(
-        matches!(e.code(), Code::Internal | Code::InvalidArgument),
-        "{e:?}"
-    );
+    // tonic's decoding status, mapped by the server's codec-status layer (INTERNAL is left to
+    // caught panics).
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
     wait_until_closed(&mut c, &sid).await;
 
     // Over the 4 MiB message limit: the size status.
@@ -460,9 +457,6 @@ async fn an_unreadable_message_ends_the_stream_with_its_status() {
     let (answers, end) = raw_control(&srv.url(), vec![big]).await;
     assert_eq!(answers, 0);
     let e = end.expect_err("an oversize message is not a clean end");
-    assert!(
-        matches!(e.code(), Code::OutOfRange | Code::ResourceExhausted),
-        "{e:?}"
-    );
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
     srv.stop().await;
 }

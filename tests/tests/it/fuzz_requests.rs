@@ -926,13 +926,14 @@ fn raw_bytes_over_loopback_answer_a_status_and_the_server_stays_up() {
                 };
                 let r = timed(METHODS[k], answer).await?;
                 tally.record_any(&r);
-                // A body that is not the message answers tonic's decode error, which is INTERNAL by
-                // the gRPC convention; the handlers' own answers are checked in process above.
+                // A body that is not the message answers tonic's decode error, mapped to
+                // INVALID_ARGUMENT by the server (INTERNAL is kept for caught panics); the
+                // handlers' own answers are checked in process above.
                 if let Err(s) = &r {
                     prop_assert!(!s.message().is_empty(), "{}: empty message", METHODS[k]);
                     prop_assert!(
-                        s.code() != Code::Unknown && s.code() != Code::Unavailable,
-                        "{}: {:?} {} (the connection failed)",
+                        !matches!(s.code(), Code::Unknown | Code::Unavailable | Code::Internal),
+                        "{}: {:?} {} (a panic, or the connection failed)",
                         METHODS[k],
                         s.code(),
                         s.message()
