@@ -254,3 +254,15 @@ fn the_qp_data_reuse_the_controllers_law_exactly() {
         assert!(fresh == reused, "{formulation:?}");
     }
 }
+
+#[test]
+fn a_tiny_rho_is_named_as_given_in_the_warnings() {
+    // ρ = 1e-300 used to be reported as "ρ = 0".
+    let plant = quadrotor::plant();
+    let mut spec = quadrotor::spec(WeightPreset::InputDisturbance);
+    spec.rho = 1e-300;
+    let ctrl = tuning::tune(&plant, &spec).expect("tunes");
+    let w = &ctrl.diagnostics.warnings;
+    assert!(w.iter().any(|m| m.contains("ρ = 1e-300")), "{w:?}");
+    assert!(!w.iter().any(|m| m.contains("ρ = 0")), "{w:?}");
+}
