@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use ltrmpc_client::{Client, ClientError};
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_server::service::{bind, serve_with_shutdown, ServerConfig};
-use ltrmpc_tests::{quadrotor_request, temp_dir, TestServer};
+use ltrmpc_tests::{quadrotor_request, temp_dir, RawCodec, TestServer};
 use tonic::{Code, Request, Status};
 
 /// A server on its own runtime with two worker threads (as on a 2-core machine), so that the
@@ -353,46 +353,6 @@ async fn wait_until_closed(c: &mut Client, sid: &str) {
             "the session was not closed after its stream ended"
         );
         tokio::time::sleep(Duration::from_millis(10)).await;
-    }
-}
-
-/// Sends message bodies as they are.
-#[derive(Clone, Copy, Default)]
-struct RawCodec;
-
-impl tonic::codec::Codec for RawCodec {
-    type Encode = Vec<u8>;
-    type Decode = Vec<u8>;
-    type Encoder = RawCodec;
-    type Decoder = RawCodec;
-    fn encoder(&mut self) -> RawCodec {
-        RawCodec
-    }
-    fn decoder(&mut self) -> RawCodec {
-        RawCodec
-    }
-}
-
-impl tonic::codec::Encoder for RawCodec {
-    type Item = Vec<u8>;
-    type Error = Status;
-    fn encode(
-        &mut self,
-        item: Vec<u8>,
-        buf: &mut tonic::codec::EncodeBuf<'_>,
-    ) -> Result<(), Status> {
-        use bytes::BufMut;
-        buf.put_slice(&item);
-        Ok(())
-    }
-}
-
-impl tonic::codec::Decoder for RawCodec {
-    type Item = Vec<u8>;
-    type Error = Status;
-    fn decode(&mut self, buf: &mut tonic::codec::DecodeBuf<'_>) -> Result<Option<Vec<u8>>, Status> {
-        use bytes::Buf;
-        Ok(Some(buf.copy_to_bytes(buf.remaining()).to_vec()))
     }
 }
 

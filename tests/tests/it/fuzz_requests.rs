@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_proto::v1::ltr_mpc_server::LtrMpc;
 use ltrmpc_server::service::{LtrMpcService, ServerConfig};
-use ltrmpc_tests::{quadrotor_request, TestServer};
+use ltrmpc_tests::{quadrotor_request, RawCodec, TestServer};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use prost::Message;
@@ -801,47 +801,6 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
 
 // ---------------------------------------------------------------------------------------------
 // over loopback: raw bytes as the body of every RPC, through tonic's own decoding
-
-/// Sends and receives message bodies as they are.
-#[derive(Clone, Copy, Default)]
-struct RawCodec;
-
-impl tonic::codec::Codec for RawCodec {
-    type Encode = Vec<u8>;
-    type Decode = Vec<u8>;
-    type Encoder = RawCodec;
-    type Decoder = RawCodec;
-    fn encoder(&mut self) -> RawCodec {
-        RawCodec
-    }
-    fn decoder(&mut self) -> RawCodec {
-        RawCodec
-    }
-}
-
-impl tonic::codec::Encoder for RawCodec {
-    type Item = Vec<u8>;
-    type Error = Status;
-    fn encode(
-        &mut self,
-        item: Vec<u8>,
-        buf: &mut tonic::codec::EncodeBuf<'_>,
-    ) -> Result<(), Status> {
-        use bytes::BufMut;
-        buf.put_slice(&item);
-        Ok(())
-    }
-}
-
-impl tonic::codec::Decoder for RawCodec {
-    type Item = Vec<u8>;
-    type Error = Status;
-    fn decode(&mut self, buf: &mut tonic::codec::DecodeBuf<'_>) -> Result<Option<Vec<u8>>, Status> {
-        use bytes::Buf;
-        let v = buf.copy_to_bytes(buf.remaining()).to_vec();
-        Ok(Some(v))
-    }
-}
 
 const METHODS: [&str; 6] = [
     "/ltrmpc.v1.LtrMpc/Tune",

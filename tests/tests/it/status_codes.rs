@@ -7,48 +7,8 @@ use ltrmpc_client::{Client, ClientError};
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_server::service::convert::ECHO_MAX_CHARS;
 use ltrmpc_server::service::{Limits, ServerConfig};
-use ltrmpc_tests::{quadrotor_request, temp_dir, TestServer};
+use ltrmpc_tests::{quadrotor_request, temp_dir, RawCodec, TestServer};
 use tonic::{Code, Request, Status};
-
-/// Sends and receives message bodies as they are.
-#[derive(Clone, Copy, Default)]
-struct RawCodec;
-
-impl tonic::codec::Codec for RawCodec {
-    type Encode = Vec<u8>;
-    type Decode = Vec<u8>;
-    type Encoder = RawCodec;
-    type Decoder = RawCodec;
-    fn encoder(&mut self) -> RawCodec {
-        RawCodec
-    }
-    fn decoder(&mut self) -> RawCodec {
-        RawCodec
-    }
-}
-
-impl tonic::codec::Encoder for RawCodec {
-    type Item = Vec<u8>;
-    type Error = Status;
-    fn encode(
-        &mut self,
-        item: Vec<u8>,
-        buf: &mut tonic::codec::EncodeBuf<'_>,
-    ) -> Result<(), Status> {
-        use bytes::BufMut;
-        buf.put_slice(&item);
-        Ok(())
-    }
-}
-
-impl tonic::codec::Decoder for RawCodec {
-    type Item = Vec<u8>;
-    type Error = Status;
-    fn decode(&mut self, buf: &mut tonic::codec::DecodeBuf<'_>) -> Result<Option<Vec<u8>>, Status> {
-        use bytes::Buf;
-        Ok(Some(buf.copy_to_bytes(buf.remaining()).to_vec()))
-    }
-}
 
 /// Send `body` as the request message of the unary `method`; the status it answers.
 async fn raw_unary(url: &str, method: &'static str, body: Vec<u8>) -> Status {
