@@ -237,6 +237,7 @@ async fn round_trip(
     let mut solve = Vec::with_capacity(ROUND_TRIP_STEPS);
     for k in 1..=ROUND_TRIP_STEPS as u64 {
         let req = pb::StepRequest {
+            applied_input: Vec::new(),
             session_id: sid.clone(),
             sequence: k,
             y_measured: vec![0.0; 4],

@@ -161,6 +161,7 @@ async fn probe(client: &mut Client, cfg: &LoadConfig) -> Result<Shape, LoadError
             .await?;
         let r = client
             .step(pb::StepRequest {
+                applied_input: Vec::new(),
                 session_id: sid.clone(),
                 sequence: 1,
                 y_measured: vec![0.0; l],
@@ -242,6 +243,7 @@ async fn run_session(
                 return;
             }
             let req = pb::StepRequest {
+                applied_input: Vec::new(),
                 session_id: sid2.clone(),
                 sequence: k,
                 y_measured: measurement(s, k, shape.l),

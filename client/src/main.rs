@@ -247,6 +247,7 @@ async fn run(cli: Cli) -> Result<(), String> {
                     y_measured: y.clone(),
                     reference: reference.clone(),
                     solver: pb::Solver::Unspecified as i32,
+                    applied_input: Vec::new(),
                 })
                 .await
                 .map_err(|e| e.to_string())?;

@@ -31,6 +31,7 @@ fuzz_target!(|data: &[u8]| {
                 y_measured: vec![0.0; 4],
                 reference: vec![0.1, 0.2],
                 solver: 0,
+                applied_input: Vec::new(),
             };
             check("step", &h.svc.step(Request::new(step)).await);
             let close = pb::CloseSessionRequest { session_id: sid };

@@ -188,8 +188,15 @@ impl StepContext {
                     return Err(memory_exhausted(bytes, &self.limits));
                 }
             }
+            let applied = (!req.applied_input.is_empty()).then_some(req.applied_input.as_slice());
             let out = s
-                .step(req.sequence, &req.y_measured, &req.reference, solver)
+                .step_applied(
+                    req.sequence,
+                    &req.y_measured,
+                    &req.reference,
+                    solver,
+                    applied,
+                )
                 .map_err(session_status)?;
             *entry.touched.lock().unwrap_or_else(|p| p.into_inner()) = s.last_used();
             Ok(step_response(out))

@@ -82,6 +82,7 @@ fn step(sid: &str, sequence: u64, solver: pb::Solver) -> Request<pb::StepRequest
         y_measured: vec![0.1, 0.0, 0.0, 0.0],
         reference: vec![0.5, 0.5],
         solver: solver as i32,
+        applied_input: Vec::new(),
     })
 }
 

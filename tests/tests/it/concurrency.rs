@@ -35,6 +35,7 @@ async fn sixty_four_streams_of_two_thousand_steps() {
                         y_measured: vec![y, 0.0, -y, 0.0],
                         reference: vec![0.0, 0.0],
                         solver: 0,
+                        applied_input: Vec::new(),
                     };
                     if tx.send(req).await.is_err() {
                         return;

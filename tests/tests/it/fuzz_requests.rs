@@ -575,6 +575,7 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
                         y_measured: vec![0.1, 0.0, -0.1, 0.0],
                         reference: if which == 0 { vec![0.5, 0.5] } else { vec![] },
                         solver: 0,
+                        applied_input: Vec::new(),
                     };
                     let r = timed("step", svc.step(Request::new(step))).await?;
                     tally.record("step after open", &r)?;
@@ -644,6 +645,7 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
                     y_measured: y,
                     reference,
                     solver,
+                    applied_input: Vec::new(),
                 };
                 let r = timed("step", svc.step(Request::new(req))).await?;
                 tally.record("step", &r)?;
@@ -711,6 +713,7 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
     // 4. Bytes decoded as each request message (what the gRPC layer would hand the handlers).
     let tune_bytes = quadrotor_request(pb::WeightPreset::Inverse).encode_to_vec();
     let step_bytes = pb::StepRequest {
+        applied_input: Vec::new(),
         session_id: pool[0].0.clone(),
         sequence: 3,
         y_measured: vec![0.1; 4],
@@ -840,6 +843,7 @@ fn raw_bytes_over_loopback_answer_a_status_and_the_server_stays_up() {
         (srv, channel, sid)
     });
     let step_bytes = pb::StepRequest {
+        applied_input: Vec::new(),
         session_id: sid,
         sequence: 1,
         y_measured: vec![0.0; 4],
@@ -1068,6 +1072,7 @@ fn huge_finite_values_never_panic_and_every_tuning_answers_in_time() {
                     y_measured: y,
                     reference,
                     solver: 0,
+                    applied_input: Vec::new(),
                 };
                 let r = timed("step", svc.step(Request::new(req))).await?;
                 tally.record("step", &r)?;

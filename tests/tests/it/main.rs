@@ -3,6 +3,7 @@
 //! One test binary per package (one link instead of one per file): each module is one subject.
 
 mod access;
+mod applied_input;
 mod budgets;
 mod concurrency;
 mod control_stream;

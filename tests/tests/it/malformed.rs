@@ -137,6 +137,7 @@ fn random_and_malformed_requests_all_get_a_status() {
                             y_measured: y,
                             reference: r,
                             solver,
+                            applied_input: Vec::new(),
                         })
                         .await;
                     match resp {

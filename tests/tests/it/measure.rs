@@ -93,6 +93,7 @@ async fn tune_time_and_session_memory() {
                         .collect();
                     let t = Instant::now();
                     svc.step(Request::new(pb::StepRequest {
+                        applied_input: Vec::new(),
                         session_id: sid.clone(),
                         sequence: k,
                         y_measured: y,
@@ -165,6 +166,7 @@ async fn scheduled_quadrotor_step() {
                 y_measured: y,
                 reference: vec![(0.3 * t).sin(), 0.5],
                 solver: 0,
+                applied_input: Vec::new(),
             }))
             .await
             .expect("step");

@@ -46,6 +46,7 @@ async fn tune_open_stream_1000_steps_close() {
         async move {
             for k in 1..=1000u64 {
                 let req = pb::StepRequest {
+                    applied_input: Vec::new(),
                     session_id: sid.clone(),
                     sequence: k,
                     y_measured: vec![0.0; 4],
@@ -72,6 +73,7 @@ async fn tune_open_stream_1000_steps_close() {
     tokio::time::sleep(std::time::Duration::from_millis(100)).await;
     let step = client
         .step(pb::StepRequest {
+            applied_input: Vec::new(),
             session_id: sid.clone(),
             sequence: 1001,
             y_measured: vec![0.0; 4],
@@ -149,6 +151,7 @@ async fn closed_loop_tracks_steps_without_offset_under_an_input_disturbance() {
                     y_measured: y.iter().copied().collect(),
                     reference: r.to_vec(),
                     solver: 0,
+                    applied_input: Vec::new(),
                 })
                 .await
                 .expect("send");
@@ -278,6 +281,7 @@ async fn every_error_class_answers_its_status() {
         y_measured: y,
         reference: vec![0.1, 0.2],
         solver: 0,
+        applied_input: Vec::new(),
     };
     let e = client.step(step(2, vec![0.0; 4])).await;
     assert_eq!(code(e.expect_err("out of order")), Code::FailedPrecondition);
@@ -313,6 +317,7 @@ async fn every_error_class_answers_its_status() {
             y_measured: vec![0.2, 0.1, 0.0, 0.0],
             reference: vec![0.1, 0.2],
             solver: 0,
+            applied_input: Vec::new(),
         })
         .await
         .expect("resumed step");
@@ -407,6 +412,7 @@ async fn clarabel_sessions_respect_the_bounds_and_match_the_law_when_inactive() 
                 y_measured: y.clone(),
                 reference: reference.to_vec(),
                 solver: 0,
+                applied_input: Vec::new(),
             };
             let rq = client.step(req(&qp)).await.expect("qp step");
             let rl = client.step(req(&ls)).await.expect("ls step");
@@ -453,6 +459,7 @@ async fn closing_a_session_mid_stream_ends_its_stream_with_not_found() {
         .expect("open");
     let (tx, mut rx) = client.control(4).await.expect("control stream");
     let req = |k: u64| pb::StepRequest {
+        applied_input: Vec::new(),
         session_id: sid.clone(),
         sequence: k,
         y_measured: vec![0.0; 4],

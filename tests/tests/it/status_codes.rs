@@ -54,6 +54,7 @@ async fn a_message_over_the_size_limit_answers_resource_exhausted() {
     let url = srv.url();
     // A well-formed StepRequest over the limit (a long reference), and raw bytes over it.
     let step = pb::StepRequest {
+        applied_input: Vec::new(),
         session_id: "s".into(),
         sequence: 1,
         y_measured: vec![0.0; 4],
@@ -140,6 +141,7 @@ async fn errors_cut_an_echoed_request_value_to_a_short_prefix() {
     let huge = "7".repeat(1 << 20);
     let s = status(
         c.step(pb::StepRequest {
+            applied_input: Vec::new(),
             session_id: huge.clone(),
             sequence: 1,
             y_measured: vec![0.0; 4],
