@@ -269,12 +269,13 @@ impl Estimator {
             e: &self.e,
         };
         propagate(&self.model, from, u, &mut self.work, &mut self.x_next)?;
-        self.xi_before.copy_from_slice(&self.xi);
-        self.u_before.copy_from_slice(&self.u_prev);
+        // the start of this prediction becomes the `before` state by swaps (no copies of ξ, u)
+        std::mem::swap(&mut self.xi_before, &mut self.xi);
+        std::mem::swap(&mut self.xi, &mut self.x_next);
+        std::mem::swap(&mut self.u_before, &mut self.u_prev);
+        self.u_prev.copy_from_slice(u);
         self.e_before.copy_from_slice(&self.e);
         self.replayable = true;
-        std::mem::swap(&mut self.xi, &mut self.x_next);
-        self.u_prev.copy_from_slice(u);
         Ok(())
     }
 }

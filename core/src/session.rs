@@ -365,10 +365,9 @@ impl Session {
         let r = self.step_inner(sequence, y, reference, solver);
         if r.is_err() {
             // back to the answered input: the same arithmetic as before, so the same state
-            let answered = std::mem::take(&mut self.answered);
-            let restored = self.estimator.replace_last_input(&answered);
-            self.answered = answered;
-            restored.map_err(|e| SessionError::Numerical(e.to_string()))?;
+            self.estimator
+                .replace_last_input(&self.answered)
+                .map_err(|e| SessionError::Numerical(e.to_string()))?;
         }
         r
     }
