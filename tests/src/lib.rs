@@ -227,3 +227,18 @@ impl tonic::codec::Decoder for RawCodec {
         Ok(Some(buf.copy_to_bytes(buf.remaining()).to_vec()))
     }
 }
+
+/// Tune the quadrotor (inverse weight) through `client` and open an unconstrained session on it:
+/// `(controller_id, session_id)`.
+pub async fn open_quadrotor_session(client: &mut ltrmpc_client::Client) -> (String, String) {
+    let id = client
+        .tune(quadrotor_request(pb::WeightPreset::Inverse))
+        .await
+        .expect("tune")
+        .controller_id;
+    let sid = client
+        .open_session(&id, pb::Solver::UnconstrainedLs, vec![], vec![])
+        .await
+        .expect("open");
+    (id, sid)
+}

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use ltrmpc_client::{Client, ClientError};
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_server::service::{bind, serve_with_shutdown, ServerConfig};
-use ltrmpc_tests::{quadrotor_request, temp_dir, RawCodec, TestServer};
+use ltrmpc_tests::{open_quadrotor_session, quadrotor_request, temp_dir, RawCodec, TestServer};
 use tonic::{Code, Request, Status};
 
 /// A server on its own runtime with two worker threads (as on a 2-core machine), so that the
@@ -223,15 +223,7 @@ async fn a_health_check_answers_while_two_clients_pipeline_qp_steps() {
 
 async fn quadrotor_session(srv: &TestServer) -> (Client, String) {
     let mut c = Client::connect(&srv.url(), None).await.expect("connect");
-    let id = c
-        .tune(quadrotor_request(pb::WeightPreset::Inverse))
-        .await
-        .expect("tune")
-        .controller_id;
-    let sid = c
-        .open_session(&id, pb::Solver::UnconstrainedLs, vec![], vec![])
-        .await
-        .expect("open");
+    let (_, sid) = open_quadrotor_session(&mut c).await;
     (c, sid)
 }
 
@@ -404,15 +396,7 @@ async fn an_unreadable_message_ends_the_stream_with_its_status() {
     wait_until_closed(&mut c, &sid).await;
 
     // Over the 4 MiB message limit: the size status.
-    let id = c
-        .tune(quadrotor_request(pb::WeightPreset::Inverse))
-        .await
-        .expect("tune")
-        .controller_id;
-    let sid = c
-        .open_session(&id, pb::Solver::UnconstrainedLs, vec![], vec![])
-        .await
-        .expect("open");
+    let (_, sid) = open_quadrotor_session(&mut c).await;
     let big = step(&sid, 1, vec![0.5; 1 << 20], vec![0.5, -0.5]).encode_to_vec();
     assert!(big.len() > ServerConfig::default().limits.max_message_bytes);
     let (answers, end) = raw_control(&srv.url(), vec![big]).await;

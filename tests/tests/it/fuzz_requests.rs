@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_proto::v1::ltr_mpc_server::LtrMpc;
 use ltrmpc_server::service::{LtrMpcService, ServerConfig};
-use ltrmpc_tests::{quadrotor_request, RawCodec, TestServer};
+use ltrmpc_tests::{open_quadrotor_session, quadrotor_request, RawCodec, TestServer};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use prost::Message;
@@ -826,15 +826,7 @@ fn raw_bytes_over_loopback_answer_a_status_and_the_server_stays_up() {
         let mut c = ltrmpc_client::Client::connect(&srv.url(), None)
             .await
             .expect("connect");
-        let id = c
-            .tune(quadrotor_request(pb::WeightPreset::Inverse))
-            .await
-            .expect("tune")
-            .controller_id;
-        let sid = c
-            .open_session(&id, pb::Solver::UnconstrainedLs, vec![], vec![])
-            .await
-            .expect("open");
+        let (_, sid) = open_quadrotor_session(&mut c).await;
         let channel = tonic::transport::Endpoint::from_shared(srv.url())
             .expect("url")
             .connect()

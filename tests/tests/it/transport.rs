@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use ltrmpc_client::{Client, ClientError};
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_server::service::{bind, serve_service, LtrMpcService, ServerConfig, TlsConfig};
-use ltrmpc_tests::{quadrotor_request, temp_dir};
+use ltrmpc_tests::{open_quadrotor_session, quadrotor_request, temp_dir};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tonic::Code;
@@ -78,15 +78,7 @@ async fn shutdown_cancels_an_idle_control_stream_after_the_grace() {
     const GRACE: Duration = Duration::from_secs(1);
     let srv = start(service("shutdown-grace", |c| c.shutdown_grace = GRACE)).await;
     let mut c = Client::connect(&srv.url(), None).await.expect("connect");
-    let id = c
-        .tune(quadrotor_request(pb::WeightPreset::Inverse))
-        .await
-        .expect("tune")
-        .controller_id;
-    let sid = c
-        .open_session(&id, pb::Solver::UnconstrainedLs, vec![], vec![])
-        .await
-        .expect("open");
+    let (_, sid) = open_quadrotor_session(&mut c).await;
     let (tx, mut rx) = c.control(4).await.expect("stream");
     let step = |k: u64| pb::StepRequest {
         applied_input: Vec::new(),
@@ -138,15 +130,7 @@ async fn after_a_forced_close_the_store_is_released() {
     };
     let srv = start(LtrMpcService::new(config.clone()).expect("service")).await;
     let mut c = Client::connect(&srv.url(), None).await.expect("connect");
-    let id = c
-        .tune(quadrotor_request(pb::WeightPreset::Inverse))
-        .await
-        .expect("tune")
-        .controller_id;
-    let sid = c
-        .open_session(&id, pb::Solver::UnconstrainedLs, vec![], vec![])
-        .await
-        .expect("open");
+    let (_, sid) = open_quadrotor_session(&mut c).await;
     let (tx, mut rx) = c.control(4).await.expect("stream");
     tx.send(pb::StepRequest {
         applied_input: Vec::new(),
