@@ -177,6 +177,8 @@ pub fn random_spec(m: usize, horizon: usize) -> TuningSpec {
         formulation: Formulation::Tracking,
         estimate: EstimateForm::Filtered,
         bounds: InputBounds::unit(m),
+        rate_bounds: None,
+        output_bounds: None,
     }
 }
 

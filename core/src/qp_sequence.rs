@@ -700,6 +700,9 @@ pub fn record_tracking_with(
             unconstrained_feasible: out.unconstrained_feasible,
             active_bounds: out.active_bounds,
             rebuilt: false,
+            slack_max: out.slack_max,
+            active_rate_bounds: out.active_rate_bounds,
+            active_output_bounds: out.active_output_bounds,
         };
         rec.push(k, law.qp(), &last, &info, &u_prev)?;
         loop_steps.push(LoopStep {

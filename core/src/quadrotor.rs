@@ -109,5 +109,7 @@ pub fn spec(preset: WeightPreset) -> TuningSpec {
         formulation: Formulation::Tracking,
         estimate: EstimateForm::Filtered,
         bounds: InputBounds::unit(2),
+        rate_bounds: None,
+        output_bounds: None,
     }
 }

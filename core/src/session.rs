@@ -14,8 +14,8 @@ use crate::error::FieldError;
 use crate::estimator::Estimator;
 use crate::mpc::StepStatus;
 use crate::mpc::{
-    ClarabelLaw, ClarabelSettings, Condensed, ConstrainedQp, GainSchedule, Law, LawError, QpForm,
-    UnconstrainedLaw,
+    ClarabelLaw, ClarabelSettings, Condensed, ConstrainedQp, GainSchedule, Law, LawError,
+    LimitsOverride, QpForm, UnconstrainedLaw,
 };
 use crate::tuning::TunedController;
 
@@ -52,6 +52,18 @@ pub enum SessionError {
     Numerical(String),
 }
 
+/// The optional parts of a step request.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StepOptions<'a> {
+    /// Overrides the session's solver for this step.
+    pub solver: Option<SolverKind>,
+    /// The input actually applied at the previous sample (m values, after any actuator
+    /// saturation): the observer's last prediction and `u(k−1)` use it instead of the last answer.
+    pub applied_input: Option<&'a [f64]>,
+    /// Limits for this step only (parts replacing the tuned ones).
+    pub limits: Option<&'a LimitsOverride>,
+}
+
 /// What a step returns.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepOutput {
@@ -69,6 +81,12 @@ pub struct StepOutput {
     pub unconstrained_feasible: bool,
     /// Number of input bounds active in u(k).
     pub active_bounds: u32,
+    /// The largest softened output violation (slack) of the answer.
+    pub slack_max: f64,
+    /// Number of inputs whose `Δu(k)` is at a rate limit.
+    pub active_rate_bounds: u32,
+    /// Number of output rows of the prediction window at or beyond a limit.
+    pub active_output_bounds: u32,
     /// `x̂(k+1|k)` after this step.
     pub state_estimate: Vec<f64>,
 }
@@ -98,7 +116,8 @@ fn constrained_qp(ctrl: &TunedController) -> Result<ConstrainedQp, LawError> {
     let bounds = ctrl.spec.bounds.clone();
     // The controller's law is the nominal condensed problem of this model and form.
     let qp =
-        ConstrainedQp::from_condensed(model, form, ctrl.spec.horizon, bounds, ctrl.law.clone())?;
+        ConstrainedQp::from_condensed(model, form, ctrl.spec.horizon, bounds, ctrl.law.clone())?
+            .with_limits(ctrl.spec.rate_bounds.clone(), ctrl.spec.output_bounds.clone())?;
     if ctrl.plant.input_gain.is_empty() {
         Ok(qp)
     } else {
@@ -180,6 +199,8 @@ pub struct Session {
     /// The last answered input, kept while a step replaces it by the applied one (to restore it
     /// if that step fails).
     answered: Vec<f64>,
+    /// The limits override of the step being taken.
+    pending_limits: Option<LimitsOverride>,
 }
 
 impl std::fmt::Debug for Session {
@@ -274,6 +295,7 @@ impl Session {
             last_used: Instant::now(),
             laws: [None, None, None],
             answered: vec![0.0; nu],
+            pending_limits: None,
         })
     }
 
@@ -347,6 +369,42 @@ impl Session {
         solver: Option<SolverKind>,
         applied_input: Option<&[f64]>,
     ) -> Result<StepOutput, SessionError> {
+        self.step_with(
+            sequence,
+            y,
+            reference,
+            StepOptions {
+                solver,
+                applied_input,
+                limits: None,
+            },
+        )
+    }
+
+    /// One control step with the optional parts of a request ([`StepOptions`]): the solver, the
+    /// applied input, and limits for this step only (checked against the controller's tuned
+    /// limits: a misfit is refused by field, `bounds.input`/`bounds.rate`/`bounds.output`).
+    /// Errors change nothing.
+    pub fn step_with(
+        &mut self,
+        sequence: u64,
+        y: &[f64],
+        reference: &[f64],
+        options: StepOptions<'_>,
+    ) -> Result<StepOutput, SessionError> {
+        let StepOptions {
+            solver,
+            applied_input,
+            limits,
+        } = options;
+        if let Some(l) = limits {
+            // checked up front, so a misfit changes nothing
+            self.prep
+                .qp
+                .resolve_limits(Some(l))
+                .map_err(limits_error)?;
+        }
+        self.pending_limits = limits.cloned();
         if sequence != self.next_sequence {
             return Err(SessionError::Sequence {
                 expected: self.next_sequence,
@@ -416,6 +474,8 @@ impl Session {
         let law = self.laws[idx]
             .as_mut()
             .ok_or_else(|| SessionError::Numerical("solver not set up".into()))?;
+        law.set_step_limits(self.pending_limits.as_ref())
+            .map_err(limits_error)?;
         let info = law
             .step(
                 self.estimator.estimate(),
@@ -450,8 +510,19 @@ impl Session {
             solve_time_us: info.solve_time_us,
             unconstrained_feasible: info.unconstrained_feasible,
             active_bounds: info.active_bounds,
+            slack_max: info.slack_max,
+            active_rate_bounds: info.active_rate_bounds,
+            active_output_bounds: info.active_output_bounds,
             state_estimate: self.estimator.predicted().to_vec(),
         })
+    }
+}
+
+/// A refused limits override as the field error it is.
+fn limits_error(e: LawError) -> SessionError {
+    match e {
+        LawError::Override { field, reason } => SessionError::Invalid(FieldError::new(field, reason)),
+        other => SessionError::Invalid(FieldError::new("bounds", other.to_string())),
     }
 }
 

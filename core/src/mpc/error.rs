@@ -86,6 +86,14 @@ pub enum MpcError {
 /// Errors of the per-step laws, the constrained QP data and the gain schedule.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum LawError {
+    /// A per-step override of the limits does not fit the controller (field path, reason).
+    #[error("{field}: {reason}")]
+    Override {
+        /// The field, e.g. `bounds.rate`.
+        field: &'static str,
+        /// Why.
+        reason: String,
+    },
     /// An error of the condensed prediction data.
     #[error(transparent)]
     Mpc(#[from] MpcError),

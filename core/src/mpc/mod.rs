@@ -31,6 +31,7 @@ mod gains;
 mod input_map;
 mod kkt;
 mod law;
+mod limits;
 mod model;
 mod polish;
 mod qp;
@@ -52,6 +53,7 @@ pub use law::{
 };
 #[cfg(feature = "osqp")]
 pub use law::{OsqpLaw, OsqpSettings};
+pub use limits::{Limits, LimitsOverride, OutputBounds, RateBounds, Side};
 pub use model::PredictionModel;
 pub use polish::BoxPolisher;
 pub use qp::{Condensed, ConstrainedQp, QpForm, QpVariables};

@@ -12,7 +12,8 @@
 use super::csc::Csc;
 use super::schedule::GainSchedule;
 use super::{
-    FirstMoveGains, HessianFactor, InputBounds, InputMap, InputMapKind, LawError, MpcError,
+    FirstMoveGains, HessianFactor, InputBounds, InputMap, InputMapKind, LawError, Limits,
+    LimitsOverride, MpcError, OutputBounds, RateBounds,
     PredictionModel, RegulatorQp, RegulatorWeights, TrackingQp, TrackingWeights,
 };
 use crate::lti::Mat;
@@ -120,6 +121,10 @@ pub struct ConstrainedQp {
     model: PredictionModel,
     form: QpForm,
     horizon: usize,
+    /// The tuned limits.
+    limits: Limits,
+    /// The limits of the next step (the tuned ones, or a per-step override).
+    step_limits: Limits,
     bounds: InputBounds,
     lower_rep: Vec<f64>,
     upper_rep: Vec<f64>,
@@ -178,6 +183,8 @@ impl ConstrainedQp {
             model,
             form,
             horizon,
+            limits: Limits::inputs(bounds.clone()),
+            step_limits: Limits::inputs(bounds.clone()),
             bounds,
             lower_rep,
             upper_rep,
@@ -204,6 +211,84 @@ impl ConstrainedQp {
         }
         self.schedule = Some(schedule);
         Ok(self)
+    }
+
+    /// Add rate and output limits to the input box (docs/method.md §15): from now on the QP has
+    /// their rows (and one slack variable per softened output limit).
+    pub fn with_limits(
+        mut self,
+        rate: Option<RateBounds>,
+        output: Option<OutputBounds>,
+    ) -> Result<Self, LawError> {
+        let m = self.ninputs();
+        if let Some(r) = &rate {
+            if r.ninputs() != m {
+                return Err(LawError::Bounds(format!(
+                    "rate limits are given for {} inputs, the model has {m}",
+                    r.ninputs()
+                )));
+            }
+        }
+        if let Some(o) = &output {
+            let p = self.model.n_controlled();
+            if o.noutputs() != p {
+                return Err(LawError::Bounds(format!(
+                    "output limits are given for {} controlled outputs, the model has {p}",
+                    o.noutputs()
+                )));
+            }
+            o.window(self.horizon)?;
+        }
+        self.limits = Limits {
+            input: self.bounds.clone(),
+            rate,
+            output,
+        };
+        self.step_limits = self.limits.clone();
+        Ok(self)
+    }
+
+    /// The tuned limits.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// The limits the next step uses.
+    pub fn step_limits(&self) -> &Limits {
+        &self.step_limits
+    }
+
+    /// Replace parts of the tuned limits from the next step on (`None`: the tuned limits). An
+    /// override that does not fit the tuned structure is refused (field path, reason) and
+    /// changes nothing (see [`LimitsOverride`]).
+    pub fn set_step_limits(&mut self, limits: Option<&LimitsOverride>) -> Result<(), LawError> {
+        let next = self.resolve_limits(limits)?;
+        if next.input != self.bounds {
+            self.lower_rep = next.input.lower().repeat(self.horizon);
+            self.upper_rep = next.input.upper().repeat(self.horizon);
+            self.bounds = next.input.clone();
+        }
+        self.step_limits = next;
+        Ok(())
+    }
+
+    /// The limits a step would use with `limits` (see [`Self::set_step_limits`]), without using them.
+    pub fn resolve_limits(&self, limits: Option<&LimitsOverride>) -> Result<Limits, LawError> {
+        Ok(match limits {
+            None => self.limits.clone(),
+            Some(o) => {
+                let l = o
+                    .apply(&self.limits)
+                    .map_err(|(field, reason)| LawError::Override { field, reason })?;
+                if let Some(out) = &l.output {
+                    out.window(self.horizon).map_err(|e| LawError::Override {
+                        field: "bounds.output",
+                        reason: e.to_string(),
+                    })?;
+                }
+                l
+            }
+        })
     }
 
     /// Drop the gain schedule: the data return to the nominal `B_nk` (rebuilt if the current

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::lti::{Mat, StateSpace};
-use crate::mpc::InputBounds;
+use crate::mpc::{InputBounds, OutputBounds, RateBounds};
 
 /// Continuous nominal plant `ẋn = An xn + Bn u`, `y_m = C_meas xn`, `z = C_control xn` (eq. 1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -172,4 +172,10 @@ pub struct TuningSpec {
     pub estimate: EstimateForm,
     /// Input bounds of the constrained form (build them with [`super::input_bounds`]).
     pub bounds: InputBounds,
+    /// Rate limits on `Δu` of the constrained form (docs/method.md §15); `None` = none.
+    #[serde(default)]
+    pub rate_bounds: Option<RateBounds>,
+    /// Limits on the predicted controlled outputs, hard or soft (docs/method.md §15); `None` = none.
+    #[serde(default)]
+    pub output_bounds: Option<OutputBounds>,
 }

@@ -101,6 +101,8 @@ fn hang_spec() -> TuningSpec {
         formulation: Formulation::Regulator,
         estimate: EstimateForm::Filtered,
         bounds: InputBounds::unit(1),
+        rate_bounds: None,
+        output_bounds: None,
     }
 }
 

@@ -66,6 +66,8 @@ fn regulator_spec(rho: f64, horizon: usize) -> TuningSpec {
         formulation: Formulation::Regulator,
         estimate: EstimateForm::Filtered,
         bounds: InputBounds::unit(2),
+        rate_bounds: None,
+        output_bounds: None,
     }
 }
 

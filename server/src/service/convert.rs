@@ -428,6 +428,8 @@ pub fn tune_request(req: &pb::TuneRequest, limits: &Limits) -> Result<(Plant, Tu
         formulation,
         estimate,
         bounds,
+        rate_bounds: None,
+        output_bounds: None,
     };
     tuning::validate(&plant, &spec).map_err(|e| field_status("", e))?;
     Ok((plant, spec))

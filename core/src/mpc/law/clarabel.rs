@@ -29,7 +29,7 @@
 use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
 use super::{LastSolve, Law, StepInfo, StepStatus};
 use crate::lti::Mat;
-use crate::mpc::{BoxPolisher, ConstrainedQp, Csc, LawError, QpVariables};
+use crate::mpc::{LimitsOverride, BoxPolisher, ConstrainedQp, Csc, LawError, QpVariables};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -554,6 +554,10 @@ impl Law for ClarabelLaw {
 
     fn qp(&self) -> &ConstrainedQp {
         &self.driver.qp
+    }
+
+    fn set_step_limits(&mut self, limits: Option<&LimitsOverride>) -> Result<(), LawError> {
+        self.driver.qp.set_step_limits(limits)
     }
 
     fn last_solve(&self) -> Option<LastSolve<'_>> {

@@ -202,6 +202,7 @@ impl QpDriver {
                 unconstrained_feasible: true,
                 active_bounds: self.qp.bounds().count_active(u_out),
                 rebuilt,
+                ..StepInfo::default()
             });
         }
         let f = self.formulation;
@@ -253,6 +254,7 @@ impl QpDriver {
             unconstrained_feasible: false,
             active_bounds: bounds.count_active(u_out),
             rebuilt,
+            ..StepInfo::default()
         })
     }
 }

@@ -19,7 +19,7 @@ pub use clarabel::{ClarabelLaw, ClarabelSettings};
 pub use osqp::{OsqpLaw, OsqpSettings};
 pub use unconstrained::UnconstrainedLaw;
 
-use super::{ConstrainedQp, LawError};
+use super::{ConstrainedQp, LawError, LimitsOverride};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -56,6 +56,34 @@ pub struct StepInfo {
     pub active_bounds: u32,
     /// The scheduled input gain changed, so the prediction data were rebuilt for `B(u(k−1))`.
     pub rebuilt: bool,
+    /// The largest softened output violation of the answer (the largest slack; 0 without soft
+    /// output limits or when none is violated).
+    #[serde(default)]
+    pub slack_max: f64,
+    /// Number of inputs whose first move `Δu(k)` is at (within [`ACTIVE_TOL`](crate::mpc::ACTIVE_TOL)
+    /// of its range, or 1e-6 for a one-sided limit) or beyond a rate limit.
+    #[serde(default)]
+    pub active_rate_bounds: u32,
+    /// Number of output rows `(j, i)` of the prediction window at or beyond a limit (hard or soft).
+    #[serde(default)]
+    pub active_output_bounds: u32,
+}
+
+impl Default for StepInfo {
+    /// An optimal step with nothing active and no time.
+    fn default() -> Self {
+        Self {
+            status: StepStatus::Optimal,
+            iterations: 0,
+            solve_time_us: 0.0,
+            unconstrained_feasible: false,
+            active_bounds: 0,
+            rebuilt: false,
+            slack_max: 0.0,
+            active_rate_bounds: 0,
+            active_output_bounds: 0,
+        }
+    }
 }
 
 /// `u(k)` with its [`StepInfo`] (the allocating convenience form of [`Law::step`]).
@@ -102,6 +130,10 @@ pub trait Law {
 
     /// The problem data the law solves (horizon, bounds, schedule, current condensed QP).
     fn qp(&self) -> &ConstrainedQp;
+
+    /// Use `limits` (replacing parts of the tuned limits) from the next step on, or the tuned
+    /// limits again with `None` (see [`ConstrainedQp::set_step_limits`]).
+    fn set_step_limits(&mut self, limits: Option<&LimitsOverride>) -> Result<(), LawError>;
 
     /// One step: from the state estimate `x` (n_n + n_d), the previous input `u_prev` (m; for
     /// the regulator only used by the gain schedule) and the reference (tracking: `N·p` preview
@@ -156,6 +188,9 @@ pub(crate) fn clipped_fallback(
         unconstrained_feasible: false,
         active_bounds: bounds.count_active(u_out),
         rebuilt,
+        slack_max: 0.0,
+        active_rate_bounds: 0,
+        active_output_bounds: 0,
     })
 }
 

@@ -6,7 +6,7 @@
 
 use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
 use super::{LastSolve, Law, StepInfo, StepStatus};
-use crate::mpc::{ConstrainedQp, Csc, LawError, QpVariables};
+use crate::mpc::{LimitsOverride, ConstrainedQp, Csc, LawError, QpVariables};
 use osqp::{CscMatrix, Problem, Settings, Status};
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
@@ -333,6 +333,10 @@ impl Law for OsqpLaw {
 
     fn qp(&self) -> &ConstrainedQp {
         &self.driver.qp
+    }
+
+    fn set_step_limits(&mut self, limits: Option<&LimitsOverride>) -> Result<(), LawError> {
+        self.driver.qp.set_step_limits(limits)
     }
 
     fn last_solve(&self) -> Option<LastSolve<'_>> {

@@ -1,7 +1,7 @@
 //! The unconstrained law: the precomputed first-move gains, no QP solver.
 
 use super::{elapsed_us, Law, StepInfo, StepStatus};
-use crate::mpc::{ConstrainedQp, LawError};
+use crate::mpc::{LimitsOverride, ConstrainedQp, LawError};
 use std::time::Instant;
 
 /// The unconstrained law: `u(k)` from the precomputed first-move gains (eq. 6 / eq. 14–16 without
@@ -34,6 +34,10 @@ impl Law for UnconstrainedLaw {
         &self.qp
     }
 
+    fn set_step_limits(&mut self, limits: Option<&LimitsOverride>) -> Result<(), LawError> {
+        self.qp.set_step_limits(limits)
+    }
+
     fn step(
         &mut self,
         x: &[f64],
@@ -63,6 +67,7 @@ impl Law for UnconstrainedLaw {
             unconstrained_feasible: false,
             active_bounds: active,
             rebuilt,
+            ..StepInfo::default()
         })
     }
 }
