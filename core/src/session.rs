@@ -117,7 +117,10 @@ fn constrained_qp(ctrl: &TunedController) -> Result<ConstrainedQp, LawError> {
     // The controller's law is the nominal condensed problem of this model and form.
     let qp =
         ConstrainedQp::from_condensed(model, form, ctrl.spec.horizon, bounds, ctrl.law.clone())?
-            .with_limits(ctrl.spec.rate_bounds.clone(), ctrl.spec.output_bounds.clone())?;
+            .with_limits(
+                ctrl.spec.rate_bounds.clone(),
+                ctrl.spec.output_bounds.clone(),
+            )?;
     if ctrl.plant.input_gain.is_empty() {
         Ok(qp)
     } else {
@@ -399,10 +402,7 @@ impl Session {
         } = options;
         if let Some(l) = limits {
             // checked up front, so a misfit changes nothing
-            self.prep
-                .qp
-                .resolve_limits(Some(l))
-                .map_err(limits_error)?;
+            self.prep.qp.resolve_limits(Some(l)).map_err(limits_error)?;
         }
         self.pending_limits = limits.cloned();
         if sequence != self.next_sequence {
@@ -521,7 +521,9 @@ impl Session {
 /// A refused limits override as the field error it is.
 fn limits_error(e: LawError) -> SessionError {
     match e {
-        LawError::Override { field, reason } => SessionError::Invalid(FieldError::new(field, reason)),
+        LawError::Override { field, reason } => {
+            SessionError::Invalid(FieldError::new(field, reason))
+        }
         other => SessionError::Invalid(FieldError::new("bounds", other.to_string())),
     }
 }

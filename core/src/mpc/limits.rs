@@ -366,9 +366,7 @@ mod tests {
         let tuned = Limits {
             input: InputBounds::unit(1),
             rate: None,
-            output: Some(
-                OutputBounds::new(vec![-1.0], vec![1.0], vec![1.0], 0, 0).expect("valid"),
-            ),
+            output: Some(OutputBounds::new(vec![-1.0], vec![1.0], vec![1.0], 0, 0).expect("valid")),
         };
         let rate = LimitsOverride {
             rate: Some(RateBounds::symmetric(1, 0.1).expect("valid")),

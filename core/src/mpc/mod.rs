@@ -21,6 +21,7 @@
 //! check (`kkt.rs`) and the active-set polish (`polish.rs`); the per-step laws (`law/`: the
 //! unconstrained law and the Clarabel and OSQP laws).
 
+mod active_set;
 mod bounds;
 mod check;
 mod condense;
@@ -37,9 +38,11 @@ mod polish;
 mod qp;
 mod qr;
 mod regulator;
+mod rows;
 mod schedule;
 mod tracking;
 
+pub use active_set::RowPolisher;
 pub use bounds::{InputBounds, ACTIVE_TOL};
 pub use csc::Csc;
 pub use error::{LawError, MpcError};
@@ -58,5 +61,6 @@ pub use model::PredictionModel;
 pub use polish::BoxPolisher;
 pub use qp::{Condensed, ConstrainedQp, QpForm, QpVariables};
 pub use regulator::{RegulatorQp, RegulatorWeights};
+pub use rows::GeneralForm;
 pub use schedule::GainSchedule;
 pub use tracking::{expand_reference, expand_reference_into, TrackingQp, TrackingWeights};

@@ -13,8 +13,8 @@ use super::csc::Csc;
 use super::schedule::GainSchedule;
 use super::{
     FirstMoveGains, HessianFactor, InputBounds, InputMap, InputMapKind, LawError, Limits,
-    LimitsOverride, MpcError, OutputBounds, RateBounds,
-    PredictionModel, RegulatorQp, RegulatorWeights, TrackingQp, TrackingWeights,
+    LimitsOverride, MpcError, OutputBounds, PredictionModel, RateBounds, RegulatorQp,
+    RegulatorWeights, TrackingQp, TrackingWeights,
 };
 use crate::lti::Mat;
 use serde::{Deserialize, Serialize};

@@ -9,6 +9,7 @@ mod qp_support;
 
 mod freq_fixtures;
 mod hardening;
+mod limits;
 mod loopshape_fixtures;
 mod mpc_alloc;
 mod mpc_fixtures;

@@ -29,7 +29,10 @@
 use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
 use super::{LastSolve, Law, StepInfo, StepStatus};
 use crate::lti::Mat;
-use crate::mpc::{LimitsOverride, BoxPolisher, ConstrainedQp, Csc, LawError, QpVariables};
+use crate::mpc::{
+    BoxPolisher, ConstrainedQp, Csc, GeneralForm, LawError, LimitsOverride, QpVariables,
+    RowPolisher,
+};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -91,6 +94,11 @@ impl Default for ClarabelSettings {
         }
     }
 }
+
+/// Clarabel's tolerances on the general form (rate or output limits).
+const GENERAL_TOL: f64 = 1e-10;
+/// Clarabel's iteration limit on the general form.
+const GENERAL_MAX_ITER: u32 = 100;
 
 /// Passes of the warm active-set stage after a success (the guess, then corrective passes).
 const WARM_PASSES: usize = 4;
@@ -236,6 +244,125 @@ struct ClarabelBackend {
     solver_time_s: f64,
     setup_time_s: f64,
     recreated: usize,
+    /// The solver of the general form (rate or output limits), if the QP has one.
+    general: Option<GeneralClarabel>,
+}
+
+/// Clarabel on the general form of a QP with rate or output limits: the rows with a finite
+/// limit on a side, each as one non-negative cone row (`a·v ≤ hi` or `−a·v ≤ −lo`); the solver
+/// is re-created when that set of rows changes (a per-step override) or `P`/`G` change (a
+/// schedule rebuild), and the warm active-set stage and the polish use the [`RowPolisher`].
+struct GeneralClarabel {
+    solver: Option<DefaultSolver<f64>>,
+    /// `(row of [box; general], +1 upper / −1 lower)` of each cone row of the solver.
+    pattern: Vec<(usize, i8)>,
+    next_pattern: Vec<(usize, i8)>,
+    polisher: RowPolisher,
+    prev_side: Vec<i8>,
+    shift: Vec<usize>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+    setup_time_s: f64,
+}
+
+impl GeneralClarabel {
+    fn new(form: &GeneralForm) -> Self {
+        let (nv, ng) = (form.nvars(), form.ngeneral());
+        Self {
+            solver: None,
+            pattern: Vec::new(),
+            next_pattern: Vec::new(),
+            polisher: RowPolisher::new(nv, ng),
+            prev_side: vec![0; nv + ng],
+            shift: form.shift_map(),
+            q: vec![0.0; nv],
+            b: Vec::new(),
+            setup_time_s: 0.0,
+        }
+    }
+
+    /// The cone rows of this step's finite limits.
+    fn rows_of(form: &GeneralForm, out: &mut Vec<(usize, i8)>) {
+        out.clear();
+        let nv = form.nvars();
+        for i in 0..nv + form.ngeneral() {
+            let (l, h) = if i < nv {
+                (form.lo[i], form.hi[i])
+            } else {
+                (form.glo[i - nv], form.ghi[i - nv])
+            };
+            if h.is_finite() {
+                out.push((i, 1));
+            }
+            if l.is_finite() {
+                out.push((i, -1));
+            }
+        }
+    }
+
+    fn build(&mut self, form: &GeneralForm, settings: &ClarabelSettings) -> Result<(), LawError> {
+        let nv = form.nvars();
+        let p = to_clarabel(&Csc::from_dense(&form.p, true));
+        let rows = self.pattern.len();
+        let mut colptr = Vec::with_capacity(nv + 1);
+        let mut rowval = Vec::new();
+        let mut nzval = Vec::new();
+        colptr.push(0);
+        for j in 0..nv {
+            for (k, &(row, side)) in self.pattern.iter().enumerate() {
+                let a = if row < nv {
+                    if row == j {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                } else {
+                    form.g[(row - nv, j)]
+                };
+                if a != 0.0 {
+                    rowval.push(k);
+                    nzval.push(side as f64 * a);
+                }
+            }
+            colptr.push(rowval.len());
+        }
+        let a = CscMatrix::new(rows, nv, colptr, rowval, nzval);
+        self.b = vec![0.0; rows];
+        let cones = [SupportedConeT::NonnegativeConeT(rows)];
+        // the rate and output rows make the optimum degenerate (many weakly active rows) and
+        // ill-conditioned, so the polish often cannot identify the active set: the interior
+        // point answer itself must be accurate (at 1e-8 it is 1e-5 off in u on the quadrotor)
+        let tight = ClarabelSettings {
+            tol_gap_abs: settings.tol_gap_abs.min(GENERAL_TOL),
+            tol_gap_rel: settings.tol_gap_rel.min(GENERAL_TOL),
+            tol_feas: settings.tol_feas.min(GENERAL_TOL),
+            max_iter: settings.max_iter.max(GENERAL_MAX_ITER),
+            ..settings.clone()
+        };
+        let solver = DefaultSolver::new(
+            &p,
+            &vec![0.0; nv],
+            &a,
+            &self.b,
+            &cones,
+            tight.solver_settings()?,
+        )
+        .map_err(|e| solver_error(format!("setup failed: {e}")))?;
+        self.setup_time_s = setup_time_s(&solver);
+        self.solver = Some(solver);
+        Ok(())
+    }
+
+    /// The warm active-set stage: the last answer's active rows shifted one step ahead.
+    fn warm(&mut self, form: &GeneralForm, passes: usize) -> bool {
+        let side = self.polisher.side_mut();
+        for (s, src) in side.iter_mut().zip(&self.shift) {
+            *s = self.prev_side[*src];
+        }
+        self.polisher.polish(
+            &form.p, &form.c, &form.lo, &form.hi, &form.g, &form.glo, &form.ghi, passes,
+        )
+    }
 }
 
 /// The solver's setup time, s. Clarabel's `info.solve_time` is the total of its timers, and the
@@ -283,6 +410,7 @@ impl ClarabelBackend {
             last_status: None,
             solver_time_s: 0.0,
             recreated: 0,
+            general: None,
         })
     }
 
@@ -360,6 +488,136 @@ impl ClarabelBackend {
 }
 
 impl QpBackend for ClarabelBackend {
+    fn refresh_general(&mut self, form: &GeneralForm) -> Result<(), LawError> {
+        let _ = form;
+        if let Some(g) = self.general.as_mut() {
+            // P and G changed: a new solver at the next call
+            g.solver = None;
+            self.recreated += 1;
+        }
+        Ok(())
+    }
+
+    fn solve_general(
+        &mut self,
+        form: &mut GeneralForm,
+        v: &mut [f64],
+        lambda: &mut [f64],
+    ) -> Result<Answer, LawError> {
+        self.polished = false;
+        self.warm_hit = false;
+        self.answered = false;
+        let settings = &self.settings;
+        let g = self
+            .general
+            .get_or_insert_with(|| GeneralClarabel::new(form));
+        if settings.warm_active_set {
+            let passes = if self.warm_misses >= 2 {
+                1
+            } else {
+                WARM_PASSES
+            };
+            self.warm_hit = g.warm(form, passes);
+            self.warm_misses = if self.warm_hit {
+                0
+            } else {
+                self.warm_misses.saturating_add(1)
+            };
+            if self.warm_hit {
+                self.polished = true;
+                v.copy_from_slice(g.polisher.solution());
+                lambda.copy_from_slice(g.polisher.multipliers());
+                g.prev_side.copy_from_slice(g.polisher.side());
+                self.answered = true;
+                return Ok(Answer::Solved {
+                    status: StepStatus::Optimal,
+                    iterations: 0,
+                });
+            }
+        }
+        GeneralClarabel::rows_of(form, &mut g.next_pattern);
+        if g.solver.is_none() || g.next_pattern != g.pattern {
+            std::mem::swap(&mut g.pattern, &mut g.next_pattern);
+            g.build(form, settings)?;
+        }
+        let nv = form.nvars();
+        for (k, &(row, side)) in g.pattern.iter().enumerate() {
+            let (l, h) = if row < nv {
+                (form.lo[row], form.hi[row])
+            } else {
+                (form.glo[row - nv], form.ghi[row - nv])
+            };
+            g.b[k] = if side > 0 { h } else { -l };
+        }
+        g.q.copy_from_slice(&form.c);
+        let Some(solver) = g.solver.as_mut() else {
+            return Err(solver_error("no solver".into()));
+        };
+        solver
+            .update_q(&g.q)
+            .map_err(|e| solver_error(format!("q update failed: {e}")))?;
+        solver
+            .update_b(&g.b)
+            .map_err(|e| solver_error(format!("b update failed: {e}")))?;
+        solver.solve();
+        self.solver_time_s = (solver.info.solve_time - g.setup_time_s).max(0.0);
+        let sol = &solver.solution;
+        self.last_status = Some(sol.status);
+        let iterations = sol.iterations;
+        let usable = sol.x.iter().chain(&sol.z).all(|x| x.is_finite());
+        let mut status = match sol.status {
+            SolverStatus::Solved if usable => StepStatus::Optimal,
+            SolverStatus::AlmostSolved if usable => StepStatus::MaxIterations,
+            _ => return Ok(Answer::Unusable { iterations }),
+        };
+        // the active rows of the interior-point answer: dual above slack
+        let side = g.polisher.side_mut();
+        side.iter_mut().for_each(|s| *s = 0);
+        for (k, &(row, sd)) in g.pattern.iter().enumerate() {
+            if sol.z[k] > sol.s[k] {
+                side[row] = sd;
+            }
+        }
+        let polish = |pol: &mut RowPolisher| {
+            pol.polish(
+                &form.p, &form.c, &form.lo, &form.hi, &form.g, &form.glo, &form.ghi, 12,
+            )
+        };
+        let mut exact = settings.polish && polish(&mut g.polisher);
+        if settings.polish && !exact {
+            // second guess: rows whose slack is at round-off with a positive dual
+            let zmax = sol.z.iter().fold(0f64, |a, z| a.max(z.abs())).max(1.0);
+            let side = g.polisher.side_mut();
+            side.iter_mut().for_each(|s| *s = 0);
+            for (k, &(row, sd)) in g.pattern.iter().enumerate() {
+                let b = g.b[k].abs().max(1.0);
+                if sol.z[k] > 1e-9 * zmax && sol.s[k] <= 1e-6 * b {
+                    side[row] = sd;
+                }
+            }
+            exact = polish(&mut g.polisher);
+        }
+        if exact {
+            self.polished = true;
+            status = StepStatus::Optimal;
+            v.copy_from_slice(g.polisher.solution());
+            lambda.copy_from_slice(g.polisher.multipliers());
+            g.prev_side.copy_from_slice(g.polisher.side());
+        } else {
+            v.copy_from_slice(&sol.x);
+            lambda.iter_mut().for_each(|l| *l = 0.0);
+            g.prev_side.iter_mut().for_each(|s| *s = 0);
+            for (k, &(row, sd)) in g.pattern.iter().enumerate() {
+                lambda[row] += sd as f64 * sol.z[k];
+                if sol.z[k] > sol.s[k] {
+                    g.prev_side[row] = sd;
+                }
+            }
+        }
+        self.answered = true;
+        Ok(Answer::Solved { status, iterations })
+    }
+
     /// After a schedule rebuild: overwrite Clarabel's `P` (same pattern), or re-create the
     /// solver when the new Hessian has a non-zero outside the stored pattern.
     fn refresh_hessian(&mut self, qp: &ConstrainedQp) -> Result<(), LawError> {
@@ -449,12 +707,18 @@ impl QpBackend for ClarabelBackend {
         if !self.answered {
             // the shortcut (all bounds inactive) or a fallback
             self.prev_side.iter_mut().for_each(|s| *s = 0);
+            if let Some(g) = self.general.as_mut() {
+                g.prev_side.iter_mut().for_each(|s| *s = 0);
+            }
         }
         self.answered = false;
     }
 
     fn aborted(&mut self) {
         self.prev_side.iter_mut().for_each(|s| *s = 0);
+        if let Some(g) = self.general.as_mut() {
+            g.prev_side.iter_mut().for_each(|s| *s = 0);
+        }
         self.answered = false;
     }
 
@@ -479,7 +743,7 @@ impl ClarabelLaw {
     /// Build the law: the Clarabel solver is set up once here (P, A, cones) and kept.
     pub fn new(qp: ConstrainedQp, settings: ClarabelSettings) -> Result<Self, LawError> {
         let backend = ClarabelBackend::new(&qp, settings)?;
-        let driver = QpDriver::new(qp, backend.settings.formulation, backend.settings.shortcut);
+        let driver = QpDriver::new(qp, backend.settings.formulation, backend.settings.shortcut)?;
         Ok(Self { driver, backend })
     }
 

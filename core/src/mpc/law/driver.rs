@@ -4,7 +4,8 @@
 //! back to the clipped least-squares input when there is no usable answer.
 
 use super::{clipped_fallback, elapsed_us, LastSolve, StepInfo, StepStatus};
-use crate::mpc::{ConstrainedQp, LawError, QpVariables};
+use crate::mpc::rows::clip_first_move;
+use crate::mpc::{ConstrainedQp, GeneralForm, LawError, QpVariables};
 use std::time::Instant;
 
 /// The solver-form QP of one step: `min ½ vᵀ P v + qᵀ v` s.t. `lo ≤ A v ≤ hi` (see
@@ -59,6 +60,19 @@ pub(crate) trait QpBackend {
     /// The step fell back before any solve (non-finite data): forget the previous answer.
     fn aborted(&mut self) {}
 
+    /// The general form of a QP with rate or output limits changed its `P` or `G` (a schedule
+    /// rebuild): update the solver.
+    fn refresh_general(&mut self, form: &GeneralForm) -> Result<(), LawError>;
+
+    /// Solve the general form (its per-step data filled); on success write `v` (`N·m + n_s`)
+    /// and the signed multipliers of `[box; general]` rows into `lambda`.
+    fn solve_general(
+        &mut self,
+        form: &mut GeneralForm,
+        v: &mut [f64],
+        lambda: &mut [f64],
+    ) -> Result<Answer, LawError>;
+
     /// The solver's own time of the last call, µs.
     fn solver_time_us(&self) -> f64;
 
@@ -94,13 +108,35 @@ pub(crate) struct QpDriver {
     stepped: bool,
     solver_called: bool,
     warm_answer: bool,
+    /// The general form, when the QP has rate or output limits.
+    pub general: Option<GeneralForm>,
+    /// The general form's variables of the last answer.
+    gv: Vec<f64>,
 }
 
 impl QpDriver {
-    /// Buffers for `qp`.
-    pub fn new(qp: ConstrainedQp, formulation: QpVariables, shortcut: bool) -> Self {
+    /// Buffers for `qp`; with rate or output limits also its general form (which needs the
+    /// `Inputs` formulation for the tracking form).
+    pub fn new(
+        qp: ConstrainedQp,
+        formulation: QpVariables,
+        shortcut: bool,
+    ) -> Result<Self, LawError> {
         let n = qp.ndecision();
-        Self {
+        let general = if qp.limits().has_rows() {
+            if qp.is_tracking() && formulation == QpVariables::Decision {
+                return Err(LawError::Settings(
+                    "rate and output limits need the Inputs formulation".into(),
+                ));
+            }
+            Some(GeneralForm::new(&qp)?)
+        } else {
+            None
+        };
+        let (nv, nrows) = general
+            .as_ref()
+            .map_or((n, n), |g| (g.nvars(), g.nvars() + g.ngeneral()));
+        Ok(Self {
             qp,
             formulation,
             shortcut,
@@ -111,11 +147,13 @@ impl QpDriver {
             v: vec![0.0; n],
             decision: vec![0.0; n],
             inputs: vec![0.0; n],
-            lambda: vec![0.0; n],
+            lambda: vec![0.0; nrows],
             stepped: false,
             solver_called: false,
             warm_answer: false,
-        }
+            general,
+            gv: vec![0.0; nv],
+        })
     }
 
     /// Whether the solver was called in the last step.
@@ -142,6 +180,7 @@ impl QpDriver {
             },
             polished: called && backend.polished(),
             active_set_warm: self.warm_answer,
+            general_solution: self.general.as_ref().map(|_| &self.gv[..]),
         })
     }
 
@@ -156,7 +195,12 @@ impl QpDriver {
         let (x, u_prev, reference) = args;
         backend.aborted();
         self.lambda.iter_mut().for_each(|v| *v = 0.0);
-        clipped_fallback(&self.qp, start, x, u_prev, reference, u_out, rebuilt)
+        let mut info = clipped_fallback(&self.qp, start, x, u_prev, reference, u_out, rebuilt)?;
+        if self.general.is_some() {
+            clip_first_move(self.qp.step_limits(), u_prev, u_out);
+            info.active_bounds = self.qp.bounds().count_active(u_out);
+        }
+        Ok(info)
     }
 
     /// One step of the law with `backend` (see the module documentation).
@@ -171,6 +215,15 @@ impl QpDriver {
         let start = Instant::now();
         self.qp.check_step(x, u_prev, reference, u_out)?;
         let rebuilt = self.qp.apply_schedule(u_prev)?;
+        if self.general.is_some() {
+            if let Some(g) = self.general.as_mut() {
+                if rebuilt {
+                    g.refresh(&self.qp);
+                    backend.refresh_general(g)?;
+                }
+            }
+            return self.step_general(backend, start, (x, u_prev, reference), u_out, rebuilt);
+        }
         if rebuilt {
             backend.refresh_hessian(&self.qp)?;
         }
@@ -255,6 +308,107 @@ impl QpDriver {
             active_bounds: bounds.count_active(u_out),
             rebuilt,
             ..StepInfo::default()
+        })
+    }
+
+    /// The step of a QP with rate or output limits, after the schedule (module documentation;
+    /// docs/method.md §15).
+    fn step_general<B: QpBackend>(
+        &mut self,
+        backend: &mut B,
+        start: Instant,
+        args: (&[f64], &[f64], &[f64]),
+        u_out: &mut [f64],
+        rebuilt: bool,
+    ) -> Result<StepInfo, LawError> {
+        let (x, u_prev, reference) = args;
+        let m = self.qp.ninputs();
+        self.stepped = true;
+        self.solver_called = false;
+        self.warm_answer = false;
+        self.qp
+            .linear_term_into(x, u_prev, reference, &mut self.q)?;
+        if !self.q.iter().all(|v| v.is_finite()) {
+            return self.fallback(backend, start, args, u_out, rebuilt);
+        }
+        self.qp.unconstrained_into(&self.q, &mut self.decision)?;
+        if !self.decision.iter().all(|v| v.is_finite()) {
+            return self.fallback(backend, start, args, u_out, rebuilt);
+        }
+        self.qp
+            .inputs_into(&self.decision, u_prev, &mut self.inputs)?;
+        self.qp
+            .solver_linear_into(QpVariables::Inputs, &self.q, u_prev, &mut self.q_solver);
+        let Some(form) = self.general.as_mut() else {
+            return Err(LawError::Settings("no general form".into()));
+        };
+        form.fill_step(self.qp.step_limits(), x, u_prev, &self.q_solver);
+        // the limits may be ±∞, never NaN (a huge state overflowing Φ x̂)
+        let finite = form.c.iter().all(|v| v.is_finite())
+            && form.glo.iter().chain(&form.ghi).all(|v| !v.is_nan());
+        if !finite {
+            return self.fallback(backend, start, args, u_out, rebuilt);
+        }
+        let nw = form.ninput_vars();
+        self.gv[..nw].copy_from_slice(&self.inputs);
+        self.gv[nw..].iter_mut().for_each(|s| *s = 0.0);
+        let limits = self.qp.step_limits().clone();
+        if self.shortcut && form.feasible(&self.gv, 0.0) {
+            u_out.copy_from_slice(&self.inputs[..m]);
+            self.lambda.iter_mut().for_each(|v| *v = 0.0);
+            backend.finished(&self.gv, &self.lambda);
+            let (slack_max, active_rate_bounds, active_output_bounds) =
+                form.report(&self.gv, u_prev, &limits);
+            return Ok(StepInfo {
+                status: StepStatus::Optimal,
+                iterations: 0,
+                solve_time_us: elapsed_us(start),
+                unconstrained_feasible: true,
+                active_bounds: self.qp.bounds().count_active(u_out),
+                rebuilt,
+                slack_max,
+                active_rate_bounds,
+                active_output_bounds,
+            });
+        }
+        let answer = backend.solve_general(form, &mut self.gv, &mut self.lambda)?;
+        self.warm_answer = backend.answered_without_solver();
+        self.solver_called = !self.warm_answer;
+        let (status, iterations) = match answer {
+            Answer::Solved { status, iterations } => {
+                self.inputs.copy_from_slice(&self.gv[..nw]);
+                self.qp.decision_from_solver(
+                    QpVariables::Inputs,
+                    &self.inputs,
+                    u_prev,
+                    &mut self.decision,
+                );
+                u_out.copy_from_slice(&self.inputs[..m]);
+                (status, iterations)
+            }
+            Answer::Unusable { iterations } => {
+                // the unconstrained optimum stays in `decision`/`inputs`
+                self.qp.first_move_input_into(x, u_prev, reference, u_out)?;
+                self.lambda.iter_mut().for_each(|v| *v = 0.0);
+                self.gv[..nw].copy_from_slice(&self.inputs);
+                self.gv[nw..].iter_mut().for_each(|s| *s = 0.0);
+                (StepStatus::Fallback, iterations)
+            }
+        };
+        backend.finished(&self.gv, &self.lambda);
+        clip_first_move(&limits, u_prev, u_out);
+        let (slack_max, active_rate_bounds, active_output_bounds) =
+            form.report(&self.gv, u_prev, &limits);
+        Ok(StepInfo {
+            status,
+            iterations,
+            solve_time_us: elapsed_us(start),
+            unconstrained_feasible: false,
+            active_bounds: self.qp.bounds().count_active(u_out),
+            rebuilt,
+            slack_max,
+            active_rate_bounds,
+            active_output_bounds,
         })
     }
 }

@@ -121,6 +121,10 @@ pub struct LastSolve<'a> {
     /// The answer came from the previous step's active set (an exact KKT point found before the
     /// solver was called; `solver_called` is then false).
     pub active_set_warm: bool,
+    /// With rate or output limits: the general form's answer `[w; ε]` (input sequence, then the
+    /// slacks), whose multipliers `multipliers` are over `[box; general]` rows
+    /// ([`GeneralForm`](crate::mpc::GeneralForm)); `None` for the input box alone.
+    pub general_solution: Option<&'a [f64]>,
 }
 
 /// A per-step MPC law.

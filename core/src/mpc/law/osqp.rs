@@ -6,7 +6,10 @@
 
 use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
 use super::{LastSolve, Law, StepInfo, StepStatus};
-use crate::mpc::{LimitsOverride, ConstrainedQp, Csc, LawError, QpVariables};
+use crate::lti::Mat;
+use crate::mpc::{
+    ConstrainedQp, Csc, GeneralForm, LawError, LimitsOverride, QpVariables, RowPolisher,
+};
 use osqp::{CscMatrix, Problem, Settings, Status};
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
@@ -118,6 +121,8 @@ struct OsqpBackend {
     recreated: usize,
     solver_time_s: f64,
     solver_status: &'static str,
+    /// OSQP on the general form (rate or output limits), if the QP has one.
+    general: Option<GeneralOsqp>,
 }
 
 impl std::fmt::Debug for OsqpLaw {
@@ -163,6 +168,7 @@ impl OsqpBackend {
             recreated: 0,
             solver_time_s: 0.0,
             solver_status: "",
+            general: None,
         })
     }
 
@@ -220,7 +226,213 @@ impl OsqpBackend {
     }
 }
 
+/// OSQP's limit for an infinite bound.
+const OSQP_INF: f64 = 1e30;
+
+/// The loosest tolerance OSQP is given on the general form (its answer is then polished).
+const GENERAL_EPS: f64 = 1e-6;
+
+/// OSQP on the general form: `A = [I; G]` with the limits `[lo; glo]`, `[hi; ghi]` (±∞ as OSQP's
+/// infinity), warm-started from the last answer shifted one step, its answer polished by the
+/// [`RowPolisher`] on the active set its multipliers show.
+struct GeneralOsqp {
+    problem: Problem,
+    p_pattern: Csc,
+    a_pattern: Csc,
+    shift: Vec<usize>,
+    l: Vec<f64>,
+    u: Vec<f64>,
+    x_last: Vec<f64>,
+    y_last: Vec<f64>,
+    x_warm: Vec<f64>,
+    y_warm: Vec<f64>,
+    have_previous: bool,
+    polisher: RowPolisher,
+}
+
+impl GeneralOsqp {
+    fn stacked(form: &GeneralForm) -> Mat {
+        let (nv, ng) = (form.nvars(), form.ngeneral());
+        let mut a = Mat::zeros(nv + ng, nv);
+        for i in 0..nv {
+            a[(i, i)] = 1.0;
+        }
+        a.view_mut((nv, 0), (ng, nv)).copy_from(&form.g);
+        a
+    }
+
+    fn new(form: &GeneralForm, settings: &OsqpSettings) -> Result<Self, LawError> {
+        let (nv, ng) = (form.nvars(), form.ngeneral());
+        let p_pattern = Csc::from_dense(&form.p, true);
+        let a_pattern = Csc::from_dense(&Self::stacked(form), false);
+        let mut me = Self {
+            problem: Self::problem(&p_pattern, &a_pattern, nv, settings)?,
+            p_pattern,
+            a_pattern,
+            shift: form.shift_map(),
+            l: vec![0.0; nv + ng],
+            u: vec![0.0; nv + ng],
+            x_last: vec![0.0; nv],
+            y_last: vec![0.0; nv + ng],
+            x_warm: vec![0.0; nv],
+            y_warm: vec![0.0; nv + ng],
+            have_previous: false,
+            polisher: RowPolisher::new(nv, ng),
+        };
+        me.fill_limits(form);
+        Ok(me)
+    }
+
+    fn problem(p: &Csc, a: &Csc, nv: usize, settings: &OsqpSettings) -> Result<Problem, LawError> {
+        let rows = a.rows;
+        // ADMM stalls near 1e-8 on the rate and output rows (measured on the quadrotor: 20 000
+        // iterations); it stops at 1e-6 here and the row polish makes the answer exact.
+        let settings = OsqpSettings {
+            eps_abs: settings.eps_abs.max(GENERAL_EPS),
+            eps_rel: settings.eps_rel.max(GENERAL_EPS),
+            ..settings.clone()
+        };
+        Problem::new(
+            borrowed(p),
+            &vec![0.0; nv],
+            borrowed(a),
+            &vec![-OSQP_INF; rows],
+            &vec![OSQP_INF; rows],
+            &settings.solver_settings()?,
+        )
+        .map_err(|e| solver_error(format!("setup failed: {e}")))
+    }
+
+    fn fill_limits(&mut self, form: &GeneralForm) {
+        let clamp = |v: f64| v.clamp(-OSQP_INF, OSQP_INF);
+        for (o, v) in self.l.iter_mut().zip(form.lo.iter().chain(&form.glo)) {
+            *o = clamp(*v);
+        }
+        for (o, v) in self.u.iter_mut().zip(form.hi.iter().chain(&form.ghi)) {
+            *o = clamp(*v);
+        }
+    }
+
+    /// New `P` and `G` (a schedule rebuild): same patterns updated in place, else a new problem.
+    fn refresh(&mut self, form: &GeneralForm, settings: &OsqpSettings) -> Result<bool, LawError> {
+        let mut pv = std::mem::take(&mut self.p_pattern.nzval);
+        let p_same = self.p_pattern.values_from_dense(&form.p, &mut pv);
+        self.p_pattern.nzval = pv;
+        let stacked = Self::stacked(form);
+        let mut av = std::mem::take(&mut self.a_pattern.nzval);
+        let a_same = self.a_pattern.values_from_dense(&stacked, &mut av);
+        self.a_pattern.nzval = av;
+        if p_same && a_same {
+            self.problem.update_P(borrowed(&self.p_pattern));
+            self.problem.update_A(borrowed(&self.a_pattern));
+            return Ok(false);
+        }
+        self.p_pattern = Csc::from_dense(&form.p, true);
+        self.a_pattern = Csc::from_dense(&stacked, false);
+        self.problem = Self::problem(&self.p_pattern, &self.a_pattern, form.nvars(), settings)?;
+        self.have_previous = false;
+        Ok(true)
+    }
+}
+
 impl QpBackend for OsqpBackend {
+    fn refresh_general(&mut self, form: &GeneralForm) -> Result<(), LawError> {
+        if let Some(g) = self.general.as_mut() {
+            if g.refresh(form, &self.settings)? {
+                self.recreated += 1;
+            }
+        }
+        Ok(())
+    }
+
+    fn solve_general(
+        &mut self,
+        form: &mut GeneralForm,
+        v: &mut [f64],
+        lambda: &mut [f64],
+    ) -> Result<Answer, LawError> {
+        if self.general.is_none() {
+            self.general = Some(GeneralOsqp::new(form, &self.settings)?);
+        }
+        let Some(g) = self.general.as_mut() else {
+            return Err(solver_error("no solver".into()));
+        };
+        g.fill_limits(form);
+        if self.settings.warm_start && g.have_previous {
+            let nv = form.nvars();
+            for (i, src) in g.shift.iter().enumerate() {
+                if i < nv {
+                    g.x_warm[i] = g.x_last[*src];
+                }
+                g.y_warm[i] = if *src != i || i >= nv {
+                    g.y_last[*src]
+                } else {
+                    0.0
+                };
+            }
+            if g.x_warm.iter().chain(&g.y_warm).all(|x| x.is_finite()) {
+                g.problem.warm_start(&g.x_warm, &g.y_warm);
+            }
+        }
+        g.problem.update_lin_cost(&form.c);
+        g.problem.update_bounds(&g.l, &g.u);
+        let status = g.problem.solve();
+        let iterations = status.iter();
+        self.solver_time_s = (status.solve_time() + status.polish_time()).as_secs_f64();
+        self.solver_status = status_name(&status);
+        // an iterate stopped by the iteration limit is kept only if its polish is exact
+        let (solution, must_polish) = match &status {
+            Status::Solved(s) | Status::SolvedInaccurate(s) => (Some(s.clone()), false),
+            Status::MaxIterationsReached(s) => (Some(s.clone()), true),
+            _ => (None, false),
+        };
+        let Some(s) = solution.filter(|s| s.x().iter().chain(s.y()).all(|x| x.is_finite())) else {
+            return Ok(Answer::Unusable { iterations });
+        };
+        v.copy_from_slice(s.x());
+        lambda.copy_from_slice(s.y());
+        // exact answer on the active set the multipliers show
+        // a row is taken as active where its multiplier has a sign and the iterate is close
+        // to that limit
+        let ymax = s.y().iter().fold(0f64, |a, y| a.max(y.abs()));
+        let nv = form.nvars();
+        let gx = &form.g * nalgebra::DVector::from_column_slice(s.x());
+        let side = g.polisher.side_mut();
+        for (i, (sd, y)) in side.iter_mut().zip(s.y()).enumerate() {
+            let (x, l, h) = if i < nv {
+                (s.x()[i], form.lo[i], form.hi[i])
+            } else {
+                (gx[i - nv], form.glo[i - nv], form.ghi[i - nv])
+            };
+            let near = |b: f64| (x - b).abs() <= 1e-5 * b.abs().max(1.0);
+            *sd = if *y > 1e-9 * ymax.max(1.0) && near(h) {
+                1
+            } else if *y < -1e-9 * ymax.max(1.0) && near(l) {
+                -1
+            } else {
+                0
+            };
+        }
+        if g.polisher.polish(
+            &form.p, &form.c, &form.lo, &form.hi, &form.g, &form.glo, &form.ghi, 4,
+        ) {
+            v.copy_from_slice(g.polisher.solution());
+            lambda.copy_from_slice(g.polisher.multipliers());
+            Ok(Answer::Solved {
+                status: StepStatus::Optimal,
+                iterations,
+            })
+        } else if must_polish {
+            Ok(Answer::Unusable { iterations })
+        } else {
+            // solved to the loosened tolerance only: reduced accuracy
+            Ok(Answer::Solved {
+                status: StepStatus::MaxIterations,
+                iterations,
+            })
+        }
+    }
+
     fn refresh_hessian(&mut self, qp: &ConstrainedQp) -> Result<(), LawError> {
         let p = qp.solver_hessian(self.settings.formulation);
         let mut values = std::mem::take(&mut self.p_pattern.nzval);
@@ -274,6 +486,18 @@ impl QpBackend for OsqpBackend {
 
     /// Keep the planned sequence and multipliers for the next warm start.
     fn finished(&mut self, inputs: &[f64], multipliers: &[f64]) {
+        if let Some(g) = self.general.as_mut() {
+            if inputs.len() == g.x_last.len() && multipliers.len() == g.y_last.len() {
+                g.x_last.copy_from_slice(inputs);
+                g.y_last.copy_from_slice(multipliers);
+                g.have_previous = true;
+                return;
+            }
+        }
+        if inputs.len() != self.prev_inputs.len() || multipliers.len() != self.y_last.len() {
+            // the general form's first answer (before its solver exists): nothing to keep
+            return;
+        }
         self.prev_inputs.copy_from_slice(inputs);
         self.y_last.copy_from_slice(multipliers);
         self.have_previous = true;
@@ -281,6 +505,9 @@ impl QpBackend for OsqpBackend {
 
     fn aborted(&mut self) {
         self.have_previous = false;
+        if let Some(g) = self.general.as_mut() {
+            g.have_previous = false;
+        }
     }
 
     fn solver_time_us(&self) -> f64 {
@@ -296,7 +523,7 @@ impl OsqpLaw {
     /// Build the law: OSQP is set up (and its KKT matrix factored) once here and kept.
     pub fn new(qp: ConstrainedQp, settings: OsqpSettings) -> Result<Self, LawError> {
         let backend = OsqpBackend::new(&qp, settings)?;
-        let driver = QpDriver::new(qp, backend.settings.formulation, backend.settings.shortcut);
+        let driver = QpDriver::new(qp, backend.settings.formulation, backend.settings.shortcut)?;
         Ok(Self { driver, backend })
     }
 

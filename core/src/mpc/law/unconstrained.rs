@@ -1,7 +1,7 @@
 //! The unconstrained law: the precomputed first-move gains, no QP solver.
 
 use super::{elapsed_us, Law, StepInfo, StepStatus};
-use crate::mpc::{LimitsOverride, ConstrainedQp, LawError};
+use crate::mpc::{ConstrainedQp, LawError, LimitsOverride};
 use std::time::Instant;
 
 /// The unconstrained law: `u(k)` from the precomputed first-move gains (eq. 6 / eq. 14–16 without
