@@ -1,4 +1,4 @@
-//! The limits of the constrained MPC step beyond the input box (docs/method.md §15): rate limits
+//! The limits of the constrained MPC step beyond the input box (docs/method.md §16): rate limits
 //! on `Δu(k+i)`, output limits on the predicted controlled outputs `z(k+i)`, hard or softened by a
 //! slack, and the per-step override of any of them.
 

@@ -213,7 +213,7 @@ impl ConstrainedQp {
         Ok(self)
     }
 
-    /// Add rate and output limits to the input box (docs/method.md §15): from now on the QP has
+    /// Add rate and output limits to the input box (docs/method.md §16): from now on the QP has
     /// their rows (and one slack variable per softened output limit).
     pub fn with_limits(
         mut self,

@@ -1,5 +1,5 @@
 //! The general form of the constrained step when there are rate or output limits
-//! (docs/method.md §15): `min ½ vᵀ P v + cᵀ v` s.t. `lo ≤ v ≤ hi` (box rows) and
+//! (docs/method.md §16): `min ½ vᵀ P v + cᵀ v` s.t. `lo ≤ v ≤ hi` (box rows) and
 //! `glo ≤ G v ≤ ghi` (general rows), in the variables `v = [w; ε]`: the input sequence
 //! `w = [u(k); …; u(k+N−1)]` (the [`QpVariables::Inputs`](super::QpVariables) form, an exact change
 //! of variables of the condensed problem) and one slack per softened output limit.
@@ -259,8 +259,10 @@ impl GeneralForm {
     /// `G v` into the work buffer and whether `v` satisfies every box and general row within
     /// `tol·max(1, |limit|)`.
     pub fn feasible(&mut self, v: &[f64], tol: f64) -> bool {
+        // (an infinite limit admits everything: no `0·∞`)
         let within = |x: f64, l: f64, h: f64| {
-            x >= l - tol * l.abs().max(1.0) && x <= h + tol * h.abs().max(1.0)
+            (l == f64::NEG_INFINITY || x >= l - tol * l.abs().max(1.0))
+                && (h == f64::INFINITY || x <= h + tol * h.abs().max(1.0))
         };
         if !v
             .iter()

@@ -172,10 +172,10 @@ pub struct TuningSpec {
     pub estimate: EstimateForm,
     /// Input bounds of the constrained form (build them with [`super::input_bounds`]).
     pub bounds: InputBounds,
-    /// Rate limits on `Δu` of the constrained form (docs/method.md §15); `None` = none.
+    /// Rate limits on `Δu` of the constrained form (docs/method.md §16); `None` = none.
     #[serde(default)]
     pub rate_bounds: Option<RateBounds>,
-    /// Limits on the predicted controlled outputs, hard or soft (docs/method.md §15); `None` = none.
+    /// Limits on the predicted controlled outputs, hard or soft (docs/method.md §16); `None` = none.
     #[serde(default)]
     pub output_bounds: Option<OutputBounds>,
 }

@@ -1,4 +1,4 @@
-//! Rate and output limits (the constraints issue; docs/method.md §15) on the quadrotor in closed
+//! Rate and output limits (the constraints issue; docs/method.md §16) on the quadrotor in closed
 //! loop (docs/quadrotor.md, illustrative numbers; true plant, aggressive waypoint reference):
 //! every answer of the general form is a KKT point to 1e-8 with the hard limits held to 1e-9,
 //! Clarabel and OSQP agree, inactive limits change nothing, an infeasible hard output limit

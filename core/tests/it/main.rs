@@ -10,6 +10,7 @@ mod qp_support;
 mod freq_fixtures;
 mod hardening;
 mod limits;
+mod limits_fixture;
 mod loopshape_fixtures;
 mod mpc_alloc;
 mod mpc_fixtures;

@@ -312,7 +312,7 @@ impl QpDriver {
     }
 
     /// The step of a QP with rate or output limits, after the schedule (module documentation;
-    /// docs/method.md §15).
+    /// docs/method.md §16).
     fn step_general<B: QpBackend>(
         &mut self,
         backend: &mut B,
