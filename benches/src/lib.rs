@@ -12,7 +12,7 @@ use ltrmpc::mpc::Law;
 use ltrmpc::qp_sequence::{record_tracking_with, LoopStep, Recording};
 use ltrmpc::quadrotor;
 use ltrmpc::reference::{quadrotor_reference, ReferenceSpec, StepChange};
-use ltrmpc::session::SolverKind;
+use ltrmpc::session::{Prepared, Session, SolverKind};
 use ltrmpc::sim::{quadrotor_truth, TruePlant};
 use ltrmpc::study::TrackingParams;
 use ltrmpc::tuning::{
@@ -237,4 +237,56 @@ pub fn random_case(n: usize, horizon: usize) -> (Plant, Arc<TunedController>, Re
     let params = TrackingParams::new(random_truth(&plant), random_reference(&plant));
     let rec = record(&ctrl, &params, &format!("random plant n = {n}"));
     (plant, ctrl, rec)
+}
+
+/// The quadrotor controller of the limits benchmark and fixture: N = `horizon`, scheduled B,
+/// rate limits ±0.15 per sample, a soft position limit ±1.6 m (weight 50) on output 0.
+pub fn quadrotor_limits_controller(horizon: usize) -> Arc<TunedController> {
+    let mut spec = quadrotor_spec(horizon);
+    spec.rate_bounds = Some(ltrmpc::mpc::RateBounds::symmetric(2, 0.15).expect("rate"));
+    spec.output_bounds = Some(
+        ltrmpc::mpc::OutputBounds::new(
+            vec![-1.6, f64::NEG_INFINITY],
+            vec![1.6, f64::INFINITY],
+            vec![50.0, 0.0],
+            0,
+            0,
+        )
+        .expect("output"),
+    );
+    Arc::new(tuning::tune_without_sweep(&quadrotor::plant(), &spec).expect("quadrotor tunes"))
+}
+
+/// The tracking study's closed loop (true plant, the reference's whole duration, preview) with
+/// `solver` in the loop, recorded step by step as the laws' inputs (no QP sequence: this works
+/// for every limit, rate and output rows included). `solver_called` here marks the steps that
+/// needed the QP (the unconstrained shortcut did not apply).
+pub fn record_loop(
+    ctrl: &Arc<TunedController>,
+    params: &TrackingParams,
+    solver: SolverKind,
+) -> Vec<LoopStep> {
+    let ts = ctrl.spec.sample_time;
+    let n = ctrl.spec.horizon;
+    let reference = ltrmpc::reference::Reference::build(&params.reference, ts).expect("reference");
+    let mut sim = ltrmpc::sim::Simulator::new(&params.truth, ts).expect("sim");
+    let prep = Arc::new(Prepared::new(Arc::clone(ctrl)).expect("prepared"));
+    let mut session = Session::open(prep, solver, &[], &[]).expect("session");
+    let steps = (reference.duration() / ts).floor() as usize + 1;
+    let (mut out, mut r, mut u_prev) = (Vec::with_capacity(steps), Vec::new(), vec![0.0; 2]);
+    for k in 0..steps {
+        let y = sim.measure();
+        reference.preview_into(k, n, &mut r);
+        let o = session.step(k as u64 + 1, &y, &r, None).expect("step");
+        out.push(LoopStep {
+            x: session.mpc_state().to_vec(),
+            u_prev: u_prev.clone(),
+            reference: r.clone(),
+            u: o.u.clone(),
+            solver_called: !o.unconstrained_feasible,
+        });
+        sim.advance(&o.u).expect("advance");
+        u_prev.clone_from(&o.u);
+    }
+    out
 }
