@@ -398,7 +398,7 @@ pub struct LoadArgs {
     /// precomputed law alone, so the run measures the service rather than the numerics).
     #[arg(long, conflicts_with = "controller")]
     pub no_schedule: bool,
-    /// Solver: ls, clarabel or osqp.
+    /// Solver: ls, clipped, clarabel or osqp.
     #[arg(long, default_value = "ls")]
     pub solver: String,
     /// Steps in flight per stream (1 = lock-step, as a control loop).
@@ -414,9 +414,14 @@ pub struct LoadArgs {
 pub async fn run_cli(client: Client, args: &LoadArgs) -> Result<(), String> {
     let solver = match args.solver.as_str() {
         "ls" => pb::Solver::UnconstrainedLs,
+        "clipped" => pb::Solver::UnconstrainedClipped,
         "clarabel" => pb::Solver::ClarabelQp,
         "osqp" => pb::Solver::OsqpQp,
-        other => return Err(format!("--solver: unknown {other:?} (ls, clarabel, osqp)")),
+        other => {
+            return Err(format!(
+                "--solver: unknown {other:?} (ls, clipped, clarabel, osqp)"
+            ))
+        }
     };
     let id = match &args.controller {
         Some(id) => id.clone(),

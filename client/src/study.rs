@@ -32,9 +32,12 @@ pub enum StudyCliError {
 /// A solver of the tracking study.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum SolverArg {
-    /// The unconstrained least-squares law.
+    /// The unconstrained least-squares law, unclipped (the naive baseline).
     #[value(alias = "unconstrained_ls", alias = "ls")]
     Unconstrained,
+    /// The least-squares law clipped to the input and rate limits (the fair baseline).
+    #[value(alias = "unconstrained_clipped", alias = "clipped")]
+    Clipped,
     /// The Clarabel QP with the input bounds.
     #[value(alias = "clarabel_qp")]
     Clarabel,
@@ -47,6 +50,7 @@ impl SolverArg {
     fn to_pb(self) -> pb::Solver {
         match self {
             SolverArg::Unconstrained => pb::Solver::UnconstrainedLs,
+            SolverArg::Clipped => pb::Solver::UnconstrainedClipped,
             SolverArg::Clarabel => pb::Solver::ClarabelQp,
             SolverArg::Osqp => pb::Solver::OsqpQp,
         }
@@ -108,7 +112,8 @@ pub enum StudyCommand {
     Tracking {
         #[command(flatten)]
         plant: PlantArgs,
-        /// Solvers compared, comma-separated (default: unconstrained,clarabel).
+        /// Solvers compared, comma-separated: unconstrained, clipped, clarabel, osqp (default:
+        /// unconstrained,clarabel).
         #[arg(long, value_delimiter = ',')]
         solvers: Vec<SolverArg>,
         /// Hold r(k) instead of feeding the N-sample preview.

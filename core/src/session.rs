@@ -2,8 +2,8 @@
 //! No gRPC here; `service` maps requests onto [`Session::step`].
 //!
 //! Per step, with `ξ = x̂(k|k−1)`: `e = y − C ξ`; the MPC sees `x̂ = ξ + M e` (filtered) or `ξ`
-//! (predicted); the law (unconstrained first-move gains, or the Clarabel/OSQP QP with the input
-//! bounds) gives `u(k)`; then `ξ ← A ξ + B(u(k−1)) u(k) + L e` (eq. 8, with the scheduled input
+//! (predicted); the law (unconstrained first-move gains, plain or clipped to the limits, or the
+//! Clarabel/OSQP QP with the limits) gives `u(k)`; then `ξ ← A ξ + B(u(k−1)) u(k) + L e` (eq. 8, with the scheduled input
 //! gain of Sec. 4.2 when the plant has one). The QP data are prepared once per controller; a
 //! solver is set up the first time a session uses it and kept.
 
@@ -22,8 +22,12 @@ use crate::tuning::TunedController;
 /// Which per-step law computes u.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SolverKind {
-    /// The unconstrained least-squares law (precomputed first-move gains).
+    /// The unconstrained least-squares law (precomputed first-move gains), unclipped: the naive
+    /// baseline whose observer and `u(k−1)` see the commanded input (windup).
     UnconstrainedLs,
+    /// The least-squares law clipped to the input bounds and the rate limits of `Δu(k)`: the
+    /// observer and `u(k−1)` see the clipped input (the fair baseline).
+    UnconstrainedClipped,
     /// The constrained QP by Clarabel.
     ClarabelQp,
     /// The constrained QP by OSQP (feature `osqp`).
@@ -117,7 +121,10 @@ fn constrained_qp(ctrl: &TunedController) -> Result<ConstrainedQp, LawError> {
     // The controller's law is the nominal condensed problem of this model and form.
     let qp =
         ConstrainedQp::from_condensed(model, form, ctrl.spec.horizon, bounds, ctrl.law.clone())?
-            .with_limits(ctrl.spec.rate_bounds.clone(), ctrl.spec.output_bounds.clone())?;
+            .with_limits(
+                ctrl.spec.rate_bounds.clone(),
+                ctrl.spec.output_bounds.clone(),
+            )?;
     if ctrl.plant.input_gain.is_empty() {
         Ok(qp)
     } else {
@@ -194,8 +201,8 @@ pub struct Session {
     estimator: Estimator,
     next_sequence: u64,
     last_used: Instant,
-    /// Laws by solver, set up on first use: unconstrained, Clarabel, OSQP.
-    laws: [Option<Box<dyn Law + Send>>; 3],
+    /// Laws by solver, set up on first use: unconstrained, Clarabel, OSQP, clipped.
+    laws: [Option<Box<dyn Law + Send>>; 4],
     /// The last answered input, kept while a step replaces it by the applied one (to restore it
     /// if that step fails).
     answered: Vec<f64>,
@@ -217,6 +224,7 @@ fn law_index(kind: SolverKind) -> usize {
         SolverKind::UnconstrainedLs => 0,
         SolverKind::ClarabelQp => 1,
         SolverKind::OsqpQp => 2,
+        SolverKind::UnconstrainedClipped => 3,
     }
 }
 
@@ -224,6 +232,7 @@ fn make_law(kind: SolverKind, qp: &ConstrainedQp) -> Result<Box<dyn Law + Send>,
     let qp = qp.clone();
     match kind {
         SolverKind::UnconstrainedLs => Ok(Box::new(UnconstrainedLaw::new(qp, false))),
+        SolverKind::UnconstrainedClipped => Ok(Box::new(UnconstrainedLaw::new(qp, true))),
         SolverKind::ClarabelQp => ClarabelLaw::new(qp, ClarabelSettings::default())
             .map(|l| Box::new(l) as Box<dyn Law + Send>)
             .map_err(|e| SessionError::Numerical(e.to_string())),
@@ -293,7 +302,7 @@ impl Session {
             estimator,
             next_sequence: 1,
             last_used: Instant::now(),
-            laws: [None, None, None],
+            laws: [None, None, None, None],
             answered: vec![0.0; nu],
             pending_limits: None,
         })
@@ -399,10 +408,7 @@ impl Session {
         } = options;
         if let Some(l) = limits {
             // checked up front, so a misfit changes nothing
-            self.prep
-                .qp
-                .resolve_limits(Some(l))
-                .map_err(limits_error)?;
+            self.prep.qp.resolve_limits(Some(l)).map_err(limits_error)?;
         }
         self.pending_limits = limits.cloned();
         if sequence != self.next_sequence {
@@ -521,7 +527,9 @@ impl Session {
 /// A refused limits override as the field error it is.
 fn limits_error(e: LawError) -> SessionError {
     match e {
-        LawError::Override { field, reason } => SessionError::Invalid(FieldError::new(field, reason)),
+        LawError::Override { field, reason } => {
+            SessionError::Invalid(FieldError::new(field, reason))
+        }
         other => SessionError::Invalid(FieldError::new("bounds", other.to_string())),
     }
 }

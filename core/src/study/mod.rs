@@ -107,10 +107,11 @@ pub(super) fn report(progress: Progress<'_>, fraction: f64, stage: &str) -> Resu
     }
 }
 
-/// The API name of a solver (`unconstrained_ls`, `clarabel_qp`, `osqp_qp`).
+/// The API name of a solver (`unconstrained_ls`, `unconstrained_clipped`, `clarabel_qp`, `osqp_qp`).
 pub fn solver_name(s: SolverKind) -> &'static str {
     match s {
         SolverKind::UnconstrainedLs => "unconstrained_ls",
+        SolverKind::UnconstrainedClipped => "unconstrained_clipped",
         SolverKind::ClarabelQp => "clarabel_qp",
         SolverKind::OsqpQp => "osqp_qp",
     }
@@ -120,11 +121,15 @@ pub fn solver_name(s: SolverKind) -> &'static str {
 pub fn parse_solver(field: &str, name: &str) -> Result<SolverKind, StudyError> {
     match name {
         "unconstrained_ls" => Ok(SolverKind::UnconstrainedLs),
+        "unconstrained_clipped" => Ok(SolverKind::UnconstrainedClipped),
         "clarabel_qp" => Ok(SolverKind::ClarabelQp),
         "osqp_qp" => Ok(SolverKind::OsqpQp),
         other => Err(invalid(
             field,
-            format!("unknown solver {other:?} (expected unconstrained_ls, clarabel_qp or osqp_qp)"),
+            format!(
+                "unknown solver {other:?} (expected unconstrained_ls, unconstrained_clipped, \
+                 clarabel_qp or osqp_qp)"
+            ),
         )),
     }
 }

@@ -4,6 +4,7 @@
 
 mod alloc_count;
 mod applied_input;
+mod clipped;
 mod common;
 mod qp_support;
 

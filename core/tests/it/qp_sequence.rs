@@ -229,7 +229,7 @@ fn only_qp_laws_keep_a_qp_record() {
     let last = clar.last_solve().unwrap();
     assert!(out.info.unconstrained_feasible && !last.solver_called);
     assert!(last.solver_time_us.is_none() && last.solver_status.is_none());
-    // the unconstrained law cannot be recorded
+    // neither unconstrained law can be recorded
     assert_eq!(
         field_of(
             record_tracking(controller(), &params(1.0), SolverKind::UnconstrainedLs, "x")
@@ -237,6 +237,20 @@ fn only_qp_laws_keep_a_qp_record() {
         ),
         "solver"
     );
+    let clipped = record_tracking(
+        controller(),
+        &params(1.0),
+        SolverKind::UnconstrainedClipped,
+        "x",
+    )
+    .unwrap_err();
+    assert!(
+        clipped
+            .to_string()
+            .contains("unconstrained_clipped is not a QP solver"),
+        "{clipped}"
+    );
+    assert_eq!(field_of(clipped), "solver");
     let mut p = params(1.0);
     p.duration = Some(-1.0);
     assert_eq!(

@@ -29,6 +29,7 @@ fn solver_bit(kind: SolverKind) -> u8 {
         SolverKind::UnconstrainedLs => 1,
         SolverKind::ClarabelQp => 2,
         SolverKind::OsqpQp => 4,
+        SolverKind::UnconstrainedClipped => 8,
     }
 }
 

@@ -20,6 +20,7 @@ pub(super) fn solver_from(v: i32, field: &str) -> Result<Option<SolverKind>, Sta
         Ok(pb::Solver::UnconstrainedLs) => Ok(Some(SolverKind::UnconstrainedLs)),
         Ok(pb::Solver::ClarabelQp) => Ok(Some(SolverKind::ClarabelQp)),
         Ok(pb::Solver::OsqpQp) => Ok(Some(SolverKind::OsqpQp)),
+        Ok(pb::Solver::UnconstrainedClipped) => Ok(Some(SolverKind::UnconstrainedClipped)),
         Err(_) => Err(convert::invalid(field, format!("unknown solver {v}"))),
     }
 }
@@ -44,6 +45,14 @@ pub(super) fn step_response(out: StepOutput) -> pb::StepResponse {
     }
 }
 
+/// Whether `solver` solves a QP per step (the two unconstrained laws do not).
+pub(super) fn is_qp(solver: SolverKind) -> bool {
+    match solver {
+        SolverKind::UnconstrainedLs | SolverKind::UnconstrainedClipped => false,
+        SolverKind::ClarabelQp | SolverKind::OsqpQp => true,
+    }
+}
+
 /// A QP solver on a controller larger than `max_qp_decision_variables` is refused.
 pub(super) fn check_qp_size(
     ctrl: &tuning::TunedController,
@@ -51,12 +60,12 @@ pub(super) fn check_qp_size(
     limits: &Limits,
 ) -> Result<(), Status> {
     let n = ctrl.spec.horizon.saturating_mul(ctrl.plant.b.ncols());
-    if solver != SolverKind::UnconstrainedLs && n > limits.max_qp_decision_variables {
+    if is_qp(solver) && n > limits.max_qp_decision_variables {
         return Err(convert::invalid(
             "solver",
             format!(
                 "this controller has N·m = {n} decision variables, over the limit of {} for a QP \
-                 solver; use SOLVER_UNCONSTRAINED_LS",
+                 solver; use SOLVER_UNCONSTRAINED_LS or SOLVER_UNCONSTRAINED_CLIPPED",
                 limits.max_qp_decision_variables
             ),
         ));
@@ -72,7 +81,7 @@ pub(super) fn solver_bytes(ctrl: &tuning::TunedController, solver: SolverKind) -
         plant.b.ncols(),
         plant.c_control.nrows().max(plant.c_meas.nrows()),
         ctrl.spec.horizon,
-        solver != SolverKind::UnconstrainedLs,
+        is_qp(solver),
     )
 }
 
@@ -92,7 +101,7 @@ pub(super) struct StepContext {
     pub(super) limits: Limits,
 }
 
-/// How one step runs: the unconstrained law in place (microseconds), a QP solver on the blocking
+/// How one step runs: an unconstrained law in place (microseconds), a QP solver on the blocking
 /// pool (tens of milliseconds at the QP size limit: too long for an async worker).
 pub(super) enum StepRun {
     /// Answered in place.
@@ -154,7 +163,7 @@ impl StepContext {
                 .unwrap_or_else(|p| p.into_inner())
                 .solver(),
         };
-        if kind == SolverKind::UnconstrainedLs {
+        if !is_qp(kind) {
             return StepRun::Done(self.step_entry(&entry, &req));
         }
         let ctx = self.clone();

@@ -162,5 +162,6 @@ fn solver_pb(s: SolverKind) -> pb::Solver {
         SolverKind::UnconstrainedLs => pb::Solver::UnconstrainedLs,
         SolverKind::ClarabelQp => pb::Solver::ClarabelQp,
         SolverKind::OsqpQp => pb::Solver::OsqpQp,
+        SolverKind::UnconstrainedClipped => pb::Solver::UnconstrainedClipped,
     }
 }
