@@ -17,6 +17,7 @@ use ltrmpc_tests::{quadrotor_request, TestServer};
 fn request(sid: &str, k: u64, solver: pb::Solver) -> pb::StepRequest {
     pb::StepRequest {
         applied_input: Vec::new(),
+        bounds: None,
         session_id: sid.to_string(),
         sequence: k,
         y_measured: vec![0.01 * (k as f64).sin(), 0.0, 0.0, 0.0],

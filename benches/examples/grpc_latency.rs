@@ -41,6 +41,7 @@ struct Args {
 fn request(sid: &str, k: u64) -> pb::StepRequest {
     pb::StepRequest {
         applied_input: Vec::new(),
+        bounds: None,
         session_id: sid.to_string(),
         sequence: k,
         y_measured: vec![0.01 * (k as f64).sin(), 0.0, 0.0, 0.0],

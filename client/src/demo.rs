@@ -238,6 +238,7 @@ async fn round_trip(
     for k in 1..=ROUND_TRIP_STEPS as u64 {
         let req = pb::StepRequest {
             applied_input: Vec::new(),
+            bounds: None,
             session_id: sid.clone(),
             sequence: k,
             y_measured: vec![0.0; 4],

@@ -93,6 +93,12 @@ pub struct SpecFile {
     /// Input bounds (default ±1).
     #[serde(default)]
     pub bounds: Option<BoundsFile>,
+    /// Rate limits on Δu (absent = none).
+    #[serde(default)]
+    pub rate_bounds: Option<RateBoundsFile>,
+    /// Limits on the predicted controlled outputs (absent = none).
+    #[serde(default)]
+    pub output_bounds: Option<OutputBoundsFile>,
 }
 
 /// `[spec.observer]`: exactly one of the tables.
@@ -147,6 +153,80 @@ pub struct BoundsFile {
     pub lower: Vec<f64>,
     /// Upper bounds.
     pub upper: Vec<f64>,
+}
+
+/// `[spec.rate_bounds]`: per input, `lower ≤ Δu ≤ upper` per sample. An entry `null` (JSON) or
+/// `-inf`/`inf` (TOML), or a list left out, is unbounded.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RateBoundsFile {
+    /// Lower limits (≤ 0), one per input.
+    #[serde(default)]
+    pub lower: Vec<Option<f64>>,
+    /// Upper limits (≥ 0), one per input.
+    #[serde(default)]
+    pub upper: Vec<Option<f64>>,
+}
+
+/// `[spec.output_bounds]`: per controlled output, `lower ≤ z(k+i) ≤ upper` for `i` in
+/// `first_step..=last_step`. Unbounded entries as in [`RateBoundsFile`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputBoundsFile {
+    /// Lower limits, one per controlled output.
+    #[serde(default)]
+    pub lower: Vec<Option<f64>>,
+    /// Upper limits, one per controlled output.
+    #[serde(default)]
+    pub upper: Vec<Option<f64>>,
+    /// Soft weights, one per controlled output (0 = hard; absent = all hard).
+    #[serde(default)]
+    pub soft_weight: Vec<f64>,
+    /// First prediction step limited, 1-based (absent or 0 = 1).
+    #[serde(default)]
+    pub first_step: u32,
+    /// Last prediction step limited, 1-based (absent or 0 = N).
+    #[serde(default)]
+    pub last_step: u32,
+}
+
+/// Lower and upper limit lists of a file as proto lists: `None` is `−∞` resp. `+∞`, and a list
+/// left out while the other is given is unbounded on that side.
+fn limit_lists(lower: &[Option<f64>], upper: &[Option<f64>]) -> (Vec<f64>, Vec<f64>) {
+    let side = |v: &[Option<f64>], fill: f64, n: usize| -> Vec<f64> {
+        if v.is_empty() {
+            vec![fill; n]
+        } else {
+            v.iter().map(|x| x.unwrap_or(fill)).collect()
+        }
+    };
+    let n = lower.len().max(upper.len());
+    (
+        side(lower, f64::NEG_INFINITY, n),
+        side(upper, f64::INFINITY, n),
+    )
+}
+
+impl RateBoundsFile {
+    /// The proto message.
+    pub fn to_proto(&self) -> pb::InputRateBounds {
+        let (lower, upper) = limit_lists(&self.lower, &self.upper);
+        pb::InputRateBounds { lower, upper }
+    }
+}
+
+impl OutputBoundsFile {
+    /// The proto message.
+    pub fn to_proto(&self) -> pb::OutputBounds {
+        let (lower, upper) = limit_lists(&self.lower, &self.upper);
+        pb::OutputBounds {
+            lower,
+            upper,
+            soft_weight: self.soft_weight.clone(),
+            first_step: self.first_step,
+            last_step: self.last_step,
+        }
+    }
 }
 
 /// Rows as a proto matrix; ragged rows are an error naming the field.
@@ -306,6 +386,8 @@ impl TuneFile {
                 lower: b.lower.clone(),
                 upper: b.upper.clone(),
             }),
+            rate_bounds: s.rate_bounds.as_ref().map(RateBoundsFile::to_proto),
+            output_bounds: s.output_bounds.as_ref().map(OutputBoundsFile::to_proto),
         };
         Ok(pb::TuneRequest {
             plant: Some(plant),

@@ -162,6 +162,7 @@ async fn probe(client: &mut Client, cfg: &LoadConfig) -> Result<Shape, LoadError
         let r = client
             .step(pb::StepRequest {
                 applied_input: Vec::new(),
+                bounds: None,
                 session_id: sid.clone(),
                 sequence: 1,
                 y_measured: vec![0.0; l],
@@ -244,6 +245,7 @@ async fn run_session(
             }
             let req = pb::StepRequest {
                 applied_input: Vec::new(),
+                bounds: None,
                 session_id: sid2.clone(),
                 sequence: k,
                 y_measured: measurement(s, k, shape.l),

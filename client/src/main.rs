@@ -248,6 +248,7 @@ async fn run(cli: Cli) -> Result<(), String> {
                     reference: reference.clone(),
                     solver: pb::Solver::Unspecified as i32,
                     applied_input: Vec::new(),
+                    bounds: None,
                 })
                 .await
                 .map_err(|e| e.to_string())?;

@@ -32,6 +32,7 @@ fuzz_target!(|data: &[u8]| {
                 reference: vec![0.1, 0.2],
                 solver: 0,
                 applied_input: Vec::new(),
+                bounds: None,
             };
             check("step", &h.svc.step(Request::new(step)).await);
             let close = pb::CloseSessionRequest { session_id: sid };

@@ -124,6 +124,8 @@ pub fn quadrotor_request(preset: pb::WeightPreset) -> pb::TuneRequest {
             formulation: pb::Formulation::Unspecified as i32,
             estimate: pb::EstimateForm::Unspecified as i32,
             bounds: None,
+            rate_bounds: None,
+            output_bounds: None,
         }),
     }
 }

@@ -7,6 +7,7 @@
 
 pub mod analysis;
 pub mod discretize;
+mod limits_serde;
 pub mod observer;
 pub mod types;
 mod validate;
@@ -28,7 +29,7 @@ pub use crate::error::MAX_MAGNITUDE;
 pub use analysis::{DiskMargin, LoopSweep};
 pub use observer::{DiscreteObserver, LoopShapedJ};
 pub use types::*;
-pub use validate::{input_bounds, validate};
+pub use validate::{input_bounds, input_bounds_at, output_bounds, rate_bounds, validate};
 
 /// Why a tuning request was refused, in the terms a control engineer uses.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -172,10 +172,20 @@ pub struct TuningSpec {
     pub estimate: EstimateForm,
     /// Input bounds of the constrained form (build them with [`super::input_bounds`]).
     pub bounds: InputBounds,
-    /// Rate limits on `Δu` of the constrained form (docs/method.md §15); `None` = none.
-    #[serde(default)]
+    /// Rate limits on `Δu` of the constrained form (docs/method.md §15); `None` = none. Check
+    /// them with [`super::rate_bounds`].
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        with = "super::limits_serde::rate"
+    )]
     pub rate_bounds: Option<RateBounds>,
-    /// Limits on the predicted controlled outputs, hard or soft (docs/method.md §15); `None` = none.
-    #[serde(default)]
+    /// Limits on the predicted controlled outputs, hard or soft (docs/method.md §15); `None` =
+    /// none. Check them with [`super::output_bounds`].
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        with = "super::limits_serde::output"
+    )]
     pub output_bounds: Option<OutputBounds>,
 }

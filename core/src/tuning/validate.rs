@@ -3,7 +3,7 @@
 use super::types::{ObserverSpec, Plant, TuningSpec, WeightPreset};
 use crate::error::{check_rho, FieldError, MAX_MAGNITUDE};
 use crate::lti::Mat;
-use crate::mpc::InputBounds;
+use crate::mpc::{InputBounds, OutputBounds, RateBounds};
 
 /// Every entry of `m` finite and within ±[`MAX_MAGNITUDE`]; the error names the field and entry.
 pub(crate) fn finite(field: &str, m: &Mat) -> Result<(), FieldError> {
@@ -52,11 +52,16 @@ fn shape(field: &str, m: &Mat, rows: usize, cols: usize) -> Result<(), FieldErro
 }
 
 /// The rule for input bounds (docs/method.md §4): one finite pair per input, lower below upper;
-/// errors name `bounds` / `bounds[i]`.
-fn check_bounds(lower: &[f64], upper: &[f64], ninputs: usize) -> Result<(), FieldError> {
+/// errors name `field` / `field[i]`.
+fn check_bounds(
+    field: &str,
+    lower: &[f64],
+    upper: &[f64],
+    ninputs: usize,
+) -> Result<(), FieldError> {
     if lower.len() != ninputs || upper.len() != ninputs {
         return Err(FieldError::new(
-            "bounds",
+            field,
             format!(
                 "one lower and one upper bound per input: expected {ninputs} each, got {} and {}",
                 lower.len(),
@@ -64,8 +69,9 @@ fn check_bounds(lower: &[f64], upper: &[f64], ninputs: usize) -> Result<(), Fiel
             ),
         ));
     }
+    let base = field;
     for (i, (&lo, &hi)) in lower.iter().zip(upper).enumerate() {
-        let field = format!("bounds[{i}]");
+        let field = format!("{base}[{i}]");
         if lo.is_nan() || hi.is_nan() {
             return Err(FieldError::new(field, "NaN bound"));
         }
@@ -104,8 +110,184 @@ pub fn input_bounds(
     upper: Vec<f64>,
     ninputs: usize,
 ) -> Result<InputBounds, FieldError> {
-    check_bounds(&lower, &upper, ninputs)?;
-    InputBounds::new(lower, upper).map_err(|e| FieldError::new("bounds", e.to_string()))
+    input_bounds_at("bounds", lower, upper, ninputs)
+}
+
+/// [`input_bounds`] with the errors naming `field` / `field[i]` (e.g. `bounds.input` of a step).
+pub fn input_bounds_at(
+    field: &str,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    ninputs: usize,
+) -> Result<InputBounds, FieldError> {
+    check_bounds(field, &lower, &upper, ninputs)?;
+    InputBounds::new(lower, upper).map_err(|e| FieldError::new(field, e.to_string()))
+}
+
+/// A limit the numerics take: not NaN, and `±∞` or finite within ±[`MAX_MAGNITUDE`].
+fn check_limit(field: &str, lo: f64, hi: f64) -> Result<(), FieldError> {
+    if lo.is_nan() || hi.is_nan() {
+        return Err(FieldError::new(field, "NaN limit"));
+    }
+    let huge = |v: f64| v.is_finite() && v.abs() > MAX_MAGNITUDE;
+    if huge(lo) || huge(hi) {
+        return Err(FieldError::new(
+            field,
+            format!("limits must be ±inf or within ±{MAX_MAGNITUDE:e}, got [{lo:e}, {hi:e}]"),
+        ));
+    }
+    Ok(())
+}
+
+/// One lower and one upper limit per item: `n` each.
+fn check_lengths(
+    field: &str,
+    what: &str,
+    lower: &[f64],
+    upper: &[f64],
+    n: usize,
+) -> Result<(), FieldError> {
+    if lower.len() == n && upper.len() == n {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            field,
+            format!(
+                "one lower and one upper limit per {what}: expected {n} each, got {} and {}",
+                lower.len(),
+                upper.len()
+            ),
+        ))
+    }
+}
+
+/// The rule for rate limits (docs/method.md §14): one pair per input, not NaN, `±∞` or within
+/// ±[`MAX_MAGNITUDE`], `lower ≤ 0 ≤ upper`, `lower < upper`; errors name `field` / `field[i]`.
+fn check_rate(field: &str, lower: &[f64], upper: &[f64], ninputs: usize) -> Result<(), FieldError> {
+    check_lengths(field, "input", lower, upper, ninputs)?;
+    for (i, (&lo, &hi)) in lower.iter().zip(upper).enumerate() {
+        let f = format!("{field}[{i}]");
+        check_limit(&f, lo, hi)?;
+        if lo > 0.0 || hi < 0.0 {
+            return Err(FieldError::new(
+                f,
+                format!(
+                    "[{lo}, {hi}] must contain 0 (lower ≤ 0 ≤ upper: holding the input must be                      allowed)"
+                ),
+            ));
+        }
+        if lo >= hi {
+            return Err(FieldError::new(
+                f,
+                format!("the lower limit {lo} must be below the upper limit {hi}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Rate limits for a plant with `ninputs` inputs, checked by the same rule as [`validate`];
+/// errors name `field` / `field[i]` (e.g. `spec.rate_bounds[1]`).
+pub fn rate_bounds(
+    field: &str,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    ninputs: usize,
+) -> Result<RateBounds, FieldError> {
+    check_rate(field, &lower, &upper, ninputs)?;
+    RateBounds::new(lower, upper).map_err(|e| FieldError::new(field, e.to_string()))
+}
+
+/// The rule for output limits (docs/method.md §14): one pair per controlled output (not NaN,
+/// `±∞` or within ±[`MAX_MAGNITUDE`], lower below upper), soft weights none or one per output
+/// (finite, `≥ 0`, at most [`MAX_MAGNITUDE`]), the window `first..=last` (0 = 1 and N) within
+/// `1..=horizon`; errors name `field`, `field[j]`, `field.soft_weight[j]`,
+/// `field.first_step`, `field.last_step`.
+fn check_output(
+    field: &str,
+    lower: &[f64],
+    upper: &[f64],
+    soft_weight: &[f64],
+    (first_step, last_step): (usize, usize),
+    noutputs: usize,
+    horizon: usize,
+) -> Result<(), FieldError> {
+    check_lengths(field, "controlled output", lower, upper, noutputs)?;
+    for (j, (&lo, &hi)) in lower.iter().zip(upper).enumerate() {
+        let f = format!("{field}[{j}]");
+        check_limit(&f, lo, hi)?;
+        if lo == f64::INFINITY || hi == f64::NEG_INFINITY {
+            return Err(FieldError::new(
+                f,
+                format!("[{lo}, {hi}] excludes every value"),
+            ));
+        }
+        if lo >= hi {
+            return Err(FieldError::new(
+                f,
+                format!("the lower limit {lo} must be below the upper limit {hi}"),
+            ));
+        }
+    }
+    if !soft_weight.is_empty() && soft_weight.len() != noutputs {
+        return Err(FieldError::new(
+            format!("{field}.soft_weight"),
+            format!(
+                "one weight per controlled output or none (all hard): expected {noutputs}, got {}",
+                soft_weight.len()
+            ),
+        ));
+    }
+    for (j, &w) in soft_weight.iter().enumerate() {
+        if !(w.is_finite() && (0.0..=MAX_MAGNITUDE).contains(&w)) {
+            return Err(FieldError::new(
+                format!("{field}.soft_weight[{j}]"),
+                format!("must be finite, ≥ 0 (0 = hard) and at most {MAX_MAGNITUDE:e}, got {w}"),
+            ));
+        }
+    }
+    let first = if first_step == 0 { 1 } else { first_step };
+    let last = if last_step == 0 { horizon } else { last_step };
+    if last > horizon {
+        return Err(FieldError::new(
+            format!("{field}.last_step"),
+            format!("{last} is beyond the horizon N = {horizon}"),
+        ));
+    }
+    if first > last {
+        return Err(FieldError::new(
+            format!("{field}.first_step"),
+            format!(
+                "{first} is after the last step {last} (prediction steps 1..={horizon}, 0 = the                  default 1 and N)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Output limits for a plant with `noutputs` controlled outputs and horizon `horizon`, checked by
+/// the same rule as [`validate`]; `window` is `(first_step, last_step)`, 0 = 1 and N; errors name
+/// `field`, `field[j]`, `field.soft_weight[j]`, `field.first_step`, `field.last_step`.
+pub fn output_bounds(
+    field: &str,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    soft_weight: Vec<f64>,
+    window: (usize, usize),
+    noutputs: usize,
+    horizon: usize,
+) -> Result<OutputBounds, FieldError> {
+    check_output(
+        field,
+        &lower,
+        &upper,
+        &soft_weight,
+        window,
+        noutputs,
+        horizon,
+    )?;
+    OutputBounds::new(lower, upper, soft_weight, window.0, window.1)
+        .map_err(|e| FieldError::new(field, e.to_string()))
 }
 
 /// Check shapes, finiteness and ranges of a plant and spec (docs/method.md §1; API.md field names).
@@ -206,7 +388,21 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
     }
     check_rho(spec.rho).map_err(|e| e.within("spec"))?;
     let b = &spec.bounds;
-    check_bounds(b.lower(), b.upper(), m).map_err(|e| e.within("spec"))?;
+    check_bounds("spec.bounds", b.lower(), b.upper(), m)?;
+    if let Some(r) = &spec.rate_bounds {
+        check_rate("spec.rate_bounds", r.lower(), r.upper(), m)?;
+    }
+    if let Some(o) = &spec.output_bounds {
+        check_output(
+            "spec.output_bounds",
+            o.lower(),
+            o.upper(),
+            o.soft_weight(),
+            o.steps(),
+            p,
+            spec.horizon,
+        )?;
+    }
     match &spec.observer {
         ObserverSpec::LoopShaping {
             bandwidth,
@@ -287,7 +483,89 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
 
 #[cfg(test)]
 mod tests {
-    use super::input_bounds;
+    use super::{input_bounds, output_bounds, rate_bounds};
+
+    #[test]
+    fn validate_refuses_limits_that_do_not_fit_the_plant_or_horizon() {
+        use crate::mpc::{OutputBounds, RateBounds};
+        let plant = crate::quadrotor::plant();
+        let mut spec = crate::quadrotor::spec(crate::tuning::WeightPreset::Inverse);
+        spec.rate_bounds = Some(RateBounds::symmetric(3, 0.1).expect("valid"));
+        let e = super::validate(&plant, &spec).expect_err("3 rate limits for 2 inputs");
+        assert_eq!(e.field, "spec.rate_bounds", "{e}");
+        spec.rate_bounds = Some(RateBounds::symmetric(2, 0.1).expect("valid"));
+        let late = spec.horizon + 1;
+        spec.output_bounds =
+            Some(OutputBounds::new(vec![-1.0; 2], vec![1.0; 2], vec![], 0, late).expect("valid"));
+        let e = super::validate(&plant, &spec).expect_err("window beyond N");
+        assert_eq!(e.field, "spec.output_bounds.last_step", "{e}");
+        spec.output_bounds =
+            Some(OutputBounds::new(vec![-1.0; 2], vec![1.0; 2], vec![], 0, 0).expect("valid"));
+        super::validate(&plant, &spec).expect("fits");
+    }
+
+    #[test]
+    fn rate_and_output_limits_name_the_field() {
+        let inf = f64::INFINITY;
+        let f = "spec.rate_bounds";
+        let r = rate_bounds(f, vec![-inf, -0.5], vec![0.5, inf], 2).expect("valid");
+        assert_eq!(r.upper(), &[0.5, inf]);
+        let rate = |lo: Vec<f64>, hi: Vec<f64>| rate_bounds(f, lo, hi, 2).expect_err("refused");
+        assert_eq!(rate(vec![-1.0], vec![1.0, 1.0]).field, f);
+        assert_eq!(
+            rate(vec![-1.0, f64::NAN], vec![1.0, 1.0]).field,
+            "spec.rate_bounds[1]"
+        );
+        let e = rate(vec![0.1, -1.0], vec![1.0, 1.0]);
+        assert_eq!(e.field, "spec.rate_bounds[0]");
+        assert!(e.reason.contains("must contain 0"), "{e}");
+        let e = rate(vec![-1e151, -1.0], vec![1.0, 1.0]);
+        assert!(e.reason.contains("±inf or within ±1e150"), "{e}");
+        assert_eq!(
+            rate(vec![0.0, -1.0], vec![0.0, 1.0]).field,
+            "spec.rate_bounds[0]"
+        );
+
+        let f = "spec.output_bounds";
+        let out = |lo: Vec<f64>, hi: Vec<f64>, w: Vec<f64>, win: (usize, usize)| {
+            output_bounds(f, lo, hi, w, win, 2, 10)
+        };
+        let o = out(vec![-inf, 0.0], vec![1.0, inf], vec![], (0, 0)).expect("valid");
+        assert_eq!(
+            (o.soft_weight(), o.window(10).expect("fits")),
+            (&[0.0, 0.0][..], (1, 10))
+        );
+        let field = |lo, hi, w, win| out(lo, hi, w, win).expect_err("refused").field;
+        assert_eq!(field(vec![0.0; 3], vec![1.0; 3], vec![], (0, 0)), f);
+        assert_eq!(
+            field(vec![0.0, 2.0], vec![1.0, 1.0], vec![], (0, 0)),
+            "spec.output_bounds[1]"
+        );
+        assert_eq!(
+            field(vec![0.0, inf], vec![1.0, inf], vec![], (0, 0)),
+            "spec.output_bounds[1]"
+        );
+        assert_eq!(
+            field(vec![0.0; 2], vec![1.0; 2], vec![1.0], (0, 0)),
+            "spec.output_bounds.soft_weight"
+        );
+        assert_eq!(
+            field(vec![0.0; 2], vec![1.0; 2], vec![1.0, -1.0], (0, 0)),
+            "spec.output_bounds.soft_weight[1]"
+        );
+        assert_eq!(
+            field(vec![0.0; 2], vec![1.0; 2], vec![], (2, 11)),
+            "spec.output_bounds.last_step"
+        );
+        assert_eq!(
+            field(vec![0.0; 2], vec![1.0; 2], vec![], (11, 0)),
+            "spec.output_bounds.first_step"
+        );
+        assert_eq!(
+            field(vec![0.0; 2], vec![1.0; 2], vec![], (5, 4)),
+            "spec.output_bounds.first_step"
+        );
+    }
 
     #[test]
     fn input_bounds_name_the_field() {

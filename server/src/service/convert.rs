@@ -8,7 +8,7 @@ use tonic::Status;
 use super::limits::Limits;
 use ltrmpc::error::FieldError;
 use ltrmpc::lti::{Mat, StateSpace};
-use ltrmpc::mpc::InputBounds;
+use ltrmpc::mpc::{InputBounds, LimitsOverride, OutputBounds, RateBounds};
 use ltrmpc::tuning::{
     self, Discretization, DisturbanceModel, EstimateForm, Formulation, GainTable, ObserverSpec,
     Plant, TunedController, TuningSpec, WeightPreset,
@@ -147,6 +147,81 @@ fn preset(v: i32) -> Result<WeightPreset, Status> {
             format!("unknown value {v}"),
         )),
     }
+}
+
+/// Rate limits of a request for `m` inputs (`field` their path): both lists empty = every input
+/// unbounded.
+fn rate_limits(field: &str, r: &pb::InputRateBounds, m: usize) -> Result<RateBounds, Status> {
+    let (lower, upper) = if r.lower.is_empty() && r.upper.is_empty() {
+        (vec![f64::NEG_INFINITY; m], vec![f64::INFINITY; m])
+    } else {
+        (r.lower.clone(), r.upper.clone())
+    };
+    tuning::rate_bounds(field, lower, upper, m).map_err(|e| field_status("", e))
+}
+
+/// Output limits of a request for `p` controlled outputs and horizon `horizon` (`field` their
+/// path): both limit lists empty = every output unbounded, `soft_weight` empty = all hard.
+fn output_limits(
+    field: &str,
+    o: &pb::OutputBounds,
+    p: usize,
+    horizon: usize,
+) -> Result<OutputBounds, Status> {
+    let (lower, upper) = if o.lower.is_empty() && o.upper.is_empty() {
+        (vec![f64::NEG_INFINITY; p], vec![f64::INFINITY; p])
+    } else {
+        (o.lower.clone(), o.upper.clone())
+    };
+    let window = (o.first_step as usize, o.last_step as usize);
+    tuning::output_bounds(
+        field,
+        lower,
+        upper,
+        o.soft_weight.clone(),
+        window,
+        p,
+        horizon,
+    )
+    .map_err(|e| field_status("", e))
+}
+
+/// The limits of one step (`StepRequest.bounds`) for `ctrl`: each part given is checked by the
+/// tuning rules (errors name `bounds.input`, `bounds.rate`, `bounds.output`); an input part with
+/// both lists empty is no override. `None` when nothing is overridden. Whether the parts fit the
+/// controller's tuned limits is the session's check.
+pub fn step_limits(
+    b: &pb::StepBounds,
+    ctrl: &TunedController,
+) -> Result<Option<LimitsOverride>, Status> {
+    let (m, p, horizon) = (
+        ctrl.plant.b.ncols(),
+        ctrl.plant.c_control.nrows(),
+        ctrl.spec.horizon,
+    );
+    let input = match &b.input {
+        Some(ib) if !(ib.lower.is_empty() && ib.upper.is_empty()) => Some(
+            tuning::input_bounds_at("bounds.input", ib.lower.clone(), ib.upper.clone(), m)
+                .map_err(|e| field_status("", e))?,
+        ),
+        _ => None,
+    };
+    let rate = b
+        .rate
+        .as_ref()
+        .map(|r| rate_limits("bounds.rate", r, m))
+        .transpose()?;
+    let output = b
+        .output
+        .as_ref()
+        .map(|o| output_limits("bounds.output", o, p, horizon))
+        .transpose()?;
+    let o = LimitsOverride {
+        input,
+        rate,
+        output,
+    };
+    Ok((!o.is_empty()).then_some(o))
 }
 
 /// Convert and check a `TuneRequest` (shapes, finiteness, size limits, ranges).
@@ -419,17 +494,34 @@ pub fn tune_request(req: &pb::TuneRequest, limits: &Limits) -> Result<(Plant, Tu
         }
         _ => InputBounds::unit(m),
     };
+    let rate_bounds = spec_pb
+        .rate_bounds
+        .as_ref()
+        .map(|r| rate_limits("spec.rate_bounds", r, m))
+        .transpose()?;
+    let horizon = spec_pb.horizon as usize;
+    let output_bounds = match &spec_pb.output_bounds {
+        // the window is checked against N, so N first (as `tuning::validate` does)
+        Some(_) if horizon == 0 => return Err(invalid("spec.horizon", "N must be at least 1")),
+        Some(o) => Some(output_limits(
+            "spec.output_bounds",
+            o,
+            plant.c_control.nrows(),
+            horizon,
+        )?),
+        None => None,
+    };
     let spec = TuningSpec {
         sample_time: spec_pb.sample_time,
-        horizon: spec_pb.horizon as usize,
+        horizon,
         rho: spec_pb.rho,
         observer,
         discretization,
         formulation,
         estimate,
         bounds,
-        rate_bounds: None,
-        output_bounds: None,
+        rate_bounds,
+        output_bounds,
     };
     tuning::validate(&plant, &spec).map_err(|e| field_status("", e))?;
     Ok((plant, spec))

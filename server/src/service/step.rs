@@ -11,7 +11,7 @@ use super::limits::{self, Limits};
 use super::sessions::{self, Sessions};
 use super::status::{guarded, session_status};
 use ltrmpc::mpc::StepStatus;
-use ltrmpc::session::{SolverKind, StepOutput};
+use ltrmpc::session::{SolverKind, StepOptions, StepOutput};
 use ltrmpc::tuning;
 
 pub(super) fn solver_from(v: i32, field: &str) -> Result<Option<SolverKind>, Status> {
@@ -40,6 +40,9 @@ pub(super) fn step_response(out: StepOutput) -> pb::StepResponse {
             solve_time_us: out.solve_time_us,
             unconstrained_feasible: out.unconstrained_feasible,
             active_bounds: out.active_bounds,
+            slack_max: out.slack_max,
+            active_rate_bounds: out.active_rate_bounds,
+            active_output_bounds: out.active_output_bounds,
         }),
         state_estimate: out.state_estimate,
     }
@@ -198,14 +201,17 @@ impl StepContext {
                 }
             }
             let applied = (!req.applied_input.is_empty()).then_some(req.applied_input.as_slice());
+            let limits = match &req.bounds {
+                Some(b) => convert::step_limits(b, s.controller())?,
+                None => None,
+            };
+            let options = StepOptions {
+                solver,
+                applied_input: applied,
+                limits: limits.as_ref(),
+            };
             let out = s
-                .step_applied(
-                    req.sequence,
-                    &req.y_measured,
-                    &req.reference,
-                    solver,
-                    applied,
-                )
+                .step_with(req.sequence, &req.y_measured, &req.reference, options)
                 .map_err(session_status)?;
             *entry.touched.lock().unwrap_or_else(|p| p.into_inner()) = s.last_used();
             Ok(step_response(out))

@@ -124,6 +124,7 @@ fn inputs(s: usize, k: u64, tracking: bool) -> (Vec<f64>, Vec<f64>) {
 fn step_req(sid: &str, seq: u64, (y, r): (Vec<f64>, Vec<f64>)) -> pb::StepRequest {
     pb::StepRequest {
         applied_input: Vec::new(),
+        bounds: None,
         session_id: sid.to_string(),
         sequence: seq,
         y_measured: y,

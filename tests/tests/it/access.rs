@@ -17,6 +17,7 @@ fn code<T: std::fmt::Debug>(r: Result<T, ClientError>) -> Code {
 fn step(sid: &str, sequence: u64) -> pb::StepRequest {
     pb::StepRequest {
         applied_input: Vec::new(),
+        bounds: None,
         session_id: sid.to_string(),
         sequence,
         y_measured: vec![0.0; 4],

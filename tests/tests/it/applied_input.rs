@@ -28,6 +28,7 @@ fn step(sid: &str, k: u64, applied: Vec<f64>) -> Request<pb::StepRequest> {
         reference: vec![3.0, -2.0],
         solver: 0,
         applied_input: applied,
+        bounds: None,
     })
 }
 

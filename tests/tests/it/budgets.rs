@@ -83,6 +83,7 @@ fn step(sid: &str, sequence: u64, solver: pb::Solver) -> Request<pb::StepRequest
         reference: vec![0.5, 0.5],
         solver: solver as i32,
         applied_input: Vec::new(),
+        bounds: None,
     })
 }
 

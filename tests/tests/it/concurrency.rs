@@ -36,6 +36,7 @@ async fn sixty_four_streams_of_two_thousand_steps() {
                         reference: vec![0.0, 0.0],
                         solver: 0,
                         applied_input: Vec::new(),
+                        bounds: None,
                     };
                     if tx.send(req).await.is_err() {
                         return;

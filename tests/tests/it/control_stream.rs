@@ -69,6 +69,7 @@ impl Drop for TwoWorkerServer {
 fn step(sid: &str, sequence: u64, y: Vec<f64>, reference: Vec<f64>) -> pb::StepRequest {
     pb::StepRequest {
         applied_input: Vec::new(),
+        bounds: None,
         session_id: sid.to_string(),
         sequence,
         y_measured: y,

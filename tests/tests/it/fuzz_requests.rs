@@ -61,6 +61,27 @@ fn values(max: usize) -> impl Strategy<Value = Vec<f64>> {
     prop::collection::vec(value(), 0..max)
 }
 
+/// Limits of one step: each part present or not, of random lengths and values.
+fn step_bounds() -> impl Strategy<Value = pb::StepBounds> {
+    let lists = (values(4), values(4), values(4), values(4), values(4));
+    (lists, 0u32..60, 0u32..60, 0u8..8).prop_map(|((a, b, c, d, w), first, last, mask)| {
+        pb::StepBounds {
+            input: (mask & 1 != 0).then_some(pb::InputBounds { lower: a, upper: b }),
+            rate: (mask & 2 != 0).then(|| pb::InputRateBounds {
+                lower: c.clone(),
+                upper: d.clone(),
+            }),
+            output: (mask & 4 != 0).then_some(pb::OutputBounds {
+                lower: c,
+                upper: d,
+                soft_weight: w,
+                first_step: first,
+                last_step: last,
+            }),
+        }
+    })
+}
+
 /// Matrices of random declared shapes; the data usually matches the shape, sometimes not.
 fn matrix() -> impl Strategy<Value = Option<pb::Matrix>> {
     let shaped = (dim(), dim()).prop_flat_map(|(r, c)| {
@@ -178,6 +199,8 @@ fn spec() -> impl Strategy<Value = Option<pb::TuningSpec>> {
                 formulation: form,
                 estimate: est,
                 bounds,
+                rate_bounds: None,
+                output_bounds: None,
             })
         })
 }
@@ -223,6 +246,8 @@ fn tame_spec() -> impl Strategy<Value = Option<pb::TuningSpec>> {
                 formulation: form,
                 estimate: est,
                 bounds: None,
+                rate_bounds: None,
+                output_bounds: None,
             })
         })
 }
@@ -276,7 +301,7 @@ fn shaped_tune() -> impl Strategy<Value = pb::TuneRequest> {
 
 /// The quadrotor with one thing changed (short horizon, so each tuning is quick).
 fn mutated_quadrotor() -> impl Strategy<Value = pb::TuneRequest> {
-    (0usize..12, value(), 0usize..36, 1u32..8, 1i32..5).prop_map(|(what, v, i, n, preset)| {
+    (0usize..14, value(), 0usize..36, 1u32..8, 1i32..5).prop_map(|(what, v, i, n, preset)| {
         let mut req = quadrotor_request(pb::WeightPreset::try_from(preset).unwrap_or_default());
         let plant = req.plant.as_mut().expect("plant");
         let spec = req.spec.as_mut().expect("spec");
@@ -327,6 +352,21 @@ fn mutated_quadrotor() -> impl Strategy<Value = pb::TuneRequest> {
                 })
             }
             10 => spec.formulation = pb::Formulation::Regulator as i32,
+            11 => {
+                spec.rate_bounds = Some(pb::InputRateBounds {
+                    lower: vec![-v.abs(), v],
+                    upper: vec![v.abs(), v.abs() + v],
+                })
+            }
+            12 => {
+                spec.output_bounds = Some(pb::OutputBounds {
+                    lower: vec![v, -v.abs()],
+                    upper: vec![v.abs(), v],
+                    soft_weight: vec![v; i % 3],
+                    first_step: (i % 10) as u32,
+                    last_step: n + (i % 3) as u32,
+                })
+            }
             _ => spec.estimate = pb::EstimateForm::Predicted as i32,
         }
         req
@@ -576,6 +616,7 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
                         reference: if which == 0 { vec![0.5, 0.5] } else { vec![] },
                         solver: 0,
                         applied_input: Vec::new(),
+                        bounds: None,
                     };
                     let r = timed("step", svc.step(Request::new(step))).await?;
                     tally.record("step after open", &r)?;
@@ -594,7 +635,11 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
     let pool: Vec<(String, bool)> = rt.block_on(async {
         let mut v = Vec::new();
         for (id, tracking) in [(&fx.tracking_id, true), (&fx.regulator_id, false)] {
-            for solver in [pb::Solver::UnconstrainedLs, pb::Solver::ClarabelQp] {
+            for solver in [
+                pb::Solver::UnconstrainedLs,
+                pb::Solver::ClarabelQp,
+                pb::Solver::UnconstrainedClipped,
+            ] {
                 let req = pb::OpenSessionRequest {
                     controller_id: id.clone(),
                     solver: solver as i32,
@@ -622,10 +667,11 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
             1 => values(120),
             1 => prop::collection::vec(-1.0..1.0f64, 100..=100),
         ],
-        prop_oneof![6 => Just(0i32), 1 => -1i32..5],
+        prop_oneof![6 => Just(0i32), 1 => -1i32..6],
+        prop_oneof![6 => Just(None), 1 => step_bounds().prop_map(Some)],
     );
     runner(1500)
-        .run(&step, |(which, seq, y, mut reference, solver)| {
+        .run(&step, |(which, seq, y, mut reference, solver, bounds)| {
             rt.block_on(async {
                 let (session_id, expected) = match pool.get(which) {
                     Some((sid, tracking)) => {
@@ -646,6 +692,7 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
                     reference,
                     solver,
                     applied_input: Vec::new(),
+                    bounds: bounds.clone(),
                 };
                 let r = timed("step", svc.step(Request::new(req))).await?;
                 tally.record("step", &r)?;
@@ -656,7 +703,10 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
                         next.lock().unwrap_or_else(|p| p.into_inner())[which] = n + 1;
                     }
                     (Ok(_), None) => prop_assert!(false, "a step on no session succeeded"),
-                    (Err(s), Some(n)) if sequence != n && (0..=3).contains(&solver) => {
+                    // (malformed limits are refused before the sequence is looked at)
+                    (Err(s), Some(n))
+                        if sequence != n && (0..=4).contains(&solver) && bounds.is_none() =>
+                    {
                         prop_assert_eq!(s.code(), Code::FailedPrecondition)
                     }
                     _ => {}
@@ -714,6 +764,7 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
     let tune_bytes = quadrotor_request(pb::WeightPreset::Inverse).encode_to_vec();
     let step_bytes = pb::StepRequest {
         applied_input: Vec::new(),
+        bounds: None,
         session_id: pool[0].0.clone(),
         sequence: 3,
         y_measured: vec![0.1; 4],
@@ -836,6 +887,7 @@ fn raw_bytes_over_loopback_answer_a_status_and_the_server_stays_up() {
     });
     let step_bytes = pb::StepRequest {
         applied_input: Vec::new(),
+        bounds: None,
         session_id: sid,
         sequence: 1,
         y_measured: vec![0.0; 4],
@@ -1065,6 +1117,7 @@ fn huge_finite_values_never_panic_and_every_tuning_answers_in_time() {
                     reference,
                     solver: 0,
                     applied_input: Vec::new(),
+                    bounds: None,
                 };
                 let r = timed("step", svc.step(Request::new(req))).await?;
                 tally.record("step", &r)?;

@@ -10,6 +10,7 @@ mod control_stream;
 mod example_file;
 mod fuzz_requests;
 mod hardening;
+mod limits_api;
 mod load;
 mod malformed;
 mod measure;

@@ -78,6 +78,8 @@ fn request() -> impl Strategy<Value = pb::TuneRequest> {
                     formulation: 0,
                     estimate: 0,
                     bounds: None,
+                    rate_bounds: None,
+                    output_bounds: None,
                 }),
             }
         })
@@ -138,6 +140,7 @@ fn random_and_malformed_requests_all_get_a_status() {
                             reference: r,
                             solver,
                             applied_input: Vec::new(),
+                            bounds: None,
                         })
                         .await;
                     match resp {

@@ -94,6 +94,7 @@ async fn tune_time_and_session_memory() {
                     let t = Instant::now();
                     svc.step(Request::new(pb::StepRequest {
                         applied_input: Vec::new(),
+                        bounds: None,
                         session_id: sid.clone(),
                         sequence: k,
                         y_measured: y,
@@ -167,6 +168,7 @@ async fn scheduled_quadrotor_step() {
                 reference: vec![(0.3 * t).sin(), 0.5],
                 solver: 0,
                 applied_input: Vec::new(),
+                bounds: None,
             }))
             .await
             .expect("step");

@@ -47,6 +47,7 @@ async fn tune_open_stream_1000_steps_close() {
             for k in 1..=1000u64 {
                 let req = pb::StepRequest {
                     applied_input: Vec::new(),
+                    bounds: None,
                     session_id: sid.clone(),
                     sequence: k,
                     y_measured: vec![0.0; 4],
@@ -74,6 +75,7 @@ async fn tune_open_stream_1000_steps_close() {
     let step = client
         .step(pb::StepRequest {
             applied_input: Vec::new(),
+            bounds: None,
             session_id: sid.clone(),
             sequence: 1001,
             y_measured: vec![0.0; 4],
@@ -152,6 +154,7 @@ async fn closed_loop_tracks_steps_without_offset_under_an_input_disturbance() {
                     reference: r.to_vec(),
                     solver: 0,
                     applied_input: Vec::new(),
+                    bounds: None,
                 })
                 .await
                 .expect("send");
@@ -282,6 +285,7 @@ async fn every_error_class_answers_its_status() {
         reference: vec![0.1, 0.2],
         solver: 0,
         applied_input: Vec::new(),
+        bounds: None,
     };
     let e = client.step(step(2, vec![0.0; 4])).await;
     assert_eq!(code(e.expect_err("out of order")), Code::FailedPrecondition);
@@ -318,6 +322,7 @@ async fn every_error_class_answers_its_status() {
             reference: vec![0.1, 0.2],
             solver: 0,
             applied_input: Vec::new(),
+            bounds: None,
         })
         .await
         .expect("resumed step");
@@ -413,6 +418,7 @@ async fn clarabel_sessions_respect_the_bounds_and_match_the_law_when_inactive() 
                 reference: reference.to_vec(),
                 solver: 0,
                 applied_input: Vec::new(),
+                bounds: None,
             };
             let rq = client.step(req(&qp)).await.expect("qp step");
             let rl = client.step(req(&ls)).await.expect("ls step");
@@ -460,6 +466,7 @@ async fn closing_a_session_mid_stream_ends_its_stream_with_not_found() {
     let (tx, mut rx) = client.control(4).await.expect("control stream");
     let req = |k: u64| pb::StepRequest {
         applied_input: Vec::new(),
+        bounds: None,
         session_id: sid.clone(),
         sequence: k,
         y_measured: vec![0.0; 4],

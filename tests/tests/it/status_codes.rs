@@ -55,6 +55,7 @@ async fn a_message_over_the_size_limit_answers_resource_exhausted() {
     // A well-formed StepRequest over the limit (a long reference), and raw bytes over it.
     let step = pb::StepRequest {
         applied_input: Vec::new(),
+        bounds: None,
         session_id: "s".into(),
         sequence: 1,
         y_measured: vec![0.0; 4],
@@ -142,6 +143,7 @@ async fn errors_cut_an_echoed_request_value_to_a_short_prefix() {
     let s = status(
         c.step(pb::StepRequest {
             applied_input: Vec::new(),
+            bounds: None,
             session_id: huge.clone(),
             sequence: 1,
             y_measured: vec![0.0; 4],

@@ -82,6 +82,7 @@ async fn shutdown_cancels_an_idle_control_stream_after_the_grace() {
     let (tx, mut rx) = c.control(4).await.expect("stream");
     let step = |k: u64| pb::StepRequest {
         applied_input: Vec::new(),
+        bounds: None,
         session_id: sid.clone(),
         sequence: k,
         y_measured: vec![0.0; 4],
@@ -134,6 +135,7 @@ async fn after_a_forced_close_the_store_is_released() {
     let (tx, mut rx) = c.control(4).await.expect("stream");
     tx.send(pb::StepRequest {
         applied_input: Vec::new(),
+        bounds: None,
         session_id: sid,
         sequence: 1,
         y_measured: vec![0.0; 4],
