@@ -2,7 +2,9 @@
 //! Without a server URL it starts one in process on a free loopback port; then it tunes the
 //! quadrotor of `examples/quadrotor.toml` (with the `input_disturbance` weight, so that the wind
 //! is a disturbance state), runs the tracking study on the normal and the aggressive reference
-//! (unconstrained law clipped by the actuator against the Clarabel QP with the ±1 bounds), the
+//! (the Clarabel QP with the ±1 bounds against both unconstrained baselines: the naive law clipped
+//! by the actuator, and the law clipped in the controller with its observer fed the clipped
+//! input), the
 //! prediction study (paper Fig. 3) and the LTR study (ρ = 1e-1 … 1e-6), measures the per-step
 //! round trip of `Control`, and writes the study files, the plots and `report.md`.
 
@@ -211,6 +213,7 @@ fn tracking_request(id: &str, aggressive: bool, duration: Option<f64>) -> pb::St
             }),
             solvers: vec![
                 pb::Solver::UnconstrainedLs as i32,
+                pb::Solver::UnconstrainedClipped as i32,
                 pb::Solver::ClarabelQp as i32,
             ],
             duration,
@@ -470,7 +473,11 @@ async fn run_through(
     let (ltr, t): (LtrReport, f64) = study(&mut client, ltr_req, "ltr", opts, &mut files).await?;
     times.push(("ltr".to_string(), t));
     let mut trips = Vec::new();
-    for solver in [pb::Solver::UnconstrainedLs, pb::Solver::ClarabelQp] {
+    for solver in [
+        pb::Solver::UnconstrainedLs,
+        pb::Solver::UnconstrainedClipped,
+        pb::Solver::ClarabelQp,
+    ] {
         trips.push(round_trip(&mut client, &id, solver).await?);
     }
     let studies = Studies {

@@ -92,7 +92,8 @@ pub fn render_markdown(s: &Studies<'_>, facts: &TuningFacts, plots: &[PlotFile])
 
     // (b) constraints
     md.push_str(
-        "## (b) Tracking when the bounds bind: QP against the clipped unconstrained law\n\n",
+        "## (b) Tracking when the bounds bind: QP against the naive and the clipped unconstrained \
+         law\n\n",
     );
     match s.tracking_aggressive {
         None => md.push_str("No tracking study of the aggressive reference was given.\n\n"),

@@ -1,5 +1,7 @@
-//! Section (b): tracking when the bounds bind, each QP solver against the clipped unconstrained
-//! law, and the tracking of the normal reference.
+//! Section (b): tracking when the bounds bind, each QP solver against the two unconstrained
+//! baselines — `unconstrained_ls` (the naive one: the actuator clips, the observer and `u(k−1)`
+//! see the commanded input, so it winds up) and `unconstrained_clipped` (clipped in the
+//! controller, the observer fed the applied input: the fair one) — and the normal reference.
 
 use std::fmt::Write as _;
 
@@ -7,24 +9,40 @@ use ltrmpc::study::{SolverRun, TrackingReport};
 
 use super::words::{num, pct, relative_change, Verdict};
 
-/// One figure of a QP solver's run against the clipped unconstrained law.
+/// The naive baseline's solver name.
+pub const NAIVE: &str = "unconstrained_ls";
+
+/// The fair (clipped) baseline's solver name.
+pub const CLIPPED: &str = "unconstrained_clipped";
+
+/// One figure of a QP solver's run against one unconstrained baseline.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConstraintFinding {
     /// The QP solver.
     pub solver: String,
+    /// The baseline compared with ([`NAIVE`] or [`CLIPPED`]).
+    pub baseline: String,
     /// What is compared, e.g. `output 0 RMSE (m)`.
     pub metric: String,
     /// The QP's value.
     pub qp: f64,
-    /// The clipped unconstrained law's value.
-    pub clipped: f64,
+    /// The baseline's value.
+    pub base: f64,
     /// Lower is better for every metric compared.
     pub verdict: Verdict,
 }
 
-/// The run of the unconstrained (clipped) least-squares law.
-fn clipped_run(r: &TrackingReport) -> Option<&SolverRun> {
-    r.runs.iter().find(|x| x.solver == "unconstrained_ls")
+/// The run of solver `name`, if the report has one.
+fn run_of<'a>(r: &'a TrackingReport, name: &str) -> Option<&'a SolverRun> {
+    r.runs.iter().find(|x| x.solver == name)
+}
+
+/// The baseline runs present, naive first.
+fn baselines(r: &TrackingReport) -> Vec<&SolverRun> {
+    [NAIVE, CLIPPED]
+        .iter()
+        .filter_map(|n| run_of(r, n))
+        .collect()
 }
 
 /// The runs of the QP solvers (`*_qp`).
@@ -32,52 +50,52 @@ fn qp_runs(r: &TrackingReport) -> impl Iterator<Item = &SolverRun> {
     r.runs.iter().filter(|x| x.solver.ends_with("_qp"))
 }
 
-/// Each QP run against the clipped unconstrained law: RMSE and max error per output; saturated
-/// fraction, max excess over the bounds and effort per input (lower is better for all).
+/// Each QP run against each baseline present: RMSE and max error per output; saturated fraction,
+/// max excess over the bounds and effort per input (lower is better for all).
 pub fn constraint_findings(r: &TrackingReport) -> Vec<ConstraintFinding> {
-    let Some(base) = clipped_run(r) else {
-        return Vec::new();
-    };
     let mut out = Vec::new();
     for q in qp_runs(r) {
-        let mut push = |metric: String, qp: f64, clipped: f64| {
-            out.push(ConstraintFinding {
-                solver: q.solver.clone(),
-                metric,
-                qp,
-                clipped,
-                verdict: Verdict::lower_is_better(qp, clipped),
-            })
-        };
-        for (i, (a, b)) in q.outputs.iter().zip(&base.outputs).enumerate() {
-            push(format!("output {i} RMSE (m)"), a.rmse, b.rmse);
-            push(
-                format!("output {i} max error (m)"),
-                a.max_error,
-                b.max_error,
-            );
-        }
-        for (j, (a, b)) in q.inputs.iter().zip(&base.inputs).enumerate() {
-            push(
-                format!("input {j} saturated fraction"),
-                a.saturated_fraction,
-                b.saturated_fraction,
-            );
-            push(
-                format!("input {j} max excess over the bounds"),
-                a.max_excess,
-                b.max_excess,
-            );
-            push(format!("input {j} effort Σu²Ts"), a.effort, b.effort);
+        for base in baselines(r) {
+            let mut push = |metric: String, qp: f64, b: f64| {
+                out.push(ConstraintFinding {
+                    solver: q.solver.clone(),
+                    baseline: base.solver.clone(),
+                    metric,
+                    qp,
+                    base: b,
+                    verdict: Verdict::lower_is_better(qp, b),
+                })
+            };
+            for (i, (a, b)) in q.outputs.iter().zip(&base.outputs).enumerate() {
+                push(format!("output {i} RMSE (m)"), a.rmse, b.rmse);
+                push(
+                    format!("output {i} max error (m)"),
+                    a.max_error,
+                    b.max_error,
+                );
+            }
+            for (j, (a, b)) in q.inputs.iter().zip(&base.inputs).enumerate() {
+                push(
+                    format!("input {j} saturated fraction"),
+                    a.saturated_fraction,
+                    b.saturated_fraction,
+                );
+                push(
+                    format!("input {j} max excess over the bounds"),
+                    a.max_excess,
+                    b.max_excess,
+                );
+                push(format!("input {j} effort Σu²Ts"), a.effort, b.effort);
+            }
         }
     }
     out
 }
 
-/// Whether the commanded inputs of the unconstrained law leave the bounds (the largest saturated
-/// fraction over its inputs), or `None` without that run.
+/// Whether the commanded inputs of the naive unconstrained law leave the bounds (the largest
+/// saturated fraction over its inputs), or `None` without that run.
 pub fn bounds_bind(r: &TrackingReport) -> Option<f64> {
-    clipped_run(r).map(|run| {
+    run_of(r, NAIVE).map(|run| {
         run.inputs
             .iter()
             .map(|u| u.saturated_fraction)
@@ -123,16 +141,44 @@ fn run_table(md: &mut String, r: &TrackingReport) {
     md.push('\n');
 }
 
+/// How much of the naive baseline's tracking error is windup: the clipped baseline's RMSE per
+/// output against the naive one's.
+fn windup_text(md: &mut String, r: &TrackingReport) {
+    let (Some(naive), Some(clipped)) = (run_of(r, NAIVE), run_of(r, CLIPPED)) else {
+        return;
+    };
+    let _ = writeln!(
+        md,
+        "The two baselines differ only in what the observer and `u(k−1)` see (the commanded or \
+         the applied input): `{CLIPPED}` against `{NAIVE}`:"
+    );
+    for (i, (c, n)) in clipped.outputs.iter().zip(&naive.outputs).enumerate() {
+        let _ = writeln!(
+            md,
+            "- output {i} RMSE (m): {} vs {} — {} ({}).",
+            num(c.rmse),
+            num(n.rmse),
+            Verdict::lower_is_better(c.rmse, n.rmse).word(),
+            relative_change(c.rmse, n.rmse)
+        );
+    }
+    md.push('\n');
+}
+
 pub(super) fn constraint_text(md: &mut String, r: &TrackingReport) {
     run_table(md, r);
+    let _ = writeln!(
+        md,
+        "Two unconstrained baselines: `{NAIVE}` commands the least-squares input and the actuator \
+         clips it, but the observer and `u(k−1)` see the commanded input (windup); \
+         `{CLIPPED}` clips it to the bounds (and any rate limits) in the controller, so they see \
+         the applied input (the fair baseline).\n"
+    );
     match bounds_bind(r) {
-        None => {
-            md.push_str(
-                "The report has no `unconstrained_ls` run, so there is no clipped law to compare \
-                 with.\n\n",
-            );
-            return;
-        }
+        None => md.push_str(
+            "The report has no `unconstrained_ls` run, so it does not show whether the \
+             unconstrained law leaves the bounds.\n\n",
+        ),
         Some(f) if f > 0.0 => {
             let _ = writeln!(
                 md,
@@ -143,18 +189,29 @@ pub(super) fn constraint_text(md: &mut String, r: &TrackingReport) {
         }
         Some(_) => md.push_str(
             "The bounds do not bind in this run: the unconstrained law never commands an input \
-             outside them, so the QP and the clipped law should coincide.\n\n",
+             outside them, so the QP and the baselines should coincide.\n\n",
         ),
+    }
+    windup_text(md, r);
+    if baselines(r).is_empty() {
+        md.push_str("The report has no unconstrained baseline to compare the QP with.\n\n");
+        return;
     }
     let findings = constraint_findings(r);
     if findings.is_empty() {
         md.push_str("The report has no QP run (`*_qp`) to compare.\n\n");
         return;
     }
-    let mut solvers: Vec<String> = findings.iter().map(|f| f.solver.clone()).collect();
-    solvers.dedup();
-    for s in solvers {
-        let fs: Vec<_> = findings.iter().filter(|f| f.solver == s).collect();
+    let mut pairs: Vec<(String, String)> = findings
+        .iter()
+        .map(|f| (f.solver.clone(), f.baseline.clone()))
+        .collect();
+    pairs.dedup();
+    for (s, b) in pairs {
+        let fs: Vec<_> = findings
+            .iter()
+            .filter(|f| f.solver == s && f.baseline == b)
+            .collect();
         let track: Vec<_> = fs
             .iter()
             .filter(|f| f.metric.starts_with("output"))
@@ -163,8 +220,8 @@ pub(super) fn constraint_text(md: &mut String, r: &TrackingReport) {
         let odd = count(Verdict::Incomparable);
         let _ = writeln!(
             md,
-            "- `{s}` against the clipped `unconstrained_ls` law: tracking figures better in {}, \
-             worse in {}, about the same in {}{} of {}.",
+            "- `{s}` against the `{b}` baseline: tracking figures better in {}, worse in {}, \
+             about the same in {}{} of {}.",
             count(Verdict::Better),
             count(Verdict::Worse),
             count(Verdict::Same),
@@ -178,12 +235,12 @@ pub(super) fn constraint_text(md: &mut String, r: &TrackingReport) {
         for f in fs {
             let _ = writeln!(
                 md,
-                "  - {}: `{s}` {} vs {} clipped — {} ({}).",
+                "  - {}: `{s}` {} vs {} `{b}` — {} ({}).",
                 f.metric,
                 num(f.qp),
-                num(f.clipped),
+                num(f.base),
                 f.verdict.word(),
-                relative_change(f.qp, f.clipped)
+                relative_change(f.qp, f.base)
             );
         }
     }

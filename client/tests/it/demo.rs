@@ -52,7 +52,21 @@ async fn demo_writes_the_studies_the_plots_and_the_report() {
     .expect("json");
     let rep: ltrmpc::study::TrackingReport =
         serde_json::from_value(doc["report"].clone()).expect("tracking report");
-    assert_eq!(rep.runs.len(), 2);
+    let names: Vec<&str> = rep.runs.iter().map(|r| r.solver.as_str()).collect();
+    assert_eq!(
+        names,
+        ["unconstrained_ls", "unconstrained_clipped", "clarabel_qp"],
+        "the QP and both baselines"
+    );
+    // the clipped baseline answers within the actuator bounds: nothing for the actuator to clip
+    let clipped = &rep.runs[1];
+    assert_eq!(clipped.u_commanded, clipped.u_applied);
+    assert!(
+        md.contains("- `clarabel_qp` against the `unconstrained_ls` baseline")
+            && md.contains("- `clarabel_qp` against the `unconstrained_clipped` baseline"),
+        "the report compares the QP with both baselines"
+    );
+    assert!(md.contains("SOLVER_UNCONSTRAINED_CLIPPED round trip"));
     assert!(outcome.summary.contains("prediction"));
     let _ = std::fs::remove_dir_all(&out);
 }

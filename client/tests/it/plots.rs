@@ -34,7 +34,11 @@ struct Reports {
     gamma_min: f64,
 }
 
-const SOLVERS: [SolverKind; 2] = [SolverKind::UnconstrainedLs, SolverKind::ClarabelQp];
+const SOLVERS: [SolverKind; 3] = [
+    SolverKind::UnconstrainedLs,
+    SolverKind::UnconstrainedClipped,
+    SolverKind::ClarabelQp,
+];
 
 fn run_studies(full: bool) -> Reports {
     let plant = quadrotor::plant();
@@ -455,53 +459,77 @@ fn report_statements_agree_with_the_numbers() {
     }
     assert_eq!(checked, 8);
 
-    // (b) every QP figure against the clipped law
+    // (b) every QP figure against each baseline
     let agg = &r.aggressive;
-    let base = agg
-        .runs
-        .iter()
-        .find(|x| x.solver == "unconstrained_ls")
-        .unwrap();
     let qp = agg.runs.iter().find(|x| x.solver == "clarabel_qp").unwrap();
-    let mut figs = Vec::new();
-    for i in 0..2 {
-        figs.push((
-            format!("output {i} RMSE (m)"),
-            qp.outputs[i].rmse,
-            base.outputs[i].rmse,
-        ));
-        figs.push((
-            format!("output {i} max error (m)"),
-            qp.outputs[i].max_error,
-            base.outputs[i].max_error,
-        ));
-        figs.push((
-            format!("input {i} saturated fraction"),
-            qp.inputs[i].saturated_fraction,
-            base.inputs[i].saturated_fraction,
-        ));
-        figs.push((
-            format!("input {i} effort Σu²Ts"),
-            qp.inputs[i].effort,
-            base.inputs[i].effort,
-        ));
-    }
-    for (metric, a, b) in figs {
-        let lines = line_with(&md, &[&format!("- {metric}: `clarabel_qp`")]);
-        assert_eq!(lines.len(), 1, "{metric}: {lines:?}");
-        let v = Verdict::lower_is_better(a, b);
-        assert_eq!(
-            v == Verdict::Better,
-            a < b && (a - b).abs() > 0.01 * a.max(b)
-        );
-        assert!(
-            lines[0].contains(&format!("clipped — {} (", v.word())),
-            "{}",
-            lines[0]
-        );
-        println!("{}", lines[0].trim());
+    for name in ["unconstrained_ls", "unconstrained_clipped"] {
+        let base = agg.runs.iter().find(|x| x.solver == name).unwrap();
+        let mut figs = Vec::new();
+        for i in 0..2 {
+            figs.push((
+                format!("output {i} RMSE (m)"),
+                qp.outputs[i].rmse,
+                base.outputs[i].rmse,
+            ));
+            figs.push((
+                format!("output {i} max error (m)"),
+                qp.outputs[i].max_error,
+                base.outputs[i].max_error,
+            ));
+            figs.push((
+                format!("input {i} saturated fraction"),
+                qp.inputs[i].saturated_fraction,
+                base.inputs[i].saturated_fraction,
+            ));
+            figs.push((
+                format!("input {i} effort Σu²Ts"),
+                qp.inputs[i].effort,
+                base.inputs[i].effort,
+            ));
+        }
+        for (metric, a, b) in figs {
+            let lines = line_with(
+                &md,
+                &[
+                    &format!("- {metric}: `clarabel_qp`"),
+                    &format!("`{name}` — "),
+                ],
+            );
+            assert_eq!(lines.len(), 1, "{metric}: {lines:?}");
+            let v = Verdict::lower_is_better(a, b);
+            assert_eq!(
+                v == Verdict::Better,
+                a < b && (a - b).abs() > 0.01 * a.max(b)
+            );
+            assert!(
+                lines[0].contains(&format!("`{name}` — {} (", v.word())),
+                "{}",
+                lines[0]
+            );
+            println!("{}", lines[0].trim());
+        }
     }
     assert!(md.contains("The bounds bind: the unconstrained law commands inputs outside them"));
+    // the windup of the naive baseline: the clipped baseline's RMSE against it, per output
+    let (naive, clipped) = (
+        agg.runs
+            .iter()
+            .find(|x| x.solver == "unconstrained_ls")
+            .unwrap(),
+        agg.runs
+            .iter()
+            .find(|x| x.solver == "unconstrained_clipped")
+            .unwrap(),
+    );
+    for i in 0..2 {
+        let (c, n) = (clipped.outputs[i].rmse, naive.outputs[i].rmse);
+        let lines = line_with(&md, &[&format!("- output {i} RMSE (m): "), " vs ", " — "]);
+        let windup: Vec<_> = lines.iter().filter(|l| !l.contains('`')).collect();
+        assert_eq!(windup.len(), 1, "{windup:?}");
+        let word = Verdict::lower_is_better(c, n).word();
+        assert!(windup[0].contains(&format!("— {word} (")), "{}", windup[0]);
+        println!("windup: {}", windup[0].trim());
+    }
 
     // (c) the ρ sweep: the trend word and the numbers
     let l = &r.ltr.points;
