@@ -127,6 +127,22 @@ async fn qp_solvers_are_refused_over_their_size_limit() {
         .expect("LS step")
         .into_inner();
     assert_eq!(r.sequence, 1);
+    // the clipped law solves no QP: not subject to the limit, as a session's solver or per step
+    let clipped = svc
+        .open_session(open(&id, pb::Solver::UnconstrainedClipped))
+        .await
+        .expect("the clipped law is fine")
+        .into_inner()
+        .session_id;
+    svc.step(step(&clipped, 1, pb::Solver::Unspecified))
+        .await
+        .expect("clipped step");
+    let r = svc
+        .step(step(&sid, 2, pb::Solver::UnconstrainedClipped))
+        .await
+        .expect("clipped override")
+        .into_inner();
+    assert!(r.u.iter().all(|v| v.abs() <= 1.0), "{:?}", r.u);
     // at the limit (N·m = max_qp) the QP runs, and a step stays well within a sample
     let mut req = quadrotor_request(pb::WeightPreset::Inverse);
     if let Some(s) = req.spec.as_mut() {
