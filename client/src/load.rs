@@ -162,6 +162,7 @@ async fn probe(client: &mut Client, cfg: &LoadConfig) -> Result<Shape, LoadError
         let r = client
             .step(pb::StepRequest {
                 applied_input: Vec::new(),
+                bounds: None,
                 session_id: sid.clone(),
                 sequence: 1,
                 y_measured: vec![0.0; l],
@@ -244,6 +245,7 @@ async fn run_session(
             }
             let req = pb::StepRequest {
                 applied_input: Vec::new(),
+                bounds: None,
                 session_id: sid2.clone(),
                 sequence: k,
                 y_measured: measurement(s, k, shape.l),
@@ -398,7 +400,7 @@ pub struct LoadArgs {
     /// precomputed law alone, so the run measures the service rather than the numerics).
     #[arg(long, conflicts_with = "controller")]
     pub no_schedule: bool,
-    /// Solver: ls, clarabel or osqp.
+    /// Solver: ls, clipped, clarabel or osqp.
     #[arg(long, default_value = "ls")]
     pub solver: String,
     /// Steps in flight per stream (1 = lock-step, as a control loop).
@@ -414,9 +416,14 @@ pub struct LoadArgs {
 pub async fn run_cli(client: Client, args: &LoadArgs) -> Result<(), String> {
     let solver = match args.solver.as_str() {
         "ls" => pb::Solver::UnconstrainedLs,
+        "clipped" => pb::Solver::UnconstrainedClipped,
         "clarabel" => pb::Solver::ClarabelQp,
         "osqp" => pb::Solver::OsqpQp,
-        other => return Err(format!("--solver: unknown {other:?} (ls, clarabel, osqp)")),
+        other => {
+            return Err(format!(
+                "--solver: unknown {other:?} (ls, clipped, clarabel, osqp)"
+            ))
+        }
     };
     let id = match &args.controller {
         Some(id) => id.clone(),

@@ -11,7 +11,7 @@ use super::limits::{self, Limits};
 use super::sessions::{self, Sessions};
 use super::status::{guarded, session_status};
 use ltrmpc::mpc::StepStatus;
-use ltrmpc::session::{SolverKind, StepOutput};
+use ltrmpc::session::{SolverKind, StepOptions, StepOutput};
 use ltrmpc::tuning;
 
 pub(super) fn solver_from(v: i32, field: &str) -> Result<Option<SolverKind>, Status> {
@@ -20,6 +20,7 @@ pub(super) fn solver_from(v: i32, field: &str) -> Result<Option<SolverKind>, Sta
         Ok(pb::Solver::UnconstrainedLs) => Ok(Some(SolverKind::UnconstrainedLs)),
         Ok(pb::Solver::ClarabelQp) => Ok(Some(SolverKind::ClarabelQp)),
         Ok(pb::Solver::OsqpQp) => Ok(Some(SolverKind::OsqpQp)),
+        Ok(pb::Solver::UnconstrainedClipped) => Ok(Some(SolverKind::UnconstrainedClipped)),
         Err(_) => Err(convert::invalid(field, format!("unknown solver {v}"))),
     }
 }
@@ -39,8 +40,19 @@ pub(super) fn step_response(out: StepOutput) -> pb::StepResponse {
             solve_time_us: out.solve_time_us,
             unconstrained_feasible: out.unconstrained_feasible,
             active_bounds: out.active_bounds,
+            slack_max: out.slack_max,
+            active_rate_bounds: out.active_rate_bounds,
+            active_output_bounds: out.active_output_bounds,
         }),
         state_estimate: out.state_estimate,
+    }
+}
+
+/// Whether `solver` solves a QP per step (the two unconstrained laws do not).
+pub(super) fn is_qp(solver: SolverKind) -> bool {
+    match solver {
+        SolverKind::UnconstrainedLs | SolverKind::UnconstrainedClipped => false,
+        SolverKind::ClarabelQp | SolverKind::OsqpQp => true,
     }
 }
 
@@ -51,12 +63,12 @@ pub(super) fn check_qp_size(
     limits: &Limits,
 ) -> Result<(), Status> {
     let n = ctrl.spec.horizon.saturating_mul(ctrl.plant.b.ncols());
-    if solver != SolverKind::UnconstrainedLs && n > limits.max_qp_decision_variables {
+    if is_qp(solver) && n > limits.max_qp_decision_variables {
         return Err(convert::invalid(
             "solver",
             format!(
                 "this controller has N·m = {n} decision variables, over the limit of {} for a QP \
-                 solver; use SOLVER_UNCONSTRAINED_LS",
+                 solver; use SOLVER_UNCONSTRAINED_LS or SOLVER_UNCONSTRAINED_CLIPPED",
                 limits.max_qp_decision_variables
             ),
         ));
@@ -72,7 +84,7 @@ pub(super) fn solver_bytes(ctrl: &tuning::TunedController, solver: SolverKind) -
         plant.b.ncols(),
         plant.c_control.nrows().max(plant.c_meas.nrows()),
         ctrl.spec.horizon,
-        solver != SolverKind::UnconstrainedLs,
+        is_qp(solver),
     )
 }
 
@@ -92,7 +104,7 @@ pub(super) struct StepContext {
     pub(super) limits: Limits,
 }
 
-/// How one step runs: the unconstrained law in place (microseconds), a QP solver on the blocking
+/// How one step runs: an unconstrained law in place (microseconds), a QP solver on the blocking
 /// pool (tens of milliseconds at the QP size limit: too long for an async worker).
 pub(super) enum StepRun {
     /// Answered in place.
@@ -154,7 +166,7 @@ impl StepContext {
                 .unwrap_or_else(|p| p.into_inner())
                 .solver(),
         };
-        if kind == SolverKind::UnconstrainedLs {
+        if !is_qp(kind) {
             return StepRun::Done(self.step_entry(&entry, &req));
         }
         let ctx = self.clone();
@@ -189,14 +201,17 @@ impl StepContext {
                 }
             }
             let applied = (!req.applied_input.is_empty()).then_some(req.applied_input.as_slice());
+            let limits = match &req.bounds {
+                Some(b) => convert::step_limits(b, s.controller())?,
+                None => None,
+            };
+            let options = StepOptions {
+                solver,
+                applied_input: applied,
+                limits: limits.as_ref(),
+            };
             let out = s
-                .step_applied(
-                    req.sequence,
-                    &req.y_measured,
-                    &req.reference,
-                    solver,
-                    applied,
-                )
+                .step_with(req.sequence, &req.y_measured, &req.reference, options)
                 .map_err(session_status)?;
             *entry.touched.lock().unwrap_or_else(|p| p.into_inner()) = s.last_used();
             Ok(step_response(out))
