@@ -448,6 +448,16 @@ impl SequenceRecorder {
         u_prev: &[f64],
     ) -> Result<(), SequenceError> {
         let n = self.seq.n_vars;
+        if qp.limits().has_rows() || last.general_solution.is_some() {
+            return Err(FieldError::new(
+                "qp",
+                format!(
+                    "{FORMAT} holds box QPs (input bounds only); this controller has rate or \
+                     output limits"
+                ),
+            )
+            .into());
+        }
         if qp.ndecision() != n || last.linear_term.len() != n || last.decision.len() != n {
             return Err(FieldError::new(
                 "qp",

@@ -294,3 +294,53 @@ fn an_infeasible_hard_output_limit_falls_back_and_recovers() {
     assert!(statuses[43..].iter().all(|s| *s == StepStatus::Optimal));
     assert!(statuses[..40].iter().all(|s| *s == StepStatus::Optimal));
 }
+
+#[test]
+fn qp_sequence_files_refuse_limits_beyond_the_box() {
+    // format ltrmpc-qp-sequence/1 holds box QPs: a run with rate and output limits is refused
+    // with the reason, not written with rows missing
+    let ctrl = controller(0.15, 1.6, 50.0);
+    let mut params =
+        ltrmpc::study::TrackingParams::new(quadrotor_truth(), quadrotor_reference(true));
+    params.duration = Some(3.0);
+    let err = ltrmpc::qp_sequence::record_tracking(ctrl, &params, SolverKind::ClarabelQp, "limits")
+        .err()
+        .expect("refused");
+    assert!(err.to_string().contains("rate or output limits"), "{err}");
+}
+
+#[test]
+fn with_every_limit_inactive_the_qp_answers_the_unconstrained_law() {
+    // input box, rate and output limits far from anything the run reaches; the Clarabel law
+    // without its shortcut still solves the general form each step: its answer must be the
+    // unconstrained least-squares input within 1e-9
+    let base = controller(1e3, 1e3, 50.0);
+    let mut spec = base.spec.clone();
+    spec.bounds = ltrmpc::mpc::InputBounds::symmetric(2, 1e3).expect("bounds");
+    let ctrl = Arc::new(tuning::tune_without_sweep(&base.plant, &spec).expect("tunes"));
+    let recs = run(&ctrl, SolverKind::ClarabelQp, 150);
+    let prep = Prepared::new(Arc::clone(&ctrl)).expect("prepares");
+    let settings = ltrmpc::mpc::ClarabelSettings {
+        shortcut: false,
+        ..Default::default()
+    };
+    let mut qp_law = ltrmpc::mpc::ClarabelLaw::new(prep.qp().clone(), settings).expect("law");
+    let mut ls = ltrmpc::mpc::UnconstrainedLaw::new(prep.qp().clone(), false);
+    let (mut worst, mut solver_steps) = (0f64, 0);
+    let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+    for rec in &recs {
+        let info = qp_law
+            .step(&rec.x, &rec.u_prev, &rec.reference, &mut a)
+            .expect("steps");
+        ls.step(&rec.x, &rec.u_prev, &rec.reference, &mut b)
+            .expect("steps");
+        assert_eq!(info.status, StepStatus::Optimal);
+        assert!(!info.unconstrained_feasible);
+        solver_steps += 1;
+        for (p, q) in a.iter().zip(&b) {
+            worst = worst.max((p - q).abs());
+        }
+    }
+    assert!(solver_steps > 100);
+    assert!(worst <= 1e-9, "QP and LS law differ by {worst:e}");
+}
