@@ -46,6 +46,7 @@ struct Rec {
     reference: Vec<f64>,
     status: StepStatus,
     how: String,
+    warm: bool,
     solved: bool,
     slack_max: f64,
 }
@@ -76,6 +77,7 @@ fn run(ctrl: &Arc<TunedController>, solver: SolverKind, steps: usize) -> Vec<Rec
             u: o.u.clone(),
             reference: r.clone(),
             status: o.status,
+            warm: last.active_set_warm,
             how: format!(
                 "{:?} polished {} warm {} called {}",
                 o.status, last.polished, last.active_set_warm, last.solver_called
@@ -138,7 +140,19 @@ fn clarabel_answers_are_kkt_points_and_hold_the_hard_limits() {
     assert!(worst_kkt <= 1e-8, "largest KKT residual {worst_kkt:e}");
     assert!(worst_hard <= 1e-9, "hard limits violated by {worst_hard:e}");
     let softened = recs.iter().filter(|r| r.slack_max > 0.0).count();
-    eprintln!("{solved} steps solved, {softened} with a positive slack");
+    let warm = recs.iter().filter(|r| r.warm).count();
+    let polished = recs
+        .iter()
+        .filter(|r| r.how.contains("polished true") && r.how.contains("called true"))
+        .count();
+    let called = recs
+        .iter()
+        .filter(|r| r.how.contains("called true"))
+        .count();
+    eprintln!("{called} Clarabel calls, {polished} polished");
+    eprintln!(
+        "{solved} steps solved, {warm} by the warm active set, {softened} with a positive slack"
+    );
 }
 
 #[cfg(feature = "osqp")]

@@ -254,6 +254,11 @@ struct ClarabelBackend {
 /// schedule rebuild), and the warm active-set stage and the polish use the [`RowPolisher`].
 struct GeneralClarabel {
     solver: Option<DefaultSolver<f64>>,
+    /// `P` (upper) and the cone rows `A` the solver was built with, for in-place updates.
+    p_csc: Csc,
+    a_csc: Csc,
+    /// `P` and `G` changed since the solver got its data (a schedule rebuild).
+    stale: bool,
     /// `(row of [box; general], +1 upper / −1 lower)` of each cone row of the solver.
     pattern: Vec<(usize, i8)>,
     next_pattern: Vec<(usize, i8)>,
@@ -270,6 +275,9 @@ impl GeneralClarabel {
         let (nv, ng) = (form.nvars(), form.ngeneral());
         Self {
             solver: None,
+            p_csc: Csc::from_dense(&Mat::zeros(0, 0), true),
+            a_csc: Csc::from_dense(&Mat::zeros(0, 0), false),
+            stale: false,
             pattern: Vec::new(),
             next_pattern: Vec::new(),
             polisher: RowPolisher::new(nv, ng),
@@ -300,33 +308,49 @@ impl GeneralClarabel {
         }
     }
 
+    /// The cone rows `[±a_row]` of the pattern as a dense matrix (rows × n_v).
+    fn cone_rows(&self, form: &GeneralForm) -> Mat {
+        let nv = form.nvars();
+        Mat::from_fn(self.pattern.len(), nv, |k, j| {
+            let (row, side) = self.pattern[k];
+            let a = if row < nv {
+                if row == j {
+                    1.0
+                } else {
+                    0.0
+                }
+            } else {
+                form.g[(row - nv, j)]
+            };
+            side as f64 * a
+        })
+    }
+
+    /// After a schedule rebuild: `P` and `A` overwritten in the kept solver when their patterns
+    /// hold; false when the solver must be re-created.
+    fn update_values(&mut self, form: &GeneralForm) -> bool {
+        let rows = self.cone_rows(form);
+        let mut pv = std::mem::take(&mut self.p_csc.nzval);
+        let p_ok = self.p_csc.values_from_dense(&form.p, &mut pv);
+        self.p_csc.nzval = pv;
+        let mut av = std::mem::take(&mut self.a_csc.nzval);
+        let a_ok = self.a_csc.values_from_dense(&rows, &mut av);
+        self.a_csc.nzval = av;
+        let Some(solver) = self.solver.as_mut() else {
+            return false;
+        };
+        p_ok && a_ok
+            && solver.update_P(&self.p_csc.nzval).is_ok()
+            && solver.update_A(&self.a_csc.nzval).is_ok()
+    }
+
     fn build(&mut self, form: &GeneralForm, settings: &ClarabelSettings) -> Result<(), LawError> {
         let nv = form.nvars();
-        let p = to_clarabel(&Csc::from_dense(&form.p, true));
+        self.p_csc = Csc::from_dense(&form.p, true);
+        self.a_csc = Csc::from_dense(&self.cone_rows(form), false);
+        let p = to_clarabel(&self.p_csc);
         let rows = self.pattern.len();
-        let mut colptr = Vec::with_capacity(nv + 1);
-        let mut rowval = Vec::new();
-        let mut nzval = Vec::new();
-        colptr.push(0);
-        for j in 0..nv {
-            for (k, &(row, side)) in self.pattern.iter().enumerate() {
-                let a = if row < nv {
-                    if row == j {
-                        1.0
-                    } else {
-                        0.0
-                    }
-                } else {
-                    form.g[(row - nv, j)]
-                };
-                if a != 0.0 {
-                    rowval.push(k);
-                    nzval.push(side as f64 * a);
-                }
-            }
-            colptr.push(rowval.len());
-        }
-        let a = CscMatrix::new(rows, nv, colptr, rowval, nzval);
+        let a = to_clarabel(&self.a_csc);
         self.b = vec![0.0; rows];
         let cones = [SupportedConeT::NonnegativeConeT(rows)];
         // the rate and output rows make the optimum degenerate (many weakly active rows) and
@@ -491,9 +515,8 @@ impl QpBackend for ClarabelBackend {
     fn refresh_general(&mut self, form: &GeneralForm) -> Result<(), LawError> {
         let _ = form;
         if let Some(g) = self.general.as_mut() {
-            // P and G changed: a new solver at the next call
-            g.solver = None;
-            self.recreated += 1;
+            // P and G changed: updated in place at the next call (or a new solver)
+            g.stale = true;
         }
         Ok(())
     }
@@ -512,12 +535,10 @@ impl QpBackend for ClarabelBackend {
             .general
             .get_or_insert_with(|| GeneralClarabel::new(form));
         if settings.warm_active_set {
-            let passes = if self.warm_misses >= 2 {
-                1
-            } else {
-                WARM_PASSES
-            };
-            self.warm_hit = g.warm(form, passes);
+            // all passes every time: on these degenerate problems a single pass rarely lands
+            // (measured on the aggressive quadrotor run: 28 of 343 QP steps with the one-pass
+            // policy of the box form, 63 with four passes)
+            self.warm_hit = g.warm(form, WARM_PASSES);
             self.warm_misses = if self.warm_hit {
                 0
             } else {
@@ -539,7 +560,11 @@ impl QpBackend for ClarabelBackend {
         if g.solver.is_none() || g.next_pattern != g.pattern {
             std::mem::swap(&mut g.pattern, &mut g.next_pattern);
             g.build(form, settings)?;
+        } else if g.stale && !g.update_values(form) {
+            g.build(form, settings)?;
+            self.recreated += 1;
         }
+        g.stale = false;
         let nv = form.nvars();
         for (k, &(row, side)) in g.pattern.iter().enumerate() {
             let (l, h) = if row < nv {
