@@ -317,9 +317,11 @@ fn qp_sequence_files_refuse_limits_beyond_the_box() {
     let mut params =
         ltrmpc::study::TrackingParams::new(quadrotor_truth(), quadrotor_reference(true));
     params.duration = Some(3.0);
-    let err = ltrmpc::qp_sequence::record_tracking(ctrl, &params, SolverKind::ClarabelQp, "limits")
-        .err()
-        .expect("refused");
+    let Err(err) =
+        ltrmpc::qp_sequence::record_tracking(ctrl, &params, SolverKind::ClarabelQp, "limits")
+    else {
+        panic!("a run with rate and output limits was recorded");
+    };
     assert!(err.to_string().contains("rate or output limits"), "{err}");
 }
 
