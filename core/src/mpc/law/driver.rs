@@ -184,6 +184,28 @@ impl QpDriver {
         })
     }
 
+    /// Start a step: the linear term `q`, the unconstrained optimum and its input sequence;
+    /// false when any of them is not finite (finite inputs can still overflow, a huge state:
+    /// then no solve, the fallback).
+    fn unconstrained_plan(&mut self, args: (&[f64], &[f64], &[f64])) -> Result<bool, LawError> {
+        let (x, u_prev, reference) = args;
+        self.stepped = true;
+        self.solver_called = false;
+        self.warm_answer = false;
+        self.qp
+            .linear_term_into(x, u_prev, reference, &mut self.q)?;
+        if !self.q.iter().all(|v| v.is_finite()) {
+            return Ok(false);
+        }
+        self.qp.unconstrained_into(&self.q, &mut self.decision)?;
+        if !self.decision.iter().all(|v| v.is_finite()) {
+            return Ok(false);
+        }
+        self.qp
+            .inputs_into(&self.decision, u_prev, &mut self.inputs)?;
+        Ok(true)
+    }
+
     fn fallback<B: QpBackend>(
         &mut self,
         backend: &mut B,
@@ -228,22 +250,10 @@ impl QpDriver {
             backend.refresh_hessian(&self.qp)?;
         }
         let m = self.qp.ninputs();
-        self.stepped = true;
-        self.solver_called = false;
-        self.warm_answer = false;
         let args = (x, u_prev, reference);
-        self.qp
-            .linear_term_into(x, u_prev, reference, &mut self.q)?;
-        // finite inputs can still overflow (a huge state): then no solve, the fallback
-        if !self.q.iter().all(|v| v.is_finite()) {
+        if !self.unconstrained_plan(args)? {
             return self.fallback(backend, start, args, u_out, rebuilt);
         }
-        self.qp.unconstrained_into(&self.q, &mut self.decision)?;
-        if !self.decision.iter().all(|v| v.is_finite()) {
-            return self.fallback(backend, start, args, u_out, rebuilt);
-        }
-        self.qp
-            .inputs_into(&self.decision, u_prev, &mut self.inputs)?;
         if self.shortcut && self.qp.sequence_within_bounds(&self.inputs) {
             u_out.copy_from_slice(&self.inputs[..m]);
             self.lambda.iter_mut().for_each(|v| *v = 0.0);
@@ -323,20 +333,9 @@ impl QpDriver {
     ) -> Result<StepInfo, LawError> {
         let (x, u_prev, reference) = args;
         let m = self.qp.ninputs();
-        self.stepped = true;
-        self.solver_called = false;
-        self.warm_answer = false;
-        self.qp
-            .linear_term_into(x, u_prev, reference, &mut self.q)?;
-        if !self.q.iter().all(|v| v.is_finite()) {
+        if !self.unconstrained_plan(args)? {
             return self.fallback(backend, start, args, u_out, rebuilt);
         }
-        self.qp.unconstrained_into(&self.q, &mut self.decision)?;
-        if !self.decision.iter().all(|v| v.is_finite()) {
-            return self.fallback(backend, start, args, u_out, rebuilt);
-        }
-        self.qp
-            .inputs_into(&self.decision, u_prev, &mut self.inputs)?;
         self.qp
             .solver_linear_into(QpVariables::Inputs, &self.q, u_prev, &mut self.q_solver);
         let Some(form) = self.general.as_mut() else {
