@@ -652,10 +652,13 @@ fn summary_table_lists_every_run_design_and_rho() {
     let t = report::summary_table(&studies(r));
     print!("{t}");
     let lines: Vec<&str> = t.lines().collect();
-    // header, rule, 2×2 tracking runs, designs, ρ points
+    // header, rule, the tracking runs of both references, designs, ρ points
     assert_eq!(
         lines.len(),
-        2 + 4 + r.prediction.designs.len() + r.ltr.points.len()
+        2 + r.normal.runs.len()
+            + r.aggressive.runs.len()
+            + r.prediction.designs.len()
+            + r.ltr.points.len()
     );
     for run in &r.aggressive.runs {
         let row = lines

@@ -76,16 +76,44 @@ pub(super) fn check_qp_size(
     Ok(())
 }
 
-/// Estimated memory of `solver` in one session of `ctrl` (see [`limits::session_bytes`]).
+/// Estimated memory of `solver` in one session of `ctrl` (see [`limits::session_bytes`]), with
+/// the general form of rate and output limits for a QP solver.
 pub(super) fn solver_bytes(ctrl: &tuning::TunedController, solver: SolverKind) -> u64 {
     let plant = &ctrl.plant;
-    limits::session_bytes(
+    let base = limits::session_bytes(
         ctrl.observer.a_nk.nrows() + ctrl.observer.a_dk.nrows(),
         plant.b.ncols(),
         plant.c_control.nrows().max(plant.c_meas.nrows()),
         ctrl.spec.horizon,
         is_qp(solver),
-    )
+    );
+    if is_qp(solver) {
+        base.saturating_add(general_form_bytes(ctrl))
+    } else {
+        base
+    }
+}
+
+/// Memory of the general form of a controller with rate or output limits (docs/method.md §16):
+/// its dense `P` and `G`, counted four times (the form, the solver's copy, the polisher's and
+/// the per-step work); 0 without such limits.
+fn general_form_bytes(ctrl: &tuning::TunedController) -> u64 {
+    let spec = &ctrl.spec;
+    let (n, m) = (spec.horizon as u64, ctrl.plant.b.ncols() as u64);
+    let rate_rows = if spec.rate_bounds.is_some() { n * m } else { 0 };
+    let (out_rows, slacks) = spec.output_bounds.as_ref().map_or((0, 0), |o| {
+        let slacks = o.slacks().len() as u64;
+        let hard = (0..o.noutputs())
+            .filter(|j| o.soft_weight()[*j] == 0.0)
+            .count() as u64;
+        (n * (hard + slacks), slacks)
+    });
+    if rate_rows + out_rows == 0 {
+        return 0;
+    }
+    let nv = n * m + slacks;
+    let entries = (rate_rows + out_rows + nv).saturating_mul(nv);
+    entries.saturating_mul(8 * 4)
 }
 
 pub(super) fn memory_exhausted(bytes: u64, limits: &Limits) -> Status {
