@@ -360,3 +360,65 @@ fn with_every_limit_inactive_the_qp_answers_the_unconstrained_law() {
     assert!(solver_steps > 100);
     assert!(worst <= 1e-9, "QP and LS law differ by {worst:e}");
 }
+
+#[test]
+fn the_regulator_form_takes_the_same_limits() {
+    // the regulator cost (eq. 5/6) with rate and soft output limits: driven from an offset state
+    // the rate limit binds; every Clarabel answer is a KKT point and holds the hard limits
+    let plant = quadrotor::plant();
+    let mut spec = quadrotor::spec(WeightPreset::InputDisturbance);
+    spec.horizon = 20;
+    spec.formulation = tuning::Formulation::Regulator;
+    spec.rate_bounds = Some(RateBounds::symmetric(2, 0.1).expect("rate"));
+    spec.output_bounds = Some(
+        OutputBounds::new(
+            vec![-0.5, f64::NEG_INFINITY],
+            vec![0.5, f64::INFINITY],
+            vec![20.0, 0.0],
+            0,
+            10,
+        )
+        .expect("output"),
+    );
+    let ctrl = Arc::new(tuning::tune_without_sweep(&plant, &spec).expect("tunes"));
+    let prep = Prepared::new(Arc::clone(&ctrl)).expect("prepares");
+    let qp = prep.qp().clone().without_schedule().expect("nominal B");
+    let mut law = ltrmpc::mpc::ClarabelLaw::new(qp, Default::default()).expect("law");
+    let nx = law.qp().nstates();
+    let (mut u_prev, mut u) = (vec![0.0; 2], [0.0; 2]);
+    let mut solved = 0;
+    for k in 0..30 {
+        // a state estimate decaying from an offset of 0.4 in every state
+        let x: Vec<f64> = (0..nx)
+            .map(|i| 0.4 * 0.9f64.powi(k) * (1.0 + 0.1 * i as f64))
+            .collect();
+        let info = law.step(&x, &u_prev, &[], &mut u).expect("steps");
+        assert_eq!(info.status, StepStatus::Optimal);
+        for j in 0..2 {
+            assert!((u[j] - u_prev[j]).abs() <= 0.1 + 1e-9 && u[j].abs() <= 1.0 + 1e-9);
+        }
+        if !info.unconstrained_feasible {
+            solved += 1;
+            let last = law.last_solve().expect("record");
+            let rec = Rec {
+                x: x.clone(),
+                u_prev: u_prev.clone(),
+                q: last.linear_term.to_vec(),
+                v: last.general_solution.expect("general").to_vec(),
+                lambda: last.multipliers.to_vec(),
+                u: u.to_vec(),
+                reference: Vec::new(),
+                status: info.status,
+                how: String::new(),
+                warm: false,
+                solved: true,
+                slack_max: info.slack_max,
+            };
+            let mut f = form_of(&law, &rec);
+            let kkt = f.kkt_residual(&rec.v, &rec.lambda);
+            assert!(kkt <= 1e-8, "step {k}: KKT residual {kkt:e}");
+        }
+        u_prev.copy_from_slice(&u);
+    }
+    assert!(solved >= 5, "the limits bound on only {solved} steps");
+}
