@@ -282,6 +282,23 @@ pub fn summary_lines(report: &pb::StudyReport) -> Vec<String> {
             r.solve_time_p99_us,
             r.fallback_steps
         ));
+        if !r.output_violation_max.is_empty() || !r.rate_excess_commanded_max.is_empty() {
+            let counts = r
+                .output_violation_samples
+                .iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(", ");
+            lines.push(format!(
+                "  limits: output violation max [{}] (samples [{counts}]), rate excess commanded \
+                 [{}], applied [{}], slack max {:.4e}, mean {:.4e}",
+                fmt(&r.output_violation_max),
+                fmt(&r.rate_excess_commanded_max),
+                fmt(&r.rate_excess_applied_max),
+                r.slack_max,
+                r.slack_mean
+            ));
+        }
     }
     for d in &report.prediction_designs {
         if d.skipped.is_empty() {

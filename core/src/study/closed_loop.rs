@@ -17,6 +17,9 @@ pub(super) struct LoopRecord {
     pub(super) status: Vec<StepStatus>,
     pub(super) solve_time_us: Vec<f64>,
     pub(super) active_bounds: Vec<u32>,
+    pub(super) slack_max: Vec<f64>,
+    pub(super) active_rate_bounds: Vec<u32>,
+    pub(super) active_output_bounds: Vec<u32>,
 }
 
 /// Run `steps` samples of the loop: measure y(k), step the session with the preview
@@ -39,6 +42,9 @@ pub(super) fn run_loop(
         status: Vec::with_capacity(steps),
         solve_time_us: Vec::with_capacity(steps),
         active_bounds: Vec::with_capacity(steps),
+        slack_max: Vec::with_capacity(steps),
+        active_rate_bounds: Vec::with_capacity(steps),
+        active_output_bounds: Vec::with_capacity(steps),
     };
     let mut r = Vec::with_capacity(horizon * reference.dim());
     let every = (steps / 100).clamp(1, PROGRESS_EVERY_MAX);
@@ -68,6 +74,9 @@ pub(super) fn run_loop(
         rec.status.push(out.status);
         rec.solve_time_us.push(out.solve_time_us);
         rec.active_bounds.push(out.active_bounds);
+        rec.slack_max.push(out.slack_max);
+        rec.active_rate_bounds.push(out.active_rate_bounds);
+        rec.active_output_bounds.push(out.active_output_bounds);
     }
     Ok(rec)
 }

@@ -11,10 +11,12 @@
 //! (docs/quadrotor.md: the table's shape with other levels), so the controller sees that mismatch like
 //! any other.
 //!
-//! Files: `closed_loop` (one run of the loop through a session), `tracking`, `prediction`, `ltr`;
+//! Files: `closed_loop` (one run of the loop through a session), `tracking`, `limits` (a run
+//! against the controller's rate and output limits), `prediction`, `ltr`;
 //! this module holds the shared errors, progress and request checks.
 
 mod closed_loop;
+mod limits;
 mod ltr;
 mod prediction;
 mod tracking;
@@ -26,6 +28,7 @@ use crate::session::SolverKind;
 use crate::sim::{SimError, TruePlant};
 use crate::tuning::{Plant, TuningError};
 
+pub use limits::{excess, LimitMetrics, OutputLimitMetrics, RateLimitMetrics, LIMIT_TOL};
 pub use ltr::{ltr, LtrParams, LtrPoint, LtrReport};
 pub use prediction::{
     kalman_covariances, prediction, DesignPrediction, ObserverDesign, PredictionParams,

@@ -1,17 +1,19 @@
 //! The `tracking` study: the closed loop of a true plant with a tuned controller per solver, with
-//! metrics per output, input and solver (docs/quadrotor.md).
+//! metrics per output, input and solver (docs/quadrotor.md), and against the controller's rate and
+//! output limits when it has them (docs/method.md §15).
 
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::mpc::StepStatus;
+use crate::mpc::{OutputBounds, RateBounds, StepStatus};
 use crate::reference::{Reference, ReferenceSpec};
 use crate::session::{Prepared, Session, SessionError, SolverKind};
 use crate::sim::{Simulator, TruePlant};
 use crate::tuning::{Formulation, TunedController};
 
 use super::closed_loop::run_loop;
+use super::limits::{limit_metrics, LimitMetrics, LimitTraces};
 use super::{
     check_compatible, invalid, per_channel, report, solver_name, steps_for, Progress, StudyError,
 };
@@ -160,6 +162,10 @@ pub struct SolverRun {
     pub u_commanded: Vec<Vec<f64>>,
     /// Applied (saturated) inputs `u_applied[i][k]`.
     pub u_applied: Vec<Vec<f64>>,
+    /// The run against the controller's rate and output limits, with the per-sample slack and
+    /// active limits; present when the controller has rate or output limits.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limits: Option<LimitMetrics>,
 }
 
 /// The `tracking` report: the reference once, then one run per solver.
@@ -175,6 +181,22 @@ pub struct TrackingReport {
     pub lower: Vec<f64>,
     /// Actuator upper bounds.
     pub upper: Vec<f64>,
+    /// The controller's rate limits on `Δu` (`TuningSpec.rate_bounds`), if any; in JSON an
+    /// unbounded side is `null`.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        with = "crate::tuning::limits_serde::rate"
+    )]
+    pub rate_bounds: Option<RateBounds>,
+    /// The controller's output limits (`TuningSpec.output_bounds`), if any; in JSON an unbounded
+    /// side is `null`.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        with = "crate::tuning::limits_serde::output"
+    )]
+    pub output_bounds: Option<OutputBounds>,
     /// Whether the preview was fed.
     pub preview: bool,
     /// Settling band used.
@@ -338,6 +360,7 @@ pub fn tracking(
             .map(|k| reference.at(k).to_vec())
             .collect::<Vec<_>>(),
     );
+    let has_limits = ctrl.spec.rate_bounds.is_some() || ctrl.spec.output_bounds.is_some();
     let mut runs = Vec::with_capacity(sessions.len());
     for (i, (mut sess, &solver)) in sessions.into_iter().zip(&params.solvers).enumerate() {
         let stage = format!("tracking: {}", solver_name(solver));
@@ -355,6 +378,20 @@ pub fn tracking(
         let z = per_channel(&rec.z);
         let u_commanded = per_channel(&rec.u_cmd);
         let u_applied = per_channel(&rec.u_app);
+        let limits = has_limits.then(|| {
+            limit_metrics(
+                ctrl.spec.rate_bounds.as_ref(),
+                ctrl.spec.output_bounds.as_ref(),
+                &z,
+                &u_commanded,
+                &u_applied,
+                LimitTraces {
+                    slack_max: rec.slack_max,
+                    active_rate_bounds: rec.active_rate_bounds,
+                    active_output_bounds: rec.active_output_bounds,
+                },
+            )
+        });
         let outputs = z
             .iter()
             .zip(&r_ch)
@@ -386,6 +423,7 @@ pub fn tracking(
             z,
             u_commanded,
             u_applied,
+            limits,
         });
     }
     report(progress, 1.0, "tracking: done")?;
@@ -395,6 +433,8 @@ pub fn tracking(
         reference: r_ch,
         lower: params.truth.lower.clone(),
         upper: params.truth.upper.clone(),
+        rate_bounds: ctrl.spec.rate_bounds.clone(),
+        output_bounds: ctrl.spec.output_bounds.clone(),
         preview: params.preview,
         settling_band: params.settling_band,
         runs,

@@ -7,7 +7,7 @@
 
 pub mod analysis;
 pub mod discretize;
-mod limits_serde;
+pub(crate) mod limits_serde;
 pub mod observer;
 pub mod types;
 mod validate;

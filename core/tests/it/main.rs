@@ -24,6 +24,7 @@ mod qp_schedule;
 mod qp_sequence;
 mod riccati_fixtures;
 mod structure_fixtures;
+mod study_limits;
 mod study_reference;
 mod study_runs;
 mod study_sim;

@@ -520,9 +520,16 @@ fn tracking(
     )?;
     let settling_band = finite_positive("tracking.settling_band", t.settling_band.unwrap_or(0.02))?;
     let (p, m) = (plant.ncontrolled() as f64, plant.ninputs() as f64);
+    // Per run and sample: z, both inputs, the solve time, and with rate or output limits the
+    // slack and the two active-limit counts.
+    let limit_traces = if ctrl.spec.rate_bounds.is_some() || ctrl.spec.output_bounds.is_some() {
+        3.0
+    } else {
+        0.0
+    };
     report_fits(
         "tracking.duration",
-        steps as f64 * (1.0 + p + solvers.len() as f64 * (p + 2.0 * m + 1.0)),
+        steps as f64 * (1.0 + p + solvers.len() as f64 * (p + 2.0 * m + 1.0 + limit_traces)),
         limits,
         "shorten the study or compare fewer solvers",
     )?;

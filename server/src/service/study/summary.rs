@@ -96,6 +96,20 @@ fn tracking_summary(rep: &TrackingReport, solvers: &[SolverKind]) -> pb::StudyRe
             solve_time_p50_us: run.solve_time.p50,
             solve_time_p99_us: run.solve_time.p99,
             fallback_steps: run.status.fallback,
+            output_violation_max: run.limits.as_ref().map_or_else(Vec::new, |l| {
+                l.outputs.iter().map(|o| o.max_violation).collect()
+            }),
+            output_violation_samples: run.limits.as_ref().map_or_else(Vec::new, |l| {
+                l.outputs.iter().map(|o| o.violating_samples).collect()
+            }),
+            rate_excess_commanded_max: run.limits.as_ref().map_or_else(Vec::new, |l| {
+                l.rates.iter().map(|r| r.max_excess_commanded).collect()
+            }),
+            rate_excess_applied_max: run.limits.as_ref().map_or_else(Vec::new, |l| {
+                l.rates.iter().map(|r| r.max_excess_applied).collect()
+            }),
+            slack_max: run.limits.as_ref().map_or(0.0, |l| l.largest_slack),
+            slack_mean: run.limits.as_ref().map_or(0.0, |l| l.mean_slack),
         })
         .collect();
     pb::StudyReport {

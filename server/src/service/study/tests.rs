@@ -373,3 +373,89 @@ fn studies_slots() {
     assert_eq!(s.running(), 0);
     assert!(s.try_start().is_ok());
 }
+
+fn limits_ctrl() -> Arc<TunedController> {
+    let mut spec = quadrotor::spec(WeightPreset::InputDisturbance);
+    spec.rate_bounds = Some(ltrmpc::mpc::RateBounds::symmetric(2, 0.15).expect("rate"));
+    spec.output_bounds = Some(
+        ltrmpc::mpc::OutputBounds::new(
+            vec![-1.6, f64::NEG_INFINITY],
+            vec![1.6, f64::INFINITY],
+            vec![50.0, 0.0],
+            0,
+            0,
+        )
+        .expect("output"),
+    );
+    Arc::new(tuning::tune_without_sweep(&quadrotor::plant(), &spec).expect("quadrotor tunes"))
+}
+
+#[test]
+fn the_report_estimate_counts_the_limit_traces() {
+    // 60 s = 1001 samples, one run: 1001 × (1 + 2 + 7) numbers without limits, 1001 × 13 with
+    // the slack and the two active counts; 300 000 bytes lies between the two estimates.
+    let limits = Limits {
+        max_report_bytes: 300_000,
+        ..Limits::default()
+    };
+    let t = pb::TrackingStudy {
+        solvers: vec![pb::Solver::UnconstrainedClipped as i32],
+        duration: Some(60.0),
+        ..Default::default()
+    };
+    assert!(study_request(&tracking_req(t.clone()), &ctrl(), &limits).is_ok());
+    let e = study_request(&tracking_req(t), &limits_ctrl(), &limits).expect_err("too big");
+    assert!(e.message().contains("report limit"), "{}", e.message());
+}
+
+#[test]
+fn the_summary_carries_the_limit_figures_of_the_report() {
+    let t = pb::TrackingStudy {
+        solvers: vec![
+            pb::Solver::UnconstrainedLs as i32,
+            pb::Solver::ClarabelQp as i32,
+        ],
+        reference: Some(pb::Reference {
+            kind: Some(pb::reference::Kind::Quadrotor(
+                pb::reference::QuadrotorPreset { aggressive: true },
+            )),
+        }),
+        duration: Some(6.0),
+        ..Default::default()
+    };
+    let job =
+        study_request(&tracking_req(t.clone()), &limits_ctrl(), &Limits::default()).expect("valid");
+    let report = job.run(&|_, _| true, 48 << 20).expect("runs");
+    let rep: ltrmpc::study::TrackingReport =
+        serde_json::from_str(&report.report_json).expect("TrackingReport");
+    // the JSON is within the size estimate of the request check (25 bytes per number)
+    let steps = rep.time.len();
+    assert!(report.report_json.len() <= steps * (1 + 2 + 2 * (2 + 4 + 1 + 3)) * 25);
+    assert_eq!(report.tracking_runs.len(), 2);
+    for (s, run) in report.tracking_runs.iter().zip(&rep.runs) {
+        let l = run.limits.as_ref().expect("limit metrics");
+        let out: Vec<f64> = l.outputs.iter().map(|o| o.max_violation).collect();
+        let n: Vec<u64> = l.outputs.iter().map(|o| o.violating_samples).collect();
+        let rc: Vec<f64> = l.rates.iter().map(|r| r.max_excess_commanded).collect();
+        let ra: Vec<f64> = l.rates.iter().map(|r| r.max_excess_applied).collect();
+        assert_eq!(s.output_violation_max, out);
+        assert_eq!(s.output_violation_samples, n);
+        assert_eq!(s.rate_excess_commanded_max, rc);
+        assert_eq!(s.rate_excess_applied_max, ra);
+        assert_eq!((s.slack_max, s.slack_mean), (l.largest_slack, l.mean_slack));
+        assert_eq!(out.len(), 2);
+        assert_eq!(rc.len(), 2);
+    }
+    // the naive law breaks the rate limits, the QP does not and softens the position limit
+    let (naive, qp) = (&report.tracking_runs[0], &report.tracking_runs[1]);
+    assert!(naive.rate_excess_commanded_max.iter().any(|&x| x > 1e-3));
+    assert!(qp.rate_excess_commanded_max.iter().all(|&x| x <= 1e-12));
+    assert!(qp.slack_max > 0.0 && naive.slack_max == 0.0);
+    // without limits the figures are empty
+    let job = study_request(&tracking_req(t), &ctrl(), &Limits::default()).expect("valid");
+    let report = job.run(&|_, _| true, 48 << 20).expect("runs");
+    for s in &report.tracking_runs {
+        assert!(s.output_violation_max.is_empty() && s.rate_excess_commanded_max.is_empty());
+        assert_eq!(s.slack_max, 0.0);
+    }
+}
