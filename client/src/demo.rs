@@ -4,7 +4,9 @@
 //! is a disturbance state), runs the tracking study on the normal and the aggressive reference
 //! (the Clarabel QP with the ±1 bounds against both unconstrained baselines: the naive law clipped
 //! by the actuator, and the law clipped in the controller with its observer fed the clipped
-//! input), the
+//! input), tunes the same controller with rate limits (±0.15 per sample) and a soft position
+//! limit (output 0 within ±1.6 m, weight 50) and runs the aggressive reference with it against
+//! the same two baselines, then the
 //! prediction study (paper Fig. 3) and the LTR study (ρ = 1e-1 … 1e-6), measures the per-step
 //! round trip of `Control`, and writes the study files, the plots and `report.md`.
 
@@ -25,6 +27,15 @@ const EXAMPLE: &str = include_str!("../../examples/quadrotor.toml");
 
 /// The ρ values of the LTR study.
 pub const LTR_RHOS: [f64; 6] = [1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6];
+
+/// The rate limit of the limits run, per input, per sample: `|Δu| ≤ 0.15`.
+pub const LIMITS_RATE: f64 = 0.15;
+
+/// The soft position limit of the limits run: output 0 (x) within `±1.6` m.
+pub const LIMITS_POSITION: f64 = 1.6;
+
+/// The soft weight of the position limit.
+pub const LIMITS_SOFT_WEIGHT: f64 = 50.0;
 
 /// Steps of the `Control` round-trip measurement, per solver.
 pub const ROUND_TRIP_STEPS: usize = 400;
@@ -139,6 +150,29 @@ pub fn tune_request() -> Result<pb::TuneRequest, DemoError> {
             "spec.observer must be a loop-shaping design".into(),
         )),
     }
+}
+
+/// The tune request of the limits run: [`tune_request`] with rate limits `±LIMITS_RATE` on both
+/// inputs and the soft limit `±LIMITS_POSITION` (weight `LIMITS_SOFT_WEIGHT`) on output 0 over
+/// the whole prediction; output 1 unbounded.
+pub fn limits_tune_request() -> Result<pb::TuneRequest, DemoError> {
+    let mut req = tune_request()?;
+    let spec = req
+        .spec
+        .as_mut()
+        .ok_or_else(|| DemoError::Example("the example has no spec".into()))?;
+    spec.rate_bounds = Some(pb::InputRateBounds {
+        lower: vec![-LIMITS_RATE; 2],
+        upper: vec![LIMITS_RATE; 2],
+    });
+    spec.output_bounds = Some(pb::OutputBounds {
+        lower: vec![-LIMITS_POSITION, f64::NEG_INFINITY],
+        upper: vec![LIMITS_POSITION, f64::INFINITY],
+        soft_weight: vec![LIMITS_SOFT_WEIGHT, 0.0],
+        first_step: 0,
+        last_step: 0,
+    });
+    Ok(req)
 }
 
 fn call<T>(stage: &str, r: Result<T, ClientError>) -> Result<T, DemoError> {
@@ -334,6 +368,7 @@ fn stats_row(md: &mut String, what: &str, s: &TimeStats) {
 /// The section the demo adds to `report.md`: how the run was made and the round trips.
 fn demo_section(
     facts: &TuningFacts,
+    limits_id: &str,
     server: &str,
     trips: &[RoundTrip],
     times: &[(String, f64)],
@@ -347,9 +382,12 @@ fn demo_section(
          illustrative stand-in numbers of docs/quadrotor.md, not the paper's identified drone) tuned \
          with the `input_disturbance` weight (controller `{}`), the tracking study on the normal and \
          the aggressive reference (the docs/quadrotor.md true plant: gain mismatch, coupling, wind, \
-         noise, actuator saturating at ±1), the prediction study on the normal reference and the \
-         LTR study for ρ = {}.",
+         noise, actuator saturating at ±1), the aggressive reference again with the same \
+         controller tuned with rate limits ±{LIMITS_RATE} per sample and a soft limit ±{LIMITS_POSITION} m \
+         (weight {LIMITS_SOFT_WEIGHT}) on output 0 (controller `{}`), the prediction study on the \
+         normal reference and the LTR study for ρ = {}.",
         facts.controller_id.as_deref().unwrap_or("?"),
+        limits_id,
         LTR_RHOS
             .iter()
             .map(|r| format!("{r:e}"))
@@ -453,6 +491,19 @@ async fn run_through(
     )
     .await?;
     times.push(("tracking, aggressive reference".to_string(), t));
+    let limits_id = call("tune (limits)", client.tune(limits_tune_request()?).await)?.controller_id;
+    let (limits, t): (TrackingReport, f64) = study(
+        &mut client,
+        tracking_request(&limits_id, true, opts.duration),
+        "tracking_limits",
+        opts,
+        &mut files,
+    )
+    .await?;
+    times.push((
+        "tracking, aggressive reference, rate and soft position limits".to_string(),
+        t,
+    ));
     let prediction_req = pb::StudyRequest {
         controller_id: id.clone(),
         kind: Some(pb::study_request::Kind::Prediction(pb::PredictionStudy {
@@ -483,6 +534,7 @@ async fn run_through(
     let studies = Studies {
         tracking_normal: Some(&normal),
         tracking_aggressive: Some(&aggressive),
+        tracking_limits: Some(&limits),
         prediction: Some(&prediction),
         ltr: Some(&ltr),
     };
@@ -494,7 +546,7 @@ async fn run_through(
         "an in-process server on a loopback port".to_string()
     };
     let elapsed = start.elapsed();
-    let section = demo_section(&facts, &server, &trips, &times, elapsed);
+    let section = demo_section(&facts, &limits_id, &server, &trips, &times, elapsed);
     let mut md = std::fs::read_to_string(&report_path).map_err(|source| DemoError::Io {
         path: report_path.display().to_string(),
         source,

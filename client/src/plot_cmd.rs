@@ -1,8 +1,9 @@
 //! `ltrmpc plot <report.json>... [--format svg|png] [--out DIR]`: the plots and `report.md` of
 //! study reports saved as JSON (`{ "kind": "tracking"|"prediction"|"ltr", "report": {...} }`).
 //!
-//! A tracking report is taken as the aggressive-reference case when its file name contains
-//! `aggressive`, else as the normal-reference case.
+//! A tracking report whose controller has rate or output limits is the limits case; any other is
+//! taken as the aggressive-reference case when its file name contains `aggressive`, else as the
+//! normal-reference case.
 
 use std::path::{Path, PathBuf};
 
@@ -84,8 +85,9 @@ impl StudyFile {
 /// Arguments of `ltrmpc plot`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct PlotArgs {
-    /// Study report JSON files (a tracking file whose name contains `aggressive` is the
-    /// aggressive-reference case).
+    /// Study report JSON files (a tracking report with rate or output limits is the limits
+    /// case, else a tracking file whose name contains `aggressive` is the aggressive-reference
+    /// case).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
     /// Plot format: svg or png.
@@ -109,6 +111,8 @@ pub struct Loaded {
     pub tracking_normal: Option<(PathBuf, TrackingReport)>,
     /// Aggressive-reference tracking.
     pub tracking_aggressive: Option<(PathBuf, TrackingReport)>,
+    /// Tracking with rate or output limits.
+    pub tracking_limits: Option<(PathBuf, TrackingReport)>,
     /// Prediction.
     pub prediction: Option<(PathBuf, PredictionReport)>,
     /// LTR.
@@ -141,7 +145,9 @@ impl Loaded {
                     let aggressive = f
                         .file_name()
                         .is_some_and(|n| n.to_string_lossy().contains("aggressive"));
-                    if aggressive {
+                    if report::has_limits(&r) {
+                        put(&mut l.tracking_limits, f, "limits tracking", r)?;
+                    } else if aggressive {
                         put(&mut l.tracking_aggressive, f, "aggressive tracking", r)?;
                     } else {
                         put(&mut l.tracking_normal, f, "normal tracking", r)?;
@@ -159,6 +165,7 @@ impl Loaded {
         Studies {
             tracking_normal: self.tracking_normal.as_ref().map(|x| &x.1),
             tracking_aggressive: self.tracking_aggressive.as_ref().map(|x| &x.1),
+            tracking_limits: self.tracking_limits.as_ref().map(|x| &x.1),
             prediction: self.prediction.as_ref().map(|x| &x.1),
             ltr: self.ltr.as_ref().map(|x| &x.1),
         }

@@ -6,9 +6,10 @@
 //! [`FIGURE_SIZE`] pixels.
 //!
 //! This module holds the output format, the errors and the rendering of a figure; `style` the
-//! colours, fonts, ranges and legends the figures share, and `tracking`, `prediction` and `ltr`
-//! the figures of each study.
+//! colours, fonts, ranges and legends the figures share, `tracking`, `prediction` and `ltr` the
+//! figures of each study, and `limits` those of a tracking study with rate or output limits.
 
+mod limits;
 mod ltr;
 mod prediction;
 mod style;
@@ -22,6 +23,7 @@ use std::sync::OnceLock;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+pub use limits::{has_slack, increments, tracking_rates, tracking_slack};
 pub use ltr::{ltr_error, ltr_loops};
 pub use prediction::{
     is_kalman, prediction_rmse, prediction_traces, prediction_traces_of, trace_designs,

@@ -108,6 +108,13 @@ impl Figure for TrackingXy<'_> {
             ex = merge(ex, extent(&run.z[0]));
             ey = merge(ey, extent(&run.z[1]));
         }
+        let (lx, ly) = (output_limits(r, 0), output_limits(r, 1));
+        if let Some((lo, hi, _)) = &lx {
+            ex = merge(ex, extent([lo, hi]));
+        }
+        if let Some((lo, hi, _)) = &ly {
+            ey = merge(ey, extent([lo, hi]));
+        }
         // Equal scales on both axes (a square looks square), in the plotting area left after
         // the label areas and margins.
         let (w, h) = area.dim_in_pixel();
@@ -127,7 +134,7 @@ impl Figure for TrackingXy<'_> {
             .margin(15)
             .x_label_area_size(50)
             .y_label_area_size(70)
-            .build_cartesian_2d(xr, yr)
+            .build_cartesian_2d(xr.clone(), yr.clone())
             .map_err(de)?;
         linear_mesh(&mut chart, "output 0, x (m)", "output 1, y (m)")?;
         reference_and_runs(
@@ -141,6 +148,29 @@ impl Figure for TrackingXy<'_> {
                 )
             }),
         )?;
+        // The output limits: output 0's as vertical lines, output 1's as horizontal ones.
+        let bst = stroke(BOUND, 2);
+        let (x0, x1, y0, y1) = (xr.start, xr.end, yr.start, yr.end);
+        for (limits, vertical) in [(lx, true), (ly, false)] {
+            let Some((lo, hi, label)) = limits else {
+                continue;
+            };
+            let mut labelled = false;
+            for b in [lo, hi].into_iter().filter(|b| b.is_finite()) {
+                let line = if vertical {
+                    [(b, y0), (b, y1)]
+                } else {
+                    [(x0, b), (x1, b)]
+                };
+                let s = chart
+                    .draw_series(DashedLineSeries::new(line, 10, 6, bst))
+                    .map_err(de)?;
+                if !labelled {
+                    s.label(label.clone()).legend(dash_key(bst));
+                    labelled = true;
+                }
+            }
+        }
         legend(&mut chart, SeriesLabelPosition::UpperRight)
     }
 }
@@ -173,10 +203,15 @@ impl Figure for TrackingOutputs<'_> {
         let p = r.reference.len();
         let panels = area.split_evenly((p, 1));
         let tr = padded(extent(&r.time), 0.0);
+        let bst = stroke(BOUND, 2);
         for (i, panel) in panels.iter().enumerate() {
+            let limits = output_limits(r, i);
             let mut e = extent(&r.reference[i]);
             for run in &r.runs {
                 e = merge(e, extent(&run.z[i]));
+            }
+            if let Some((lo, hi, _)) = &limits {
+                e = merge(e, extent([lo, hi]));
             }
             let mut chart = ChartBuilder::on(panel)
                 .margin(10)
@@ -196,13 +231,47 @@ impl Figure for TrackingOutputs<'_> {
                     )
                 }),
             )?;
+            if let Some((lo, hi, label)) = limits {
+                let mut labelled = false;
+                for b in [lo, hi].into_iter().filter(|b| b.is_finite()) {
+                    let s = chart
+                        .draw_series(DashedLineSeries::new(
+                            [(tr.start, b), (tr.end, b)],
+                            10,
+                            6,
+                            bst,
+                        ))
+                        .map_err(de)?;
+                    if !labelled {
+                        s.label(label.clone()).legend(dash_key(bst));
+                        labelled = true;
+                    }
+                }
+            }
             legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
         Ok(())
     }
 }
 
-/// Per controlled output, one panel of `z_i(t)` of each solver against `r_i(t)`.
+/// The controller's limits on controlled output `i` with a legend label, when one side is finite.
+fn output_limits(r: &TrackingReport, i: usize) -> Option<(f64, f64, String)> {
+    let o = r.output_bounds.as_ref()?;
+    let (lo, hi) = (*o.lower().get(i)?, *o.upper().get(i)?);
+    if !(lo.is_finite() || hi.is_finite()) {
+        return None;
+    }
+    let w = o.soft_weight().get(i).copied().unwrap_or(0.0);
+    let kind = if w > 0.0 {
+        format!("soft, weight {w}")
+    } else {
+        "hard".to_string()
+    };
+    Some((lo, hi, format!("limits of z_{i}: [{lo}, {hi}] ({kind})")))
+}
+
+/// Per controlled output, one panel of `z_i(t)` of each solver against `r_i(t)`, with the
+/// controller's output limits (dashed) when it has them.
 pub fn tracking_outputs(
     report: &TrackingReport,
     case: &str,

@@ -107,6 +107,14 @@ pub fn render_markdown(s: &Studies<'_>, facts: &TuningFacts, plots: &[PlotFile])
         embed(&mut md, plots, "tracking_normal_");
         normal_text(&mut md, r);
     }
+    if let Some(r) = s.tracking_limits {
+        md.push_str(
+            "### With rate and output limits: QP against the naive and the clipped unconstrained \
+             law\n\n",
+        );
+        embed(&mut md, plots, "tracking_limits_");
+        constraint_text(&mut md, r);
+    }
 
     // (c) ltr
     md.push_str(

@@ -3,11 +3,12 @@
 //! in the text is decided in advance: "better"/"worse" come from comparing the numbers).
 //!
 //! This module holds the inputs and errors of the report; `words` the computed comparison words
-//! and number formats, `prediction`, `tracking`, `ltr` and `timing` the findings and the text of
-//! each section, `summary` the summary tables, `plots` the figures and `document` the whole
+//! and number formats, `prediction`, `tracking`, `limits` (rate and output limits), `ltr` and
+//! `timing` the findings and the text of each section, `summary` the summary tables, `plots` the figures and `document` the whole
 //! `report.md`.
 
 mod document;
+mod limits;
 mod ltr;
 mod plots;
 mod prediction;
@@ -21,6 +22,7 @@ use ltrmpc::study::{LtrReport, PredictionReport, TrackingReport};
 use crate::plot::PlotError;
 
 pub use document::{render_markdown, write_report};
+pub use limits::{has_limits, reference_beyond};
 pub use ltr::{ltr_finding, LtrFinding};
 pub use plots::{write_plots, PlotFile};
 pub use prediction::{prediction_findings, PredictionFinding};
@@ -39,6 +41,9 @@ pub struct Studies<'a> {
     pub tracking_normal: Option<&'a TrackingReport>,
     /// Tracking of the aggressive reference (the ±1 bounds bind).
     pub tracking_aggressive: Option<&'a TrackingReport>,
+    /// Tracking with a controller that has rate or output limits (the demo: the aggressive
+    /// reference with rate limits and a soft position limit).
+    pub tracking_limits: Option<&'a TrackingReport>,
     /// Open-loop prediction per observer design (paper Fig. 3).
     pub prediction: Option<&'a PredictionReport>,
     /// The ρ sweep of loop-transfer recovery.
@@ -77,7 +82,7 @@ pub enum ReportError {
     },
 }
 
-/// The tracking studies given, with their case names (`normal`, `aggressive`).
+/// The tracking studies given, with their case names (`normal`, `aggressive`, `limits`).
 fn tracking_cases<'a>(s: &Studies<'a>) -> Vec<(&'static str, &'a TrackingReport)> {
     let mut v = Vec::new();
     if let Some(r) = s.tracking_normal {
@@ -85,6 +90,9 @@ fn tracking_cases<'a>(s: &Studies<'a>) -> Vec<(&'static str, &'a TrackingReport)
     }
     if let Some(r) = s.tracking_aggressive {
         v.push(("aggressive", r));
+    }
+    if let Some(r) = s.tracking_limits {
+        v.push(("limits", r));
     }
     v
 }

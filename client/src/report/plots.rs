@@ -32,7 +32,11 @@ pub fn write_plots(
         Ok::<(), ReportError>(())
     };
     for (case, r) in tracking_cases(s) {
-        let label = format!("{case} reference");
+        let label = if case == "limits" {
+            "with rate and output limits".to_string()
+        } else {
+            format!("{case} reference")
+        };
         if r.reference.len() >= 2 {
             run(
                 format!("tracking_{case}_xy"),
@@ -42,7 +46,14 @@ pub fn write_plots(
         }
         run(
             format!("tracking_{case}_outputs"),
-            format!("Controlled outputs z_i(t) per solver against r_i(t), {label}"),
+            if r.output_bounds.is_some() {
+                format!(
+                    "Controlled outputs z_i(t) per solver against r_i(t), with the output limits \
+                     (dashed), {label}"
+                )
+            } else {
+                format!("Controlled outputs z_i(t) per solver against r_i(t), {label}")
+            },
             &|p| plot::tracking_outputs(r, &label, p, format),
         )?;
         run(
@@ -50,6 +61,23 @@ pub fn write_plots(
             format!("Commanded and applied inputs per solver with the actuator bounds (dashed), {label}"),
             &|p| plot::tracking_inputs(r, &label, p, format),
         )?;
+        if r.rate_bounds.is_some() {
+            run(
+                format!("tracking_{case}_rates"),
+                format!(
+                    "Input increments Δu per solver, commanded and applied, with the rate limits \
+                     (dashed), {label}"
+                ),
+                &|p| plot::tracking_rates(r, &label, p, format),
+            )?;
+        }
+        if plot::has_slack(r) {
+            run(
+                format!("tracking_{case}_slack"),
+                format!("Largest slack of the softened output limits per step, {label}"),
+                &|p| plot::tracking_slack(r, &label, p, format),
+            )?;
+        }
         run(
             format!("tracking_{case}_solve_time"),
             format!("Per-step solve time per solver (log bins) and the paper's 5 ms, {label}"),

@@ -7,6 +7,7 @@ use std::fmt::Write as _;
 
 use ltrmpc::study::{SolverRun, TrackingReport};
 
+use super::limits::limits_text;
 use super::words::{num, pct, relative_change, Verdict};
 
 /// The naive baseline's solver name.
@@ -167,6 +168,11 @@ fn windup_text(md: &mut String, r: &TrackingReport) {
 
 pub(super) fn constraint_text(md: &mut String, r: &TrackingReport) {
     run_table(md, r);
+    constraint_comparison(md, r);
+    limits_text(md, r);
+}
+
+fn constraint_comparison(md: &mut String, r: &TrackingReport) {
     let _ = writeln!(
         md,
         "Two unconstrained baselines: `{NAIVE}` commands the least-squares input and the actuator \
@@ -249,6 +255,11 @@ pub(super) fn constraint_text(md: &mut String, r: &TrackingReport) {
 
 pub(super) fn normal_text(md: &mut String, r: &TrackingReport) {
     run_table(md, r);
+    normal_bounds(md, r);
+    limits_text(md, r);
+}
+
+fn normal_bounds(md: &mut String, r: &TrackingReport) {
     if let Some(f) = bounds_bind(r) {
         if f > 0.0 {
             let _ = writeln!(

@@ -19,10 +19,13 @@ async fn demo_writes_the_studies_the_plots_and_the_report() {
     for name in [
         "tracking_normal.json",
         "tracking_aggressive.json",
+        "tracking_limits.json",
         "prediction.json",
         "ltr.json",
         "report.md",
         "tracking_aggressive_inputs.svg",
+        "tracking_limits_rates.svg",
+        "tracking_limits_slack.svg",
         "tracking_normal_xy.svg",
         "prediction_rmse.svg",
         "ltr_loops.svg",
@@ -67,6 +70,42 @@ async fn demo_writes_the_studies_the_plots_and_the_report() {
         "the report compares the QP with both baselines"
     );
     assert!(md.contains("SOLVER_UNCONSTRAINED_CLIPPED round trip"));
+    // the limits run: its controller's limits came through the service into the report, every
+    // run carries its limit metrics, and the report lists the limits and the per-run figures
+    let doc: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("tracking_limits.json")).expect("read"),
+    )
+    .expect("json");
+    let lim: ltrmpc::study::TrackingReport =
+        serde_json::from_value(doc["report"].clone()).expect("tracking report");
+    let rate = lim.rate_bounds.as_ref().expect("rate limits");
+    assert_eq!(rate.lower(), [-demo::LIMITS_RATE; 2]);
+    assert_eq!(rate.upper(), [demo::LIMITS_RATE; 2]);
+    let o = lim.output_bounds.as_ref().expect("output limits");
+    assert_eq!(o.upper(), [demo::LIMITS_POSITION, f64::INFINITY]);
+    assert_eq!(o.soft_weight(), [demo::LIMITS_SOFT_WEIGHT, 0.0]);
+    let names: Vec<&str> = lim.runs.iter().map(|r| r.solver.as_str()).collect();
+    assert_eq!(
+        names,
+        ["unconstrained_ls", "unconstrained_clipped", "clarabel_qp"]
+    );
+    assert!(lim.runs.iter().all(|r| r.limits.is_some()));
+    // the same controller otherwise: the aggressive runs without limits differ from these
+    assert_ne!(lim.runs[2].z, rep.runs[2].z);
+    assert!(md.contains("### With rate and output limits"));
+    assert!(md.contains("- rate limits (hard, per sample): Δu_0 ∈ [-0.15, 0.15]"));
+    assert!(md.contains("z_0 ∈ [-1.6, 1.6] (soft, weight 50)"));
+    for run in &lim.runs {
+        let v = run.limits.as_ref().unwrap().outputs[0];
+        assert!(
+            md.contains(&format!(
+                "  - `{}`: output 0 beyond its limits by up to {:.4} in {} of",
+                run.solver, v.max_violation, v.violating_samples
+            )),
+            "{}",
+            run.solver
+        );
+    }
     assert!(outcome.summary.contains("prediction"));
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -9,6 +9,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, OnceLock};
 
+use ltrmpc::mpc::{OutputBounds, RateBounds};
 use ltrmpc::quadrotor;
 use ltrmpc::reference::quadrotor_reference;
 use ltrmpc::session::SolverKind;
@@ -29,10 +30,17 @@ fn keep_going(_: f64, _: &str) -> bool {
 struct Reports {
     normal: TrackingReport,
     aggressive: TrackingReport,
+    /// The aggressive reference with rate limits ±0.15 and a soft position limit ±1.6 m.
+    limits: TrackingReport,
     prediction: PredictionReport,
     ltr: LtrReport,
     gamma_min: f64,
 }
+
+/// The rate limit of the limits run, per sample.
+const RATE: f64 = 0.15;
+/// The soft limit of output 0 in the limits run, m.
+const POSITION: f64 = 1.6;
 
 const SOLVERS: [SolverKind; 3] = [
     SolverKind::UnconstrainedLs,
@@ -44,15 +52,30 @@ fn run_studies(full: bool) -> Reports {
     let plant = quadrotor::plant();
     let spec = quadrotor::spec(WeightPreset::InputDisturbance);
     let ctrl = Arc::new(tuning::tune_without_sweep(&plant, &spec).unwrap());
-    let tracking = |aggressive: bool, duration: f64| {
+    let mut limits_spec = spec.clone();
+    limits_spec.rate_bounds = Some(RateBounds::symmetric(2, RATE).unwrap());
+    limits_spec.output_bounds = Some(
+        OutputBounds::new(
+            vec![-POSITION, f64::NEG_INFINITY],
+            vec![POSITION, f64::INFINITY],
+            vec![50.0, 0.0],
+            0,
+            0,
+        )
+        .unwrap(),
+    );
+    let limits_ctrl = Arc::new(tuning::tune_without_sweep(&plant, &limits_spec).unwrap());
+    let tracking = |ctrl: &Arc<_>, aggressive: bool, duration: f64| {
         let mut p = TrackingParams::new(quadrotor_truth(), quadrotor_reference(aggressive));
         p.solvers = SOLVERS.to_vec();
         p.duration = if full { None } else { Some(duration) };
-        study::tracking(Arc::clone(&ctrl), &p, &keep_going).unwrap()
+        study::tracking(Arc::clone(ctrl), &p, &keep_going).unwrap()
     };
-    let normal = tracking(false, 12.0);
-    // long enough for the first (4 m) leg of the aggressive square, where the bounds bind
-    let aggressive = tracking(true, 8.0);
+    let normal = tracking(&ctrl, false, 12.0);
+    // long enough for the first (4 m) leg of the aggressive square, where the bounds bind (and
+    // x passes the 1.6 m limit)
+    let aggressive = tracking(&ctrl, true, 8.0);
+    let limits = tracking(&limits_ctrl, true, 8.0);
     let mut pp = PredictionParams::new(quadrotor_truth(), quadrotor_reference(false));
     if !full {
         pp.designs = vec![
@@ -89,6 +112,7 @@ fn run_studies(full: bool) -> Reports {
     Reports {
         normal,
         aggressive,
+        limits,
         prediction,
         ltr,
         gamma_min: ctrl.diagnostics.gamma_min,
@@ -104,6 +128,7 @@ fn studies(r: &Reports) -> Studies<'_> {
     Studies {
         tracking_normal: Some(&r.normal),
         tracking_aggressive: Some(&r.aggressive),
+        tracking_limits: Some(&r.limits),
         prediction: Some(&r.prediction),
         ltr: Some(&r.ltr),
     }
@@ -234,6 +259,73 @@ fn every_plot_is_valid_svg_with_its_labels() {
         bound_strokes(&doc)
     );
 
+    // the limits case: the position limit on the output panel, Δu against the rate limits, slack
+    let p = dir.join("limits_outputs.svg");
+    plot::tracking_outputs(&r.limits, "limits", &p, f).unwrap();
+    let (doc, t) = svg_texts(&p);
+    has(&t, "limits of z_0: [-1.6, 1.6] (soft, weight 50)", &p);
+    assert!(
+        !t.iter().any(|x| x.contains("limits of z_1")),
+        "output 1 is unbounded"
+    );
+    // two dashed limit lines on one panel (several dash segments each)
+    assert!(bound_strokes(&doc) >= 2 * 5, "{}", bound_strokes(&doc));
+    let p = dir.join("limits_xy.svg");
+    plot::tracking_xy(&r.limits, "limits", &p, f).unwrap();
+    let (doc, t) = svg_texts(&p);
+    has(&t, "limits of z_0: [-1.6, 1.6] (soft, weight 50)", &p);
+    assert!(bound_strokes(&doc) >= 2 * 5, "{}", bound_strokes(&doc));
+    let p = dir.join("outputs_plain.svg");
+    plot::tracking_outputs(&r.aggressive, "", &p, f).unwrap();
+    let (doc, t) = svg_texts(&p);
+    assert!(!t.iter().any(|x| x.contains("limits of")));
+    assert_eq!(bound_strokes(&doc), 0, "no limits, no limit lines");
+
+    let p = dir.join("rates.svg");
+    plot::tracking_rates(&r.limits, "limits", &p, f).unwrap();
+    let (doc, t) = svg_texts(&p);
+    for want in [
+        "commanded Δu",
+        "applied Δu, unconstrained_ls",
+        "applied Δu, unconstrained_clipped",
+        "applied Δu, clarabel_qp",
+        "rate limits [-0.15, 0.15]",
+        "unconstrained_ls: Δu_0",
+        "clarabel_qp: Δu_1",
+    ] {
+        has(&t, want, &p);
+    }
+    // 2 inputs × 3 solvers panels, two dashed limits each
+    assert!(
+        bound_strokes(&doc) >= 2 * 3 * 2 * 5,
+        "{}",
+        bound_strokes(&doc)
+    );
+    let e = plot::tracking_rates(&r.aggressive, "", &p, f).unwrap_err();
+    assert!(
+        matches!(e, PlotError::Invalid { ref field, .. } if field == "rate_bounds"),
+        "{e}"
+    );
+
+    let p = dir.join("slack.svg");
+    assert!(plot::has_slack(&r.limits));
+    plot::tracking_slack(&r.limits, "limits", &p, f).unwrap();
+    let (_, t) = svg_texts(&p);
+    for run in &r.limits.runs {
+        let l = run.limits.as_ref().unwrap();
+        has(
+            &t,
+            &format!(
+                "{}: max {:.4}, mean {:.4}",
+                run.solver, l.largest_slack, l.mean_slack
+            ),
+            &p,
+        );
+    }
+    has(&t, "slack_max (units of z)", &p);
+    assert!(!plot::has_slack(&r.aggressive));
+    assert!(plot::tracking_slack(&r.aggressive, "", &p, f).is_err());
+
     let p = dir.join("solve_time.svg");
     plot::solve_time_histogram(&r.normal, "", &p, f).unwrap();
     let (doc, t) = svg_texts(&p);
@@ -332,6 +424,14 @@ fn png_plots_decode_at_the_figure_size_with_the_bounds_drawn() {
             Box::new(|p| plot::solve_time_histogram(&r.aggressive, "", p, f)),
         ),
         (
+            "rates",
+            Box::new(|p| plot::tracking_rates(&r.limits, "limits", p, f)),
+        ),
+        (
+            "slack",
+            Box::new(|p| plot::tracking_slack(&r.limits, "limits", p, f)),
+        ),
+        (
             "rmse",
             Box::new(|p| plot::prediction_rmse(&r.prediction, p, f)),
         ),
@@ -360,8 +460,8 @@ fn png_plots_decode_at_the_figure_size_with_the_bounds_drawn() {
             .iter()
             .filter(|c| c[0] >= 180 && c[1] < 40 && c[2] < 40)
             .count();
-        if name == "inputs" {
-            // four panels, two dashed bound lines each across the width
+        if name == "inputs" || name == "rates" {
+            // four (six) panels, two dashed bound (rate limit) lines each across the width
             assert!(red > 2000, "{name}: {red} bound-coloured pixels");
         }
     }
@@ -403,14 +503,211 @@ fn line_with<'a>(md: &'a str, parts: &[&str]) -> Vec<&'a str> {
         .collect()
 }
 
+/// The text of `md` from the line starting with `start` to the next line starting with `end`.
+fn section<'a>(md: &'a str, start: &str, end: &str) -> &'a str {
+    let a = md
+        .find(&format!("\n{start}"))
+        .unwrap_or_else(|| panic!("no section {start:?}"));
+    let rest = &md[a + 1..];
+    let b = rest[1..]
+        .find(&format!("\n{end}"))
+        .map_or(rest.len(), |b| b + 1);
+    &rest[..b]
+}
+
+/// The report's number format (`words::num`), written out for the test.
+fn num(v: f64) -> String {
+    if v == 0.0 {
+        "0".into()
+    } else if (1e-3..1e4).contains(&v.abs()) {
+        format!("{v:.4}")
+    } else {
+        format!("{v:.3e}")
+    }
+}
+
+/// `(largest excess, samples beyond by more than 1e-9·max(1, |limit|))` of `v` against `[lo, hi]`.
+fn beyond(v: &[f64], lo: f64, hi: f64) -> (f64, u64) {
+    let (mut m, mut n) = (0.0_f64, 0);
+    for &x in v {
+        let (e, limit) = if x > hi {
+            (x - hi, hi)
+        } else {
+            ((lo - x).max(0.0), lo)
+        };
+        m = m.max(e);
+        if e > 1e-9 * limit.abs().max(1.0) {
+            n += 1;
+        }
+    }
+    (m, n)
+}
+
+/// The limits subsection of (b): the limits listed, and every statement's numbers and words
+/// recomputed from the run's traces.
+fn limits_statements_agree(md: &str, lim: &TrackingReport) {
+    let part = section(md, "### With rate and output limits", "## (c)");
+    let samples = lim.time.len();
+    assert!(part
+        .contains("- rate limits (hard, per sample): Δu_0 ∈ [-0.15, 0.15], Δu_1 ∈ [-0.15, 0.15]."));
+    assert!(part.contains(
+        "- output limits over the whole prediction: z_0 ∈ [-1.6, 1.6] (soft, weight 50), z_1 \
+         unbounded."
+    ));
+    // the plots of the case are embedded here
+    for f in ["rates", "slack", "outputs", "inputs"] {
+        assert!(part.contains(&format!("](tracking_limits_{f}.svg)")), "{f}");
+    }
+    // the comparison with both baselines is here too
+    for b in ["unconstrained_ls", "unconstrained_clipped"] {
+        assert!(part.contains(&format!("- `clarabel_qp` against the `{b}` baseline")));
+    }
+    // the reference itself leaves the position limit
+    let (rx, rn) = beyond(&lim.reference[0], -POSITION, POSITION);
+    assert!(rn > 0);
+    let l = line_with(
+        part,
+        &["- Output 0 against its limits [-1.6, 1.6]: the reference"],
+    );
+    assert_eq!(l.len(), 1, "{l:?}");
+    assert!(
+        l[0].contains(&format!(
+            "by up to {} in {rn} of {samples} samples",
+            num(rx)
+        )),
+        "{}",
+        l[0]
+    );
+    println!("{}", l[0]);
+    let by = |n: &str| lim.runs.iter().find(|x| x.solver == n).unwrap();
+    let mut violation = std::collections::HashMap::new();
+    for run in &lim.runs {
+        let (m, n) = beyond(&run.z[0], -POSITION, POSITION);
+        violation.insert(run.solver.clone(), m);
+        let l = line_with(part, &[&format!("  - `{}`: output 0 ", run.solver)]);
+        assert_eq!(l.len(), 1, "{l:?}");
+        assert!(n > 0, "{} stays within ±1.6 m", run.solver);
+        assert!(
+            l[0].contains(&format!(
+                "beyond its limits by up to {} in {n} of {samples} samples",
+                num(m)
+            )),
+            "{}",
+            l[0]
+        );
+        println!("{}", l[0]);
+        // Δu of the commanded and the applied input against ±0.15
+        let inc = |u: &[f64]| plot::increments(u);
+        let cmd: Vec<(f64, u64)> = run
+            .u_commanded
+            .iter()
+            .map(|u| beyond(&inc(u), -RATE, RATE))
+            .collect();
+        let app: Vec<(f64, u64)> = run
+            .u_applied
+            .iter()
+            .map(|u| beyond(&inc(u), -RATE, RATE))
+            .collect();
+        let l = line_with(part, &[&format!("- `{}` ", run.solver), "rate limit"]);
+        assert_eq!(l.len(), 1, "{l:?}");
+        if cmd.iter().any(|c| c.1 > 0) {
+            for (j, (m, n)) in cmd.iter().enumerate() {
+                assert!(
+                    l[0].contains(&format!(
+                        "input {j} in {n} samples (largest excess {})",
+                        num(*m)
+                    )),
+                    "{}",
+                    l[0]
+                );
+            }
+            assert!(l[0].contains("commands increments beyond the rate limits"));
+        } else {
+            assert!(l[0].contains("keeps every commanded increment within the rate limits"));
+        }
+        assert_eq!(
+            l[0].contains("every applied increment within them"),
+            app.iter().all(|a| a.1 == 0),
+            "{}",
+            l[0]
+        );
+        let active = run
+            .limits
+            .as_ref()
+            .unwrap()
+            .active_rate_bounds
+            .iter()
+            .filter(|&&a| a > 0)
+            .count();
+        assert!(
+            l[0].contains(&format!(
+                "a rate limit active in {active} of {samples} samples"
+            )),
+            "{}",
+            l[0]
+        );
+        println!("{}", l[0]);
+        // slack, from the per-sample trace
+        let trace = &run.limits.as_ref().unwrap().slack_max;
+        let with = trace.iter().filter(|&&x| x > 0.0).count();
+        let (max, mean) = (
+            trace.iter().copied().fold(0.0, f64::max),
+            trace.iter().sum::<f64>() / samples as f64,
+        );
+        let l = line_with(part, &[&format!("- `{}` ", run.solver), "slack"]);
+        assert_eq!(l.len(), 1, "{l:?}");
+        if with > 0 {
+            assert!(
+                l[0].contains(&format!(
+                    "(slack > 0) in {with} of {samples} samples: largest slack {}, mean {}",
+                    num(max),
+                    num(mean)
+                )),
+                "{}",
+                l[0]
+            );
+        } else {
+            assert!(l[0].contains("reports no slack"), "{}", l[0]);
+        }
+        println!("{}", l[0]);
+    }
+    // the verdicts on the position limit: the QP against each baseline
+    for b in ["unconstrained_ls", "unconstrained_clipped"] {
+        let (q, v) = (violation["clarabel_qp"], violation[b]);
+        let word = Verdict::lower_is_better(q, v).word();
+        let l = line_with(
+            part,
+            &[
+                "- output 0 largest violation: `clarabel_qp`",
+                &format!("`{b}` — "),
+            ],
+        );
+        assert_eq!(l.len(), 1, "{l:?}");
+        assert!(
+            l[0].contains(&format!("{} vs {} `{b}` — {word} (", num(q), num(v))),
+            "{}",
+            l[0]
+        );
+        println!("{}", l[0]);
+    }
+    // what the run shows: the naive law breaks the rate limits, the QP alone softens the
+    // position limit, and it goes less far beyond it than either baseline
+    let naive = by("unconstrained_ls").limits.as_ref().unwrap();
+    assert!(naive.rates.iter().any(|x| x.excess_samples_commanded > 0));
+    assert!(by("clarabel_qp").limits.as_ref().unwrap().largest_slack > 0.0);
+    for b in ["unconstrained_ls", "unconstrained_clipped"] {
+        assert!(violation["clarabel_qp"] < violation[b], "{violation:?}");
+    }
+}
+
 #[test]
 fn report_statements_agree_with_the_numbers() {
     let r = reports();
     let dir = out_dir("report");
     let (path, plots) = report::write_report(&studies(r), &facts(r), &dir, Format::Svg).unwrap();
     let md = std::fs::read_to_string(&path).unwrap();
-    // every plot is embedded and exists
-    assert_eq!(plots.len(), 4 + 4 + 2 + 2);
+    // every plot is embedded and exists: 4 per tracking case, plus Δu and slack with limits
+    assert_eq!(plots.len(), 4 + 4 + 6 + 2 + 2);
     for p in &plots {
         assert!(dir.join(&p.file).is_file(), "{}", p.file);
         assert!(
@@ -459,7 +756,9 @@ fn report_statements_agree_with_the_numbers() {
     }
     assert_eq!(checked, 8);
 
-    // (b) every QP figure against each baseline
+    // (b) every QP figure against each baseline (the aggressive case: (b) up to its normal
+    // reference subsection)
+    let b_part = section(&md, "## (b) ", "### Normal reference");
     let agg = &r.aggressive;
     let qp = agg.runs.iter().find(|x| x.solver == "clarabel_qp").unwrap();
     for name in ["unconstrained_ls", "unconstrained_clipped"] {
@@ -489,7 +788,7 @@ fn report_statements_agree_with_the_numbers() {
         }
         for (metric, a, b) in figs {
             let lines = line_with(
-                &md,
+                b_part,
                 &[
                     &format!("- {metric}: `clarabel_qp`"),
                     &format!("`{name}` — "),
@@ -509,7 +808,11 @@ fn report_statements_agree_with_the_numbers() {
             println!("{}", lines[0].trim());
         }
     }
-    assert!(md.contains("The bounds bind: the unconstrained law commands inputs outside them"));
+    assert!(b_part.contains("The bounds bind: the unconstrained law commands inputs outside them"));
+    assert!(
+        !b_part.contains("The controller's limits beyond the input box"),
+        "no limits, no limits text"
+    );
     // the windup of the naive baseline: the clipped baseline's RMSE against it, per output
     let (naive, clipped) = (
         agg.runs
@@ -523,13 +826,19 @@ fn report_statements_agree_with_the_numbers() {
     );
     for i in 0..2 {
         let (c, n) = (clipped.outputs[i].rmse, naive.outputs[i].rmse);
-        let lines = line_with(&md, &[&format!("- output {i} RMSE (m): "), " vs ", " — "]);
+        let lines = line_with(
+            b_part,
+            &[&format!("- output {i} RMSE (m): "), " vs ", " — "],
+        );
         let windup: Vec<_> = lines.iter().filter(|l| !l.contains('`')).collect();
         assert_eq!(windup.len(), 1, "{windup:?}");
         let word = Verdict::lower_is_better(c, n).word();
         assert!(windup[0].contains(&format!("— {word} (")), "{}", windup[0]);
         println!("windup: {}", windup[0].trim());
     }
+
+    // (b) with rate and output limits
+    limits_statements_agree(&md, &r.limits);
 
     // (c) the ρ sweep: the trend word and the numbers
     let l = &r.ltr.points;
@@ -652,11 +961,20 @@ fn summary_table_lists_every_run_design_and_rho() {
     let t = report::summary_table(&studies(r));
     print!("{t}");
     let lines: Vec<&str> = t.lines().collect();
-    // header, rule, 2×2 tracking runs, designs, ρ points
+    // header, rule, 3 tracking cases × 3 runs, designs, ρ points
     assert_eq!(
         lines.len(),
-        2 + 4 + r.prediction.designs.len() + r.ltr.points.len()
+        2 + 3 * SOLVERS.len() + r.prediction.designs.len() + r.ltr.points.len()
     );
+    for run in &r.limits.runs {
+        assert!(
+            lines
+                .iter()
+                .any(|l| l.starts_with("tracking (limits)") && l.contains(&run.solver)),
+            "{}",
+            run.solver
+        );
+    }
     for run in &r.aggressive.runs {
         let row = lines
             .iter()
@@ -705,6 +1023,8 @@ fn plot_command_reads_study_files_and_writes_the_report() {
             StudyFile::Tracking(r.aggressive.clone()),
         ),
         write("ltr.json", StudyFile::Ltr(r.ltr.clone())),
+        // a tracking report with limits is the limits case whatever its name
+        write("tracking_other.json", StudyFile::Tracking(r.limits.clone())),
     ];
     let out = dir.join("out");
     let args = PlotArgs {
@@ -718,6 +1038,10 @@ fn plot_command_reads_study_files_and_writes_the_report() {
     let md = std::fs::read_to_string(&path).unwrap();
     assert!(md.contains("![XY path per solver against the reference, aggressive reference](tracking_aggressive_xy.png)"));
     assert!(md.contains("tracking_normal_inputs.png"));
+    assert!(md.contains("### With rate and output limits"));
+    assert!(md.contains("](tracking_limits_rates.png)"));
+    assert!(out.join("tracking_limits_slack.png").is_file());
+    assert!(table.contains("tracking (limits)"));
     assert!(out.join("ltr_loops.png").is_file());
     assert!(md.contains("No prediction study was given."));
     assert!(table.contains("tracking (aggressive)"));
