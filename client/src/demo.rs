@@ -4,9 +4,9 @@
 //! is a disturbance state), runs the tracking study on the normal and the aggressive reference
 //! (the Clarabel QP with the ±1 bounds against both unconstrained baselines: the naive law clipped
 //! by the actuator, and the law clipped in the controller with its observer fed the clipped
-//! input), tunes the same controller with rate limits (±0.15 per sample) and a soft position
-//! limit (output 0 within ±1.6 m, weight 50) and runs the aggressive reference with it against
-//! the same two baselines, then the
+//! input), tunes the same plant and weights with N = 30, rate limits (±0.15 per sample) and a soft
+//! position limit (output 0 within ±1.6 m, weight 50) and runs the aggressive reference with it
+//! against the same two baselines, then the
 //! prediction study (paper Fig. 3) and the LTR study (ρ = 1e-1 … 1e-6), measures the per-step
 //! round trip of `Control`, and writes the study files, the plots and `report.md`.
 
@@ -36,6 +36,12 @@ pub const LIMITS_POSITION: f64 = 1.6;
 
 /// The soft weight of the position limit.
 pub const LIMITS_SOFT_WEIGHT: f64 = 50.0;
+
+/// The horizon of the limits run. Shorter than the example's N = 50 to keep the demo fast: with
+/// the rate and output rows the Clarabel step takes about 9.4 ms (p50) at N = 50 and 2.5 ms at
+/// N = 30 on the development machine (docs/reproduction.md); N = 30 is also the horizon of the
+/// limits fixture checked against cvxpy (`fixtures/limits_ref.json`).
+pub const LIMITS_HORIZON: u32 = 30;
 
 /// Steps of the `Control` round-trip measurement, per solver.
 pub const ROUND_TRIP_STEPS: usize = 400;
@@ -152,15 +158,16 @@ pub fn tune_request() -> Result<pb::TuneRequest, DemoError> {
     }
 }
 
-/// The tune request of the limits run: [`tune_request`] with rate limits `±LIMITS_RATE` on both
-/// inputs and the soft limit `±LIMITS_POSITION` (weight `LIMITS_SOFT_WEIGHT`) on output 0 over
-/// the whole prediction; output 1 unbounded.
+/// The tune request of the limits run: [`tune_request`] with the horizon `LIMITS_HORIZON`, rate
+/// limits `±LIMITS_RATE` on both inputs and the soft limit `±LIMITS_POSITION` (weight
+/// `LIMITS_SOFT_WEIGHT`) on output 0 over the whole prediction; output 1 unbounded.
 pub fn limits_tune_request() -> Result<pb::TuneRequest, DemoError> {
     let mut req = tune_request()?;
     let spec = req
         .spec
         .as_mut()
         .ok_or_else(|| DemoError::Example("the example has no spec".into()))?;
+    spec.horizon = LIMITS_HORIZON;
     spec.rate_bounds = Some(pb::InputRateBounds {
         lower: vec![-LIMITS_RATE; 2],
         upper: vec![LIMITS_RATE; 2],
@@ -382,10 +389,10 @@ fn demo_section(
          illustrative stand-in numbers of docs/quadrotor.md, not the paper's identified drone) tuned \
          with the `input_disturbance` weight (controller `{}`), the tracking study on the normal and \
          the aggressive reference (the docs/quadrotor.md true plant: gain mismatch, coupling, wind, \
-         noise, actuator saturating at ±1), the aggressive reference again with the same \
-         controller tuned with rate limits ±{LIMITS_RATE} per sample and a soft limit ±{LIMITS_POSITION} m \
-         (weight {LIMITS_SOFT_WEIGHT}) on output 0 (controller `{}`), the prediction study on the \
-         normal reference and the LTR study for ρ = {}.",
+         noise, actuator saturating at ±1), the aggressive reference again with the same plant \
+         and weights tuned with N = {LIMITS_HORIZON}, rate limits ±{LIMITS_RATE} per sample and a \
+         soft limit ±{LIMITS_POSITION} m (weight {LIMITS_SOFT_WEIGHT}) on output 0 (controller \
+         `{}`), the prediction study on the normal reference and the LTR study for ρ = {}.",
         facts.controller_id.as_deref().unwrap_or("?"),
         limits_id,
         LTR_RHOS

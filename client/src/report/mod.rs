@@ -82,6 +82,16 @@ pub enum ReportError {
     },
 }
 
+/// How the text names a tracking case: `normal reference`, `aggressive reference`, `with rate
+/// and output limits`.
+fn case_label(case: &str) -> String {
+    if case == "limits" {
+        "with rate and output limits".to_string()
+    } else {
+        format!("{case} reference")
+    }
+}
+
 /// The tracking studies given, with their case names (`normal`, `aggressive`, `limits`).
 fn tracking_cases<'a>(s: &Studies<'a>) -> Vec<(&'static str, &'a TrackingReport)> {
     let mut v = Vec::new();

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use super::{tracking_cases, ReportError, Studies};
+use super::{case_label, tracking_cases, ReportError, Studies};
 use crate::plot::{self, Format, PlotError};
 
 /// A plot of the report: its file name (in the output directory) and caption.
@@ -32,11 +32,7 @@ pub fn write_plots(
         Ok::<(), ReportError>(())
     };
     for (case, r) in tracking_cases(s) {
-        let label = if case == "limits" {
-            "with rate and output limits".to_string()
-        } else {
-            format!("{case} reference")
-        };
+        let label = case_label(case);
         if r.reference.len() >= 2 {
             run(
                 format!("tracking_{case}_xy"),

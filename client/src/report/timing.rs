@@ -3,13 +3,13 @@
 use std::fmt::Write as _;
 
 use super::words::{factor, us};
-use super::{tracking_cases, Studies};
+use super::{case_label, tracking_cases, Studies};
 use crate::plot::PAPER_STEP_BUDGET_US;
 
 /// A solver's per-step solve time against the paper's 5 ms.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TimingFinding {
-    /// `normal` or `aggressive`.
+    /// `normal`, `aggressive` or `limits`.
     pub case: String,
     /// Solver name.
     pub solver: String,
@@ -47,7 +47,9 @@ pub(super) fn timing_text(md: &mut String, s: &Studies<'_>) {
         md.push_str("No tracking study was given, so there are no solve times.\n\n");
         return;
     }
-    md.push_str("| reference | solver | p50 | p99 | max | 5 ms / p99 |\n| --- | --- | --- | --- | --- | --- |\n");
+    md.push_str(
+        "| case | solver | p50 | p99 | max | 5 ms / p99 |\n| --- | --- | --- | --- | --- | --- |\n",
+    );
     for f in &t {
         let _ = writeln!(
             md,
@@ -77,9 +79,9 @@ pub(super) fn timing_text(md: &mut String, s: &Studies<'_>) {
         };
         let _ = writeln!(
             md,
-            "- `{}` ({} reference): p50 {}, p99 {}: {within}.",
+            "- `{}` ({}): p50 {}, p99 {}: {within}.",
             f.solver,
-            f.case,
+            case_label(&f.case),
             us(f.p50_us),
             us(f.p99_us)
         );

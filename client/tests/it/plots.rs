@@ -893,12 +893,13 @@ fn report_statements_agree_with_the_numbers() {
     assert!(md.contains("has rank at most 2"));
 
     // (d) the timing verdict per run
-    for (case, rep) in [("normal", &r.normal), ("aggressive", &r.aggressive)] {
+    for (case, rep) in [
+        ("normal reference", &r.normal),
+        ("aggressive reference", &r.aggressive),
+        ("with rate and output limits", &r.limits),
+    ] {
         for run in &rep.runs {
-            let lines = line_with(
-                &md,
-                &[&format!("- `{}` ({case} reference): p50", run.solver)],
-            );
+            let lines = line_with(&md, &[&format!("- `{}` ({case}): p50", run.solver)]);
             assert_eq!(lines.len(), 1, "{lines:?}");
             let within = run.solve_time.p99 <= PAPER_STEP_BUDGET_US;
             assert_eq!(
