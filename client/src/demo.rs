@@ -38,7 +38,7 @@ pub const LIMITS_POSITION: f64 = 1.6;
 pub const LIMITS_SOFT_WEIGHT: f64 = 50.0;
 
 /// The horizon of the limits run. Shorter than the example's N = 50 to keep the demo fast: with
-/// the rate and output rows the Clarabel step takes about 9.4 ms (p50) at N = 50 and 2.5 ms at
+/// the rate and output rows the Clarabel step takes p50 6.8–7.5 ms at N = 50 and 2.1–2.8 ms at
 /// N = 30 on the development machine (docs/reproduction.md); N = 30 is also the horizon of the
 /// limits fixture checked against cvxpy (`fixtures/limits_ref.json`).
 pub const LIMITS_HORIZON: u32 = 30;
