@@ -5,7 +5,7 @@
 //! (the Clarabel QP with the ±1 bounds against both unconstrained baselines: the naive law clipped
 //! by the actuator, and the law clipped in the controller with its observer fed the clipped
 //! input), tunes the same plant and weights with N = 30, rate limits (±0.15 per sample) and a soft
-//! position limit (output 0 within ±1.6 m, weight 50) and runs the aggressive reference with it
+//! position limit (output 0 within [−0.25, 4.25] m, weight 50) and runs the aggressive reference with it
 //! against the same two baselines, then the
 //! prediction study (paper Fig. 3) and the LTR study (ρ = 1e-1 … 1e-6), measures the per-step
 //! round trip of `Control`, and writes the study files, the plots and `report.md`.
@@ -31,8 +31,10 @@ pub const LTR_RHOS: [f64; 6] = [1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6];
 /// The rate limit of the limits run, per input, per sample: `|Δu| ≤ 0.15`.
 pub const LIMITS_RATE: f64 = 0.15;
 
-/// The soft position limit of the limits run: output 0 (x) within `±1.6` m.
-pub const LIMITS_POSITION: f64 = 1.6;
+/// The soft position limit of the limits run: output 0 (x) within `[−0.25, 4.25]` m, a quarter
+/// metre outside the square the reference flies (x from 0 to 4 m): the reference keeps to it, an
+/// overshoot does not.
+pub const LIMITS_POSITION: [f64; 2] = [-0.25, 4.25];
 
 /// The soft weight of the position limit.
 pub const LIMITS_SOFT_WEIGHT: f64 = 50.0;
@@ -159,7 +161,7 @@ pub fn tune_request() -> Result<pb::TuneRequest, DemoError> {
 }
 
 /// The tune request of the limits run: [`tune_request`] with the horizon `LIMITS_HORIZON`, rate
-/// limits `±LIMITS_RATE` on both inputs and the soft limit `±LIMITS_POSITION` (weight
+/// limits `±LIMITS_RATE` on both inputs and the soft limit `LIMITS_POSITION` (weight
 /// `LIMITS_SOFT_WEIGHT`) on output 0 over the whole prediction; output 1 unbounded.
 pub fn limits_tune_request() -> Result<pb::TuneRequest, DemoError> {
     let mut req = tune_request()?;
@@ -173,8 +175,8 @@ pub fn limits_tune_request() -> Result<pb::TuneRequest, DemoError> {
         upper: vec![LIMITS_RATE; 2],
     });
     spec.output_bounds = Some(pb::OutputBounds {
-        lower: vec![-LIMITS_POSITION, f64::NEG_INFINITY],
-        upper: vec![LIMITS_POSITION, f64::INFINITY],
+        lower: vec![LIMITS_POSITION[0], f64::NEG_INFINITY],
+        upper: vec![LIMITS_POSITION[1], f64::INFINITY],
         soft_weight: vec![LIMITS_SOFT_WEIGHT, 0.0],
         first_step: 0,
         last_step: 0,
@@ -391,9 +393,11 @@ fn demo_section(
          the aggressive reference (the docs/quadrotor.md true plant: gain mismatch, coupling, wind, \
          noise, actuator saturating at ±1), the aggressive reference again with the same plant \
          and weights tuned with N = {LIMITS_HORIZON}, rate limits ±{LIMITS_RATE} per sample and a \
-         soft limit ±{LIMITS_POSITION} m (weight {LIMITS_SOFT_WEIGHT}) on output 0 (controller \
+         soft limit [{}, {}] m (weight {LIMITS_SOFT_WEIGHT}) on output 0 (controller \
          `{}`), the prediction study on the normal reference and the LTR study for ρ = {}.",
         facts.controller_id.as_deref().unwrap_or("?"),
+        LIMITS_POSITION[0],
+        LIMITS_POSITION[1],
         limits_id,
         LTR_RHOS
             .iter()

@@ -25,7 +25,6 @@ async fn demo_writes_the_studies_the_plots_and_the_report() {
         "report.md",
         "tracking_aggressive_inputs.svg",
         "tracking_limits_rates.svg",
-        "tracking_limits_slack.svg",
         "tracking_normal_xy.svg",
         "prediction_rmse.svg",
         "ltr_loops.svg",
@@ -37,6 +36,17 @@ async fn demo_writes_the_studies_the_plots_and_the_report() {
     for f in &outcome.files {
         assert!(f.exists(), "{} listed but not written", f.display());
     }
+    // the slack figure is drawn exactly when a run of the limits study used its slack
+    let limits: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.join("tracking_limits.json")).expect("limits study"),
+    )
+    .expect("json");
+    let slack_used = limits["report"]["runs"]
+        .as_array()
+        .expect("runs")
+        .iter()
+        .any(|r| r["limits"]["largest_slack"].as_f64().unwrap_or(0.0) > 0.0);
+    assert_eq!(out.join("tracking_limits_slack.svg").exists(), slack_used);
     let md = std::fs::read_to_string(&outcome.report).expect("report");
     assert!(md.contains("## How this run was made"), "demo section");
     assert!(md.contains("SOLVER_CLARABEL_QP round trip"), "round trips");
@@ -82,7 +92,8 @@ async fn demo_writes_the_studies_the_plots_and_the_report() {
     assert_eq!(rate.lower(), [-demo::LIMITS_RATE; 2]);
     assert_eq!(rate.upper(), [demo::LIMITS_RATE; 2]);
     let o = lim.output_bounds.as_ref().expect("output limits");
-    assert_eq!(o.upper(), [demo::LIMITS_POSITION, f64::INFINITY]);
+    assert_eq!(o.upper(), [demo::LIMITS_POSITION[1], f64::INFINITY]);
+    assert_eq!(o.lower(), [demo::LIMITS_POSITION[0], f64::NEG_INFINITY]);
     assert_eq!(o.soft_weight(), [demo::LIMITS_SOFT_WEIGHT, 0.0]);
     let names: Vec<&str> = lim.runs.iter().map(|r| r.solver.as_str()).collect();
     assert_eq!(
@@ -94,18 +105,36 @@ async fn demo_writes_the_studies_the_plots_and_the_report() {
     assert_ne!(lim.runs[2].z, rep.runs[2].z);
     assert!(md.contains("### With rate and output limits"));
     assert!(md.contains("- rate limits (hard, per sample): Δu_0 ∈ [-0.15, 0.15]"));
-    assert!(md.contains("z_0 ∈ [-1.6, 1.6] (soft, weight 50)"));
+    assert!(md.contains(&format!(
+        "z_0 ∈ [{}, {}] (soft, weight 50)",
+        demo::LIMITS_POSITION[0],
+        demo::LIMITS_POSITION[1]
+    )));
     for run in &lim.runs {
         let v = run.limits.as_ref().unwrap().outputs[0];
-        assert!(
-            md.contains(&format!(
+        let line = if v.violating_samples == 0 {
+            format!(
+                "  - `{}`: output 0 within its limits in every sample",
+                run.solver
+            )
+        } else {
+            format!(
                 "  - `{}`: output 0 beyond its limits by up to {:.4} in {} of",
                 run.solver, v.max_violation, v.violating_samples
-            )),
-            "{}",
-            run.solver
-        );
+            )
+        };
+        assert!(md.contains(&line), "{line}");
     }
+    // the fair baseline clipped to the rate limits overshoots the position limit, the QP does not
+    let excess = |solver: &str| {
+        lim.runs
+            .iter()
+            .find(|r| r.solver == solver)
+            .and_then(|r| r.limits.as_ref())
+            .map(|l| l.outputs[0].violating_samples)
+    };
+    assert!(excess("unconstrained_clipped") > Some(0));
+    assert_eq!(excess("clarabel_qp"), Some(0));
     assert!(outcome.summary.contains("prediction"));
     let _ = std::fs::remove_dir_all(&out);
 }
