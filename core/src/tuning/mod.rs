@@ -192,6 +192,50 @@ pub fn tune_without_sweep(
 }
 
 /// [`tune_without_sweep`] that stops once `deadline` has passed (checked between the stages).
+/// Above this γ_min a loop-shaping design is flagged (a coprime-factor margin below 0.25).
+const GAMMA_MIN_WARN: f64 = 4.0;
+
+/// The warning for right-half-plane transmission zeros of the measured plant `(A, B, C_meas)`:
+/// loop-transfer recovery cannot be exact then (docs/method.md §6). `None` without such zeros (or
+/// when the zeros cannot be computed reliably).
+fn rhp_zero_warning(plant: &Plant) -> Option<String> {
+    let (l, m) = (plant.c_meas.nrows(), plant.ninputs());
+    let sys = lti::StateSpace::new(
+        plant.a.clone(),
+        plant.b.clone(),
+        plant.c_meas.clone(),
+        Mat::zeros(l, m),
+        lti::Domain::Continuous,
+    )
+    .ok()?;
+    let rhp: Vec<Complex64> = lti::zeros(&sys)
+        .ok()?
+        .into_iter()
+        .filter(|z| z.re > 1e-9 * (1.0 + z.norm()))
+        .collect();
+    if rhp.is_empty() {
+        return None;
+    }
+    let list: Vec<String> = rhp
+        .iter()
+        .take(4)
+        .map(|z| {
+            if z.im.abs() <= 1e-12 * (1.0 + z.norm()) {
+                format!("{:.4}", z.re)
+            } else {
+                format!("{:.4}{:+.4}i", z.re, z.im)
+            }
+        })
+        .collect();
+    Some(format!(
+        "the plant (measured outputs) has {} right-half-plane zero(s) at s = {}{}: loop-transfer \
+         recovery cannot be exact (e_LTR stays above zero as ρ → 0)",
+        rhp.len(),
+        list.join(", "),
+        if rhp.len() > 4 { ", …" } else { "" }
+    ))
+}
+
 fn tune_without_sweep_by(
     plant: &Plant,
     spec: &TuningSpec,
@@ -262,6 +306,16 @@ fn tune_without_sweep_by(
             (obs, None, (0.0, 0.0, 0.0), 0.0)
         }
     };
+    if gm.0 > GAMMA_MIN_WARN {
+        warnings.push(format!(
+            "γ_min = {:.3} > {GAMMA_MIN_WARN}: the shaped plant is hard to stabilise robustly with this \
+             weight (normalised coprime-factor margin 1/γ_min = {:.3}, below 0.25), so the observer \
+             loop departs from the target shape; a lower bandwidth or another weight helps",
+            gm.0,
+            1.0 / gm.0
+        ));
+    }
+    warnings.extend(rhp_zero_warning(plant));
     let observer_poles = lti::eigenvalues(&observer.error_dynamics());
     if let Some(p) = observer_poles.iter().find(|p| p.norm() >= 1.0) {
         return Err(TuningError::Precondition(format!(

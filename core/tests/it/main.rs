@@ -31,3 +31,4 @@ mod study_sim;
 mod systems_fixture;
 mod tuning_ltr;
 mod tuning_quadrotor;
+mod warnings;
