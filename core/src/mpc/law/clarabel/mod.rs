@@ -26,17 +26,19 @@
 //! 1e-8, the active-set polish, equilibration on, 50 iterations — were chosen by measuring the
 //! variants on the aggressive quadrotor run (measured cost: BENCHMARKS.md §`mpc::law::clarabel`).
 
+mod general;
+
 use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
 use super::{LastSolve, Law, StepInfo, StepStatus};
 use crate::lti::Mat;
 use crate::mpc::{
     BoxPolisher, ConstrainedQp, Csc, GeneralForm, LawError, LimitsOverride, QpVariables,
-    RowPolisher,
 };
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
+use general::GeneralClarabel;
 use serde::{Deserialize, Serialize};
 
 /// Settings of the Clarabel law.
@@ -95,13 +97,8 @@ impl Default for ClarabelSettings {
     }
 }
 
-/// Clarabel's tolerances on the general form (rate or output limits).
-const GENERAL_TOL: f64 = 1e-10;
-/// Clarabel's iteration limit on the general form.
-const GENERAL_MAX_ITER: u32 = 100;
-
 /// Passes of the warm active-set stage after a success (the guess, then corrective passes).
-const WARM_PASSES: usize = 4;
+pub(super) const WARM_PASSES: usize = 4;
 
 fn default_true() -> bool {
     true
@@ -158,7 +155,7 @@ impl ClarabelSettings {
     }
 }
 
-fn solver_error(message: String) -> LawError {
+pub(super) fn solver_error(message: String) -> LawError {
     LawError::Solver {
         solver: "Clarabel",
         message,
@@ -202,7 +199,7 @@ fn ipm_sides(z: &[f64], slack: &[f64], side: &mut [i8]) {
     }
 }
 
-fn to_clarabel(c: &Csc) -> CscMatrix<f64> {
+pub(super) fn to_clarabel(c: &Csc) -> CscMatrix<f64> {
     CscMatrix::new(
         c.rows,
         c.cols,
@@ -248,151 +245,10 @@ struct ClarabelBackend {
     general: Option<GeneralClarabel>,
 }
 
-/// Clarabel on the general form of a QP with rate or output limits: the rows with a finite
-/// limit on a side, each as one non-negative cone row (`a·v ≤ hi` or `−a·v ≤ −lo`); the solver
-/// is re-created when that set of rows changes (a per-step override) or `P`/`G` change (a
-/// schedule rebuild), and the warm active-set stage and the polish use the [`RowPolisher`].
-struct GeneralClarabel {
-    solver: Option<DefaultSolver<f64>>,
-    /// `P` (upper) and the cone rows `A` the solver was built with, for in-place updates.
-    p_csc: Csc,
-    a_csc: Csc,
-    /// `P` and `G` changed since the solver got its data (a schedule rebuild).
-    stale: bool,
-    /// `(row of [box; general], +1 upper / −1 lower)` of each cone row of the solver.
-    pattern: Vec<(usize, i8)>,
-    next_pattern: Vec<(usize, i8)>,
-    polisher: RowPolisher,
-    prev_side: Vec<i8>,
-    shift: Vec<usize>,
-    q: Vec<f64>,
-    b: Vec<f64>,
-    setup_time_s: f64,
-}
-
-impl GeneralClarabel {
-    fn new(form: &GeneralForm) -> Self {
-        let (nv, ng) = (form.nvars(), form.ngeneral());
-        Self {
-            solver: None,
-            p_csc: Csc::from_dense(&Mat::zeros(0, 0), true),
-            a_csc: Csc::from_dense(&Mat::zeros(0, 0), false),
-            stale: false,
-            pattern: Vec::new(),
-            next_pattern: Vec::new(),
-            polisher: RowPolisher::new(nv, ng),
-            prev_side: vec![0; nv + ng],
-            shift: form.shift_map(),
-            q: vec![0.0; nv],
-            b: Vec::new(),
-            setup_time_s: 0.0,
-        }
-    }
-
-    /// The cone rows of this step's finite limits.
-    fn rows_of(form: &GeneralForm, out: &mut Vec<(usize, i8)>) {
-        out.clear();
-        let nv = form.nvars();
-        for i in 0..nv + form.ngeneral() {
-            let (l, h) = if i < nv {
-                (form.lo[i], form.hi[i])
-            } else {
-                (form.glo[i - nv], form.ghi[i - nv])
-            };
-            if h.is_finite() {
-                out.push((i, 1));
-            }
-            if l.is_finite() {
-                out.push((i, -1));
-            }
-        }
-    }
-
-    /// The cone rows `[±a_row]` of the pattern as a dense matrix (rows × n_v).
-    fn cone_rows(&self, form: &GeneralForm) -> Mat {
-        let nv = form.nvars();
-        Mat::from_fn(self.pattern.len(), nv, |k, j| {
-            let (row, side) = self.pattern[k];
-            let a = if row < nv {
-                if row == j {
-                    1.0
-                } else {
-                    0.0
-                }
-            } else {
-                form.g[(row - nv, j)]
-            };
-            side as f64 * a
-        })
-    }
-
-    /// After a schedule rebuild: `P` and `A` overwritten in the kept solver when their patterns
-    /// hold; false when the solver must be re-created.
-    fn update_values(&mut self, form: &GeneralForm) -> bool {
-        let rows = self.cone_rows(form);
-        let mut pv = std::mem::take(&mut self.p_csc.nzval);
-        let p_ok = self.p_csc.values_from_dense(&form.p, &mut pv);
-        self.p_csc.nzval = pv;
-        let mut av = std::mem::take(&mut self.a_csc.nzval);
-        let a_ok = self.a_csc.values_from_dense(&rows, &mut av);
-        self.a_csc.nzval = av;
-        let Some(solver) = self.solver.as_mut() else {
-            return false;
-        };
-        p_ok && a_ok
-            && solver.update_P(&self.p_csc.nzval).is_ok()
-            && solver.update_A(&self.a_csc.nzval).is_ok()
-    }
-
-    fn build(&mut self, form: &GeneralForm, settings: &ClarabelSettings) -> Result<(), LawError> {
-        let nv = form.nvars();
-        self.p_csc = Csc::from_dense(&form.p, true);
-        self.a_csc = Csc::from_dense(&self.cone_rows(form), false);
-        let p = to_clarabel(&self.p_csc);
-        let rows = self.pattern.len();
-        let a = to_clarabel(&self.a_csc);
-        self.b = vec![0.0; rows];
-        let cones = [SupportedConeT::NonnegativeConeT(rows)];
-        // the rate and output rows make the optimum degenerate (many weakly active rows) and
-        // ill-conditioned, so the polish often cannot identify the active set: the interior
-        // point answer itself must be accurate (at 1e-8 it is 1e-5 off in u on the quadrotor)
-        let tight = ClarabelSettings {
-            tol_gap_abs: settings.tol_gap_abs.min(GENERAL_TOL),
-            tol_gap_rel: settings.tol_gap_rel.min(GENERAL_TOL),
-            tol_feas: settings.tol_feas.min(GENERAL_TOL),
-            max_iter: settings.max_iter.max(GENERAL_MAX_ITER),
-            ..settings.clone()
-        };
-        let solver = DefaultSolver::new(
-            &p,
-            &vec![0.0; nv],
-            &a,
-            &self.b,
-            &cones,
-            tight.solver_settings()?,
-        )
-        .map_err(|e| solver_error(format!("setup failed: {e}")))?;
-        self.setup_time_s = setup_time_s(&solver);
-        self.solver = Some(solver);
-        Ok(())
-    }
-
-    /// The warm active-set stage: the last answer's active rows shifted one step ahead.
-    fn warm(&mut self, form: &GeneralForm, passes: usize) -> bool {
-        let side = self.polisher.side_mut();
-        for (s, src) in side.iter_mut().zip(&self.shift) {
-            *s = self.prev_side[*src];
-        }
-        self.polisher.polish(
-            &form.p, &form.c, &form.lo, &form.hi, &form.g, &form.glo, &form.ghi, passes,
-        )
-    }
-}
-
 /// The solver's setup time, s. Clarabel's `info.solve_time` is the total of its timers, and the
 /// `setup` timer of the constructor is never reset: a kept solver's `solve_time` includes it on
 /// every call, so the law subtracts it.
-fn setup_time_s(solver: &DefaultSolver<f64>) -> f64 {
+pub(super) fn setup_time_s(solver: &DefaultSolver<f64>) -> f64 {
     solver
         .timers
         .as_ref()
@@ -527,120 +383,19 @@ impl QpBackend for ClarabelBackend {
         v: &mut [f64],
         lambda: &mut [f64],
     ) -> Result<Answer, LawError> {
-        self.polished = false;
-        self.warm_hit = false;
-        self.answered = false;
-        let settings = &self.settings;
         let g = self
             .general
             .get_or_insert_with(|| GeneralClarabel::new(form));
-        if settings.warm_active_set {
-            // all passes every time: on these degenerate problems a single pass rarely lands
-            // (measured on the aggressive quadrotor run: 28 of 343 QP steps with the one-pass
-            // policy of the box form, 63 with four passes)
-            self.warm_hit = g.warm(form, WARM_PASSES);
-            self.warm_misses = if self.warm_hit {
-                0
-            } else {
-                self.warm_misses.saturating_add(1)
-            };
-            if self.warm_hit {
-                self.polished = true;
-                v.copy_from_slice(g.polisher.solution());
-                lambda.copy_from_slice(g.polisher.multipliers());
-                g.prev_side.copy_from_slice(g.polisher.side());
-                self.answered = true;
-                return Ok(Answer::Solved {
-                    status: StepStatus::Optimal,
-                    iterations: 0,
-                });
-            }
+        let out = g.solve(form, &self.settings, v, lambda)?;
+        self.warm_hit = out.warm_hit;
+        self.polished = out.polished;
+        self.answered = matches!(out.answer, Answer::Solved { .. });
+        self.recreated += out.recreated;
+        if let Some((status, time_s)) = out.solver {
+            self.last_status = Some(status);
+            self.solver_time_s = time_s;
         }
-        GeneralClarabel::rows_of(form, &mut g.next_pattern);
-        if g.solver.is_none() || g.next_pattern != g.pattern {
-            std::mem::swap(&mut g.pattern, &mut g.next_pattern);
-            g.build(form, settings)?;
-        } else if g.stale && !g.update_values(form) {
-            g.build(form, settings)?;
-            self.recreated += 1;
-        }
-        g.stale = false;
-        let nv = form.nvars();
-        for (k, &(row, side)) in g.pattern.iter().enumerate() {
-            let (l, h) = if row < nv {
-                (form.lo[row], form.hi[row])
-            } else {
-                (form.glo[row - nv], form.ghi[row - nv])
-            };
-            g.b[k] = if side > 0 { h } else { -l };
-        }
-        g.q.copy_from_slice(&form.c);
-        let Some(solver) = g.solver.as_mut() else {
-            return Err(solver_error("no solver".into()));
-        };
-        solver
-            .update_q(&g.q)
-            .map_err(|e| solver_error(format!("q update failed: {e}")))?;
-        solver
-            .update_b(&g.b)
-            .map_err(|e| solver_error(format!("b update failed: {e}")))?;
-        solver.solve();
-        self.solver_time_s = (solver.info.solve_time - g.setup_time_s).max(0.0);
-        let sol = &solver.solution;
-        self.last_status = Some(sol.status);
-        let iterations = sol.iterations;
-        let usable = sol.x.iter().chain(&sol.z).all(|x| x.is_finite());
-        let mut status = match sol.status {
-            SolverStatus::Solved if usable => StepStatus::Optimal,
-            SolverStatus::AlmostSolved if usable => StepStatus::MaxIterations,
-            _ => return Ok(Answer::Unusable { iterations }),
-        };
-        // the active rows of the interior-point answer: dual above slack
-        let side = g.polisher.side_mut();
-        side.iter_mut().for_each(|s| *s = 0);
-        for (k, &(row, sd)) in g.pattern.iter().enumerate() {
-            if sol.z[k] > sol.s[k] {
-                side[row] = sd;
-            }
-        }
-        let polish = |pol: &mut RowPolisher| {
-            pol.polish(
-                &form.p, &form.c, &form.lo, &form.hi, &form.g, &form.glo, &form.ghi, 12,
-            )
-        };
-        let mut exact = settings.polish && polish(&mut g.polisher);
-        if settings.polish && !exact {
-            // second guess: rows whose slack is at round-off with a positive dual
-            let zmax = sol.z.iter().fold(0f64, |a, z| a.max(z.abs())).max(1.0);
-            let side = g.polisher.side_mut();
-            side.iter_mut().for_each(|s| *s = 0);
-            for (k, &(row, sd)) in g.pattern.iter().enumerate() {
-                let b = g.b[k].abs().max(1.0);
-                if sol.z[k] > 1e-9 * zmax && sol.s[k] <= 1e-6 * b {
-                    side[row] = sd;
-                }
-            }
-            exact = polish(&mut g.polisher);
-        }
-        if exact {
-            self.polished = true;
-            status = StepStatus::Optimal;
-            v.copy_from_slice(g.polisher.solution());
-            lambda.copy_from_slice(g.polisher.multipliers());
-            g.prev_side.copy_from_slice(g.polisher.side());
-        } else {
-            v.copy_from_slice(&sol.x);
-            lambda.iter_mut().for_each(|l| *l = 0.0);
-            g.prev_side.iter_mut().for_each(|s| *s = 0);
-            for (k, &(row, sd)) in g.pattern.iter().enumerate() {
-                lambda[row] += sd as f64 * sol.z[k];
-                if sol.z[k] > sol.s[k] {
-                    g.prev_side[row] = sd;
-                }
-            }
-        }
-        self.answered = true;
-        Ok(Answer::Solved { status, iterations })
+        Ok(out.answer)
     }
 
     /// After a schedule rebuild: overwrite Clarabel's `P` (same pattern), or re-create the
