@@ -351,13 +351,13 @@ impl QpDriver {
         let nw = form.ninput_vars();
         self.gv[..nw].copy_from_slice(&self.inputs);
         self.gv[nw..].iter_mut().for_each(|s| *s = 0.0);
-        let limits = self.qp.step_limits().clone();
+        let limits = self.qp.step_limits();
         if self.shortcut && form.feasible(&self.gv, 0.0) {
             u_out.copy_from_slice(&self.inputs[..m]);
             self.lambda.iter_mut().for_each(|v| *v = 0.0);
             backend.finished(&self.gv, &self.lambda);
             let (slack_max, active_rate_bounds, active_output_bounds) =
-                form.report(&self.gv, u_prev, &limits);
+                form.report(&self.gv, u_prev, limits);
             return Ok(StepInfo {
                 status: StepStatus::Optimal,
                 iterations: 0,
@@ -395,9 +395,9 @@ impl QpDriver {
             }
         };
         backend.finished(&self.gv, &self.lambda);
-        clip_first_move(&limits, u_prev, u_out);
+        clip_first_move(limits, u_prev, u_out);
         let (slack_max, active_rate_bounds, active_output_bounds) =
-            form.report(&self.gv, u_prev, &limits);
+            form.report(&self.gv, u_prev, limits);
         Ok(StepInfo {
             status,
             iterations,

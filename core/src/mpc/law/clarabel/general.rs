@@ -110,21 +110,45 @@ impl GeneralClarabel {
     }
 
     /// After a schedule rebuild: `P` and `A` overwritten in the kept solver when their patterns
-    /// hold; false when the solver must be re-created.
+    /// hold (the cone rows' values written straight into the stored pattern, no dense copy);
+    /// false when the solver must be re-created.
     fn update_values(&mut self, form: &GeneralForm) -> bool {
-        let rows = self.cone_rows(form);
         let mut pv = std::mem::take(&mut self.p_csc.nzval);
         let p_ok = self.p_csc.values_from_dense(&form.p, &mut pv);
         self.p_csc.nzval = pv;
-        let mut av = std::mem::take(&mut self.a_csc.nzval);
-        let a_ok = self.a_csc.values_from_dense(&rows, &mut av);
-        self.a_csc.nzval = av;
+        let a_ok = self.cone_values_into_pattern(form);
         let Some(solver) = self.solver.as_mut() else {
             return false;
         };
         p_ok && a_ok
             && solver.update_P(&self.p_csc.nzval).is_ok()
             && solver.update_A(&self.a_csc.nzval).is_ok()
+    }
+
+    /// The cone rows' values at the stored pattern of `a_csc`; false if a non-zero falls outside it.
+    fn cone_values_into_pattern(&mut self, form: &GeneralForm) -> bool {
+        let nv = form.nvars();
+        let a = &mut self.a_csc;
+        if a.cols != nv || a.rows != self.pattern.len() {
+            return false;
+        }
+        for j in 0..nv {
+            let (mut p, e) = (a.colptr[j], a.colptr[j + 1]);
+            for (k, &(row, side)) in self.pattern.iter().enumerate() {
+                let v = if row < nv {
+                    f64::from(u8::from(row == j))
+                } else {
+                    form.g[(row - nv, j)]
+                };
+                if p < e && a.rowval[p] == k {
+                    a.nzval[p] = side as f64 * v;
+                    p += 1;
+                } else if v != 0.0 {
+                    return false;
+                }
+            }
+        }
+        true
     }
 
     fn build(&mut self, form: &GeneralForm, settings: &ClarabelSettings) -> Result<(), LawError> {
