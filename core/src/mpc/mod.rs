@@ -51,8 +51,8 @@ pub use gains::{FirstMoveGains, MoveKind};
 pub use input_map::{InputMap, InputMapKind};
 pub use kkt::KktResiduals;
 pub use law::{
-    ClarabelLaw, ClarabelSettings, LastSolve, Law, LawOutput, StepInfo, StepStatus,
-    UnconstrainedLaw,
+    ClarabelLaw, ClarabelSettings, DaqpLaw, DaqpSettings, LastSolve, Law, LawOutput, StepInfo,
+    StepStatus, UnconstrainedLaw,
 };
 #[cfg(feature = "osqp")]
 pub use law::{OsqpLaw, OsqpSettings};

@@ -245,6 +245,10 @@ fn answers_match_the_cvxpy_reference() {
         ltrmpc::mpc::ClarabelLaw::new(prep.qp().clone(), Default::default()).expect("law");
     let n = check_law(&mut clarabel, &run, &reference, false);
     assert!(n >= 20, "only {n} steps compared");
+    // DAQP, an active-set method, is exact at every step
+    let mut daqp = ltrmpc::mpc::DaqpLaw::new(prep.qp().clone(), Default::default()).expect("law");
+    let n = check_law(&mut daqp, &run, &reference, false);
+    assert!(n >= 20, "only {n} steps compared");
     #[cfg(feature = "osqp")]
     {
         let mut osqp =

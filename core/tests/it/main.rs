@@ -6,6 +6,7 @@ mod alloc_count;
 mod applied_input;
 mod clipped;
 mod common;
+mod daqp;
 mod qp_support;
 
 mod freq_fixtures;

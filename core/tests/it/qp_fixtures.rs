@@ -24,14 +24,14 @@ struct Sparse {
 }
 
 #[derive(Deserialize)]
-struct Answer {
-    x: Vec<f64>,
-    multipliers: Vec<f64>,
+pub(crate) struct Answer {
+    pub x: Vec<f64>,
+    pub multipliers: Vec<f64>,
 }
 
 #[derive(Deserialize)]
-struct Case {
-    name: String,
+pub(crate) struct Case {
+    pub name: String,
     form: String,
     horizon: usize,
     a_nk: FixMat,
@@ -43,9 +43,9 @@ struct Case {
     weights: HashMap<String, FixMat>,
     lower: Vec<f64>,
     upper: Vec<f64>,
-    x: Vec<f64>,
-    u_prev: Vec<f64>,
-    reference: Vec<f64>,
+    pub x: Vec<f64>,
+    pub u_prev: Vec<f64>,
+    pub reference: Vec<f64>,
     h: FixMat,
     q: Vec<f64>,
     t: Sparse,
@@ -53,18 +53,18 @@ struct Case {
     hi: Vec<f64>,
     clarabel: Answer,
     osqp: Answer,
-    exact: Option<Answer>,
-    objective: f64,
+    pub exact: Option<Answer>,
+    pub objective: f64,
     active_rows: usize,
-    bounds_inactive: bool,
+    pub bounds_inactive: bool,
 }
 
 #[derive(Deserialize)]
-struct File {
-    cases: Vec<Case>,
+pub(crate) struct File {
+    pub cases: Vec<Case>,
 }
 
-fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len());
     a.iter()
         .zip(b)
@@ -72,11 +72,11 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-fn inf(v: &[f64]) -> f64 {
+pub(crate) fn inf(v: &[f64]) -> f64 {
     v.iter().fold(0.0, |a, x| a.max(x.abs()))
 }
 
-fn build(c: &Case) -> ConstrainedQp {
+pub(crate) fn build(c: &Case) -> ConstrainedQp {
     let model = PredictionModel::new(
         c.a_nk.mat(),
         c.b_nk.mat(),
@@ -105,7 +105,7 @@ fn build(c: &Case) -> ConstrainedQp {
 }
 
 /// First move `u(0)` of a decision.
-fn first_input(qp: &ConstrainedQp, decision: &[f64], u_prev: &[f64]) -> Vec<f64> {
+pub(crate) fn first_input(qp: &ConstrainedQp, decision: &[f64], u_prev: &[f64]) -> Vec<f64> {
     let mut seq = vec![0.0; qp.ndecision()];
     qp.inputs_into(decision, u_prev, &mut seq).unwrap();
     seq[..qp.ninputs()].to_vec()

@@ -2,19 +2,22 @@
 //! of the QP backends.
 //!
 //! A law turns `(x, u(k−1), reference)` into `u(k)`, writing it into a caller-supplied buffer and
-//! returning a [`StepInfo`]. Three backends: [`UnconstrainedLaw`] (`unconstrained.rs`,
+//! returning a [`StepInfo`]. Four backends: [`UnconstrainedLaw`] (`unconstrained.rs`,
 //! precomputed first-move gains of eq. 6 / eq. 16), [`ClarabelLaw`] (`clarabel.rs`, the
-//! constrained QP by an interior-point solver kept between steps) and, with the cargo feature
-//! `osqp`, `OsqpLaw` (`osqp.rs`, ADMM, warm-started); the two QP laws share the step skeleton of
+//! constrained QP by an interior-point solver kept between steps), [`DaqpLaw`] (`daqp/`, the
+//! dual active-set solver DAQP, hot-started from the shifted working set) and, with the cargo feature
+//! `osqp`, `OsqpLaw` (`osqp.rs`, ADMM, warm-started); the QP laws share the step skeleton of
 //! `driver.rs`.
 
 mod clarabel;
+mod daqp;
 mod driver;
 #[cfg(feature = "osqp")]
 mod osqp;
 mod unconstrained;
 
 pub use clarabel::{ClarabelLaw, ClarabelSettings};
+pub use daqp::{DaqpLaw, DaqpSettings};
 #[cfg(feature = "osqp")]
 pub use osqp::{OsqpLaw, OsqpSettings};
 pub use unconstrained::UnconstrainedLaw;
