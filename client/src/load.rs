@@ -419,9 +419,10 @@ pub async fn run_cli(client: Client, args: &LoadArgs) -> Result<(), String> {
         "clipped" => pb::Solver::UnconstrainedClipped,
         "clarabel" => pb::Solver::ClarabelQp,
         "osqp" => pb::Solver::OsqpQp,
+        "daqp" => pb::Solver::DaqpQp,
         other => {
             return Err(format!(
-                "--solver: unknown {other:?} (ls, clipped, clarabel, osqp)"
+                "--solver: unknown {other:?} (ls, clipped, clarabel, daqp, osqp)"
             ))
         }
     };

@@ -44,6 +44,9 @@ pub enum SolverArg {
     /// The OSQP QP (a server built with the `osqp` feature).
     #[value(alias = "osqp_qp")]
     Osqp,
+    /// The DAQP QP (dual active set, hot-started).
+    #[value(alias = "daqp_qp")]
+    Daqp,
 }
 
 impl SolverArg {
@@ -53,6 +56,7 @@ impl SolverArg {
             SolverArg::Clipped => pb::Solver::UnconstrainedClipped,
             SolverArg::Clarabel => pb::Solver::ClarabelQp,
             SolverArg::Osqp => pb::Solver::OsqpQp,
+            SolverArg::Daqp => pb::Solver::DaqpQp,
         }
     }
 }

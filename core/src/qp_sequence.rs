@@ -567,6 +567,15 @@ fn describe(solver: SolverKind) -> Result<SolverDescription, SequenceError> {
                 settings: to_value(serde_json::to_value(&s))?,
             })
         }
+        SolverKind::DaqpQp => {
+            let s = crate::mpc::DaqpSettings::default();
+            Ok(SolverDescription {
+                name: "daqp".into(),
+                crate_version: "DAQP 0.11.0 (vendored C sources)".into(),
+                formulation: s.formulation,
+                settings: to_value(serde_json::to_value(&s))?,
+            })
+        }
         #[cfg(feature = "osqp")]
         SolverKind::OsqpQp => {
             let s = crate::mpc::OsqpSettings::default();
@@ -580,7 +589,7 @@ fn describe(solver: SolverKind) -> Result<SolverDescription, SequenceError> {
         other => Err(FieldError::new(
             "solver",
             format!(
-                "{} is not a QP solver of this build (clarabel_qp{})",
+                "{} is not a QP solver of this build (clarabel_qp, daqp_qp{})",
                 solver_name(other),
                 if cfg!(feature = "osqp") {
                     " or osqp_qp"

@@ -32,6 +32,8 @@ pub enum SolverKind {
     ClarabelQp,
     /// The constrained QP by OSQP (feature `osqp`).
     OsqpQp,
+    /// The constrained QP by DAQP (dual active set, hot-started from the shifted working set).
+    DaqpQp,
 }
 
 /// Errors of a step or of opening a session.
@@ -201,8 +203,8 @@ pub struct Session {
     estimator: Estimator,
     next_sequence: u64,
     last_used: Instant,
-    /// Laws by solver, set up on first use: unconstrained, Clarabel, OSQP, clipped.
-    laws: [Option<Box<dyn Law + Send>>; 4],
+    /// Laws by solver, set up on first use: unconstrained, Clarabel, OSQP, clipped, DAQP.
+    laws: [Option<Box<dyn Law + Send>>; 5],
     /// The last answered input, kept while a step replaces it by the applied one (to restore it
     /// if that step fails).
     answered: Vec<f64>,
@@ -225,6 +227,7 @@ fn law_index(kind: SolverKind) -> usize {
         SolverKind::ClarabelQp => 1,
         SolverKind::OsqpQp => 2,
         SolverKind::UnconstrainedClipped => 3,
+        SolverKind::DaqpQp => 4,
     }
 }
 
@@ -234,6 +237,9 @@ fn make_law(kind: SolverKind, qp: &ConstrainedQp) -> Result<Box<dyn Law + Send>,
         SolverKind::UnconstrainedLs => Ok(Box::new(UnconstrainedLaw::new(qp, false))),
         SolverKind::UnconstrainedClipped => Ok(Box::new(UnconstrainedLaw::new(qp, true))),
         SolverKind::ClarabelQp => ClarabelLaw::new(qp, ClarabelSettings::default())
+            .map(|l| Box::new(l) as Box<dyn Law + Send>)
+            .map_err(|e| SessionError::Numerical(e.to_string())),
+        SolverKind::DaqpQp => crate::mpc::DaqpLaw::new(qp, crate::mpc::DaqpSettings::default())
             .map(|l| Box::new(l) as Box<dyn Law + Send>)
             .map_err(|e| SessionError::Numerical(e.to_string())),
         #[cfg(feature = "osqp")]
@@ -302,7 +308,7 @@ impl Session {
             estimator,
             next_sequence: 1,
             last_used: Instant::now(),
-            laws: [None, None, None, None],
+            laws: [None, None, None, None, None],
             answered: vec![0.0; nu],
             pending_limits: None,
         })

@@ -110,13 +110,15 @@ pub(super) fn report(progress: Progress<'_>, fraction: f64, stage: &str) -> Resu
     }
 }
 
-/// The API name of a solver (`unconstrained_ls`, `unconstrained_clipped`, `clarabel_qp`, `osqp_qp`).
+/// The API name of a solver (`unconstrained_ls`, `unconstrained_clipped`, `clarabel_qp`, `osqp_qp`,
+/// `daqp_qp`).
 pub fn solver_name(s: SolverKind) -> &'static str {
     match s {
         SolverKind::UnconstrainedLs => "unconstrained_ls",
         SolverKind::UnconstrainedClipped => "unconstrained_clipped",
         SolverKind::ClarabelQp => "clarabel_qp",
         SolverKind::OsqpQp => "osqp_qp",
+        SolverKind::DaqpQp => "daqp_qp",
     }
 }
 
@@ -127,11 +129,12 @@ pub fn parse_solver(field: &str, name: &str) -> Result<SolverKind, StudyError> {
         "unconstrained_clipped" => Ok(SolverKind::UnconstrainedClipped),
         "clarabel_qp" => Ok(SolverKind::ClarabelQp),
         "osqp_qp" => Ok(SolverKind::OsqpQp),
+        "daqp_qp" => Ok(SolverKind::DaqpQp),
         other => Err(invalid(
             field,
             format!(
                 "unknown solver {other:?} (expected unconstrained_ls, unconstrained_clipped, \
-                 clarabel_qp or osqp_qp)"
+                 clarabel_qp, daqp_qp or osqp_qp)"
             ),
         )),
     }

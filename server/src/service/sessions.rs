@@ -30,6 +30,7 @@ fn solver_bit(kind: SolverKind) -> u8 {
         SolverKind::ClarabelQp => 2,
         SolverKind::OsqpQp => 4,
         SolverKind::UnconstrainedClipped => 8,
+        SolverKind::DaqpQp => 16,
     }
 }
 

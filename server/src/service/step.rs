@@ -21,6 +21,7 @@ pub(super) fn solver_from(v: i32, field: &str) -> Result<Option<SolverKind>, Sta
         Ok(pb::Solver::ClarabelQp) => Ok(Some(SolverKind::ClarabelQp)),
         Ok(pb::Solver::OsqpQp) => Ok(Some(SolverKind::OsqpQp)),
         Ok(pb::Solver::UnconstrainedClipped) => Ok(Some(SolverKind::UnconstrainedClipped)),
+        Ok(pb::Solver::DaqpQp) => Ok(Some(SolverKind::DaqpQp)),
         Err(_) => Err(convert::invalid(field, format!("unknown solver {v}"))),
     }
 }
@@ -52,7 +53,7 @@ pub(super) fn step_response(out: StepOutput) -> pb::StepResponse {
 pub(super) fn is_qp(solver: SolverKind) -> bool {
     match solver {
         SolverKind::UnconstrainedLs | SolverKind::UnconstrainedClipped => false,
-        SolverKind::ClarabelQp | SolverKind::OsqpQp => true,
+        SolverKind::ClarabelQp | SolverKind::OsqpQp | SolverKind::DaqpQp => true,
     }
 }
 

@@ -384,9 +384,10 @@ async fn token_is_required_on_every_rpc_but_health() {
 }
 
 /// The constrained QP through the service: with a large reference step the ±1 bounds bind and every
-/// Clarabel input respects them; with a small one Clarabel and the unconstrained law agree.
+/// Clarabel input respects them, and a DAQP session fed the same measurements answers the same
+/// inputs; with a small one Clarabel and the unconstrained law agree.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn clarabel_sessions_respect_the_bounds_and_match_the_law_when_inactive() {
+async fn clarabel_and_daqp_sessions_respect_the_bounds_and_match_the_law_when_inactive() {
     let srv = TestServer::start_default().await;
     let mut client = Client::connect(&srv.url(), None).await.expect("connect");
     let resp = tuned(&mut client, pb::WeightPreset::InputDisturbance).await;
@@ -397,6 +398,10 @@ async fn clarabel_sessions_respect_the_bounds_and_match_the_law_when_inactive() 
             .open_session(&resp.controller_id, pb::Solver::ClarabelQp, vec![], vec![])
             .await
             .expect("open clarabel");
+        let dq = client
+            .open_session(&resp.controller_id, pb::Solver::DaqpQp, vec![], vec![])
+            .await
+            .expect("open daqp");
         let ls = client
             .open_session(
                 &resp.controller_id,
@@ -408,7 +413,7 @@ async fn clarabel_sessions_respect_the_bounds_and_match_the_law_when_inactive() 
             .expect("open ls");
         let mut x = nalgebra::DVector::<f64>::zeros(6);
         let mut any_active = false;
-        let mut worst_gap = 0.0_f64;
+        let (mut worst_gap, mut worst_daqp) = (0.0_f64, 0.0_f64);
         for k in 1..=150u64 {
             let y: Vec<f64> = (&cm * &x).iter().copied().collect();
             let req = |sid: &str| pb::StepRequest {
@@ -422,6 +427,16 @@ async fn clarabel_sessions_respect_the_bounds_and_match_the_law_when_inactive() 
             };
             let rq = client.step(req(&qp)).await.expect("qp step");
             let rl = client.step(req(&ls)).await.expect("ls step");
+            let rd = client.step(req(&dq)).await.expect("daqp step");
+            let di = rd.info.as_ref().expect("info");
+            assert_eq!(di.status, pb::SolveStatus::Optimal as i32, "step {k}");
+            let d =
+                rq.u.iter()
+                    .zip(&rd.u)
+                    .map(|(p, q)| (p - q).abs())
+                    .fold(0.0, f64::max);
+            assert!(d <= 1e-8, "step {k}: DAQP and Clarabel differ by {d:e}");
+            worst_daqp = worst_daqp.max(d);
             let info = rq.info.as_ref().expect("info");
             assert_ne!(info.status, pb::SolveStatus::Fallback as i32, "step {k}");
             for &u in &rq.u {
@@ -437,7 +452,10 @@ async fn clarabel_sessions_respect_the_bounds_and_match_the_law_when_inactive() 
             let u = nalgebra::DVector::from_vec(rq.u.clone());
             x = &a * &x + &b * u;
         }
-        println!("reference {reference:?}: bounds active {any_active}, worst |u_qp − u_ls| {worst_gap:.2e}");
+        println!(
+            "reference {reference:?}: bounds active {any_active}, worst |u_qp − u_ls| \
+             {worst_gap:.2e}, |u_clarabel − u_daqp| {worst_daqp:.2e}"
+        );
         assert_eq!(any_active, expect_active);
         if !expect_active {
             assert!(

@@ -30,13 +30,14 @@ fn solver(field: &str, v: i32) -> Result<SolverKind, Status> {
             return Err(invalid(
                 field,
                 "SOLVER_UNSPECIFIED is not a solver: name SOLVER_UNCONSTRAINED_LS, \
-                 SOLVER_UNCONSTRAINED_CLIPPED, SOLVER_CLARABEL_QP or SOLVER_OSQP_QP",
+                 SOLVER_UNCONSTRAINED_CLIPPED, SOLVER_CLARABEL_QP, SOLVER_DAQP_QP or SOLVER_OSQP_QP",
             ))
         }
         Ok(pb::Solver::UnconstrainedLs) => SolverKind::UnconstrainedLs,
         Ok(pb::Solver::ClarabelQp) => SolverKind::ClarabelQp,
         Ok(pb::Solver::OsqpQp) => SolverKind::OsqpQp,
         Ok(pb::Solver::UnconstrainedClipped) => SolverKind::UnconstrainedClipped,
+        Ok(pb::Solver::DaqpQp) => SolverKind::DaqpQp,
         Err(_) => return Err(invalid(field, format!("unknown solver {v}"))),
     };
     if s == SolverKind::OsqpQp && !cfg!(feature = "osqp") {

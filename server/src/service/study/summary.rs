@@ -177,5 +177,6 @@ fn solver_pb(s: SolverKind) -> pb::Solver {
         SolverKind::ClarabelQp => pb::Solver::ClarabelQp,
         SolverKind::OsqpQp => pb::Solver::OsqpQp,
         SolverKind::UnconstrainedClipped => pb::Solver::UnconstrainedClipped,
+        SolverKind::DaqpQp => pb::Solver::DaqpQp,
     }
 }
