@@ -4,7 +4,8 @@
 //! 50: 100 input variables, 2 slacks, 100 rate rows, 100 output rows). The aggressive run's closed
 //! loop (true plant, Clarabel in the loop) is recorded once; the benches replay its steps
 //! through fresh laws: `unconstrained` (the LS law, clipped), `clarabel` (the session's default:
-//! warm active set, polish), `clarabel_ipm` (an interior-point solve at every QP step), and with
+//! warm active set, polish), `clarabel_ipm` (an interior-point solve at every QP step), `daqp`
+//! (the DAQP law, hot-started from the shifted working set), and with
 //! `--features osqp` `osqp`; each over all steps and over the steps that needed the QP
 //! (`*_qp_only`). Reported, no target yet (the speed issue sets them).
 //!
@@ -12,7 +13,7 @@
 //! prints medians and p99 of individually timed steps.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use ltrmpc::mpc::{ClarabelLaw, ClarabelSettings, Law, UnconstrainedLaw};
+use ltrmpc::mpc::{ClarabelLaw, ClarabelSettings, DaqpLaw, Law, UnconstrainedLaw};
 use ltrmpc::qp_sequence::LoopStep;
 use ltrmpc::session::{Prepared, SolverKind};
 use ltrmpc_benches::{
@@ -66,6 +67,10 @@ fn limits_n50(c: &mut Criterion) {
     bench_law(&mut g, "clarabel_qp_only", &mut clar, &qp_only);
     let mut ipm = ClarabelLaw::new(qp.clone(), ClarabelSettings::ipm_only()).expect("law");
     bench_law(&mut g, "clarabel_ipm_qp_only", &mut ipm, &qp_only);
+    let mut dq = DaqpLaw::new(qp.clone(), Default::default()).expect("law");
+    bench_law(&mut g, "daqp", &mut dq, &all);
+    let mut dq = DaqpLaw::new(qp.clone(), Default::default()).expect("law");
+    bench_law(&mut g, "daqp_qp_only", &mut dq, &qp_only);
     #[cfg(feature = "osqp")]
     {
         let mut osqp = ltrmpc::mpc::OsqpLaw::new(qp.clone(), Default::default()).expect("law");

@@ -12,6 +12,8 @@
 //!   (the shortcut included) and over the steps at which a bound binds over the horizon
 //!   (`*_qp_only`; the "Clarabel median ≤ 1 ms" target). The Clarabel law first tries the
 //!   previous step's active set (an exact KKT point, or on to the interior-point solve);
+//! - `daqp`, `daqp_qp_only`, `daqp_fixed_qp_only`: the DAQP law (dual active set, hot-started
+//!   from the shifted working set), scheduled `B` and fixed `H`;
 //! - `clarabel_ipm_qp_only`: the Clarabel law without that stage (an interior-point solve at
 //!   every QP step: Clarabel itself);
 //! - `clarabel_fixed_qp_only`, `clarabel_ipm_fixed_qp_only`, `osqp_fixed_qp_only`: the QP laws
@@ -30,7 +32,9 @@
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use ltrmpc::mpc::{ClarabelLaw, ClarabelSettings, ConstrainedQp, Law, UnconstrainedLaw};
+use ltrmpc::mpc::{
+    ClarabelLaw, ClarabelSettings, ConstrainedQp, DaqpLaw, DaqpSettings, Law, UnconstrainedLaw,
+};
 use ltrmpc::qp_sequence::LoopStep;
 use ltrmpc::qp_sequence::{QpSequence, QpStep, StepMethod};
 use ltrmpc::session::Prepared;
@@ -53,6 +57,10 @@ fn qps(ctrl: &Arc<ltrmpc::tuning::TunedController>) -> (ConstrainedQp, Constrain
 
 fn clarabel(qp: &ConstrainedQp) -> ClarabelLaw {
     ClarabelLaw::new(qp.clone(), ClarabelSettings::default()).expect("law")
+}
+
+fn daqp(qp: &ConstrainedQp) -> DaqpLaw {
+    DaqpLaw::new(qp.clone(), DaqpSettings::default()).expect("law")
 }
 
 /// The Clarabel law without its warm active-set stage: an interior-point solve at every QP step.
@@ -187,6 +195,7 @@ fn quadrotor_n50(c: &mut Criterion) {
         let mut clar_f = clarabel(&fixed);
         let mut ipm = clarabel_ipm(&sched);
         let mut ipm_f = clarabel_ipm(&fixed);
+        let (mut dq, mut dq_f) = (daqp(&sched), daqp(&fixed));
         bench_law(&mut g, "unconstrained", &mut unc, all);
         bench_law(&mut g, "unconstrained_scheduled", &mut unc_s, all);
         bench_law(&mut g, "clarabel", &mut clar, all);
@@ -194,6 +203,9 @@ fn quadrotor_n50(c: &mut Criterion) {
         bench_law(&mut g, "clarabel_fixed_qp_only", &mut clar_f, &qp_only);
         bench_law(&mut g, "clarabel_ipm_qp_only", &mut ipm, &qp_only);
         bench_law(&mut g, "clarabel_ipm_fixed_qp_only", &mut ipm_f, &qp_only);
+        bench_law(&mut g, "daqp", &mut dq, all);
+        bench_law(&mut g, "daqp_qp_only", &mut dq, &qp_only);
+        bench_law(&mut g, "daqp_fixed_qp_only", &mut dq_f, &qp_only);
         #[cfg(feature = "osqp")]
         let (mut osq, mut osq_f) = (osqp(&sched), osqp(&fixed));
         #[cfg(feature = "osqp")]
@@ -251,6 +263,7 @@ fn quadrotor_n50(c: &mut Criterion) {
             &timed_steps(&mut unc_s, all, 2),
         );
         summary("clarabel, all steps", &timed_steps(&mut clar, all, 2));
+        summary("daqp, all steps", &timed_steps(&mut dq, all, 2));
         if !qp_only.is_empty() {
             println!(
                 "  warm active-set answers: {} of {} QP steps (scheduled B), {} (fixed H)",
@@ -272,6 +285,11 @@ fn quadrotor_n50(c: &mut Criterion) {
                 &timed_steps(&mut ipm_f, &qp_only, 2),
             );
             summary("clarabel own solve_time (in the loop)", &own);
+            summary("daqp, QP steps", &timed_steps(&mut dq, &qp_only, 2));
+            summary(
+                "daqp fixed H, QP steps",
+                &timed_steps(&mut dq_f, &qp_only, 2),
+            );
         }
         #[cfg(feature = "osqp")]
         {

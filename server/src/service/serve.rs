@@ -71,10 +71,15 @@ where
     health_reporter
         .set_serving::<LtrMpcServer<LtrMpcService>>()
         .await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(ltrmpc_proto::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()?;
+    // Reflection in both protocol versions: v1, and v1alpha for the clients that speak only it
+    // (Python's grpcio-reflection, older grpcurl, Evans and Postman builds).
+    let reflection_builder = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(ltrmpc_proto::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    let reflection = reflection_builder().build_v1()?;
+    let reflection_v1alpha = reflection_builder().build_v1alpha()?;
     let auth = Auth::new(config.token.as_deref())?;
     let max_msg = config.limits.max_message_bytes;
     let idle = config.session_idle;
@@ -140,6 +145,10 @@ where
         .add_service(health_service)
         .add_service(tonic::service::interceptor::InterceptedService::new(
             reflection,
+            auth.clone(),
+        ))
+        .add_service(tonic::service::interceptor::InterceptedService::new(
+            reflection_v1alpha,
             auth.clone(),
         ))
         .add_service(tonic::service::interceptor::InterceptedService::new(
