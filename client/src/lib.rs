@@ -84,6 +84,21 @@ impl tonic::service::Interceptor for TokenInterceptor {
 
 type Stub = LtrMpcClient<InterceptedService<Channel, TokenInterceptor>>;
 
+/// A channel over the Unix domain socket at `path` (the URI's authority is a placeholder that
+/// HTTP/2 needs; the connector ignores it).
+async fn connect_unix(path: &str) -> Result<Channel, tonic::transport::Error> {
+    let path = std::path::PathBuf::from(path);
+    Endpoint::from_static("http://localhost")
+        .connect_with_connector(tower::service_fn(move |_: tonic::transport::Uri| {
+            let path = path.clone();
+            async move {
+                let stream = tokio::net::UnixStream::connect(path).await?;
+                Ok::<_, std::io::Error>(hyper_util::rt::TokioIo::new(stream))
+            }
+        }))
+        .await
+}
+
 /// A connected ltrmpc client.
 #[derive(Clone)]
 pub struct Client {
@@ -92,7 +107,8 @@ pub struct Client {
 
 impl Client {
     /// Connect to `url` (e.g. `http://127.0.0.1:50051`) with an optional bearer token; an
-    /// `https://` URL uses TLS with the system's roots.
+    /// `https://` URL uses TLS with the system's roots; `unix:PATH` connects to a server listening
+    /// on that Unix domain socket.
     pub async fn connect(url: &str, token: Option<&str>) -> Result<Self, ClientError> {
         Self::connect_with(url, token, None).await
     }
@@ -103,6 +119,20 @@ impl Client {
         token: Option<&str>,
         tls: Option<&ClientTls>,
     ) -> Result<Self, ClientError> {
+        if let Some(path) = url.strip_prefix("unix:") {
+            if tls.is_some() {
+                return Err(ClientError::Tls(format!(
+                    "TLS settings need an https:// server URL, got {url}"
+                )));
+            }
+            let channel = connect_unix(path)
+                .await
+                .map_err(|source| ClientError::Connect {
+                    url: url.to_string(),
+                    source,
+                })?;
+            return Self::from_channel(channel, token);
+        }
         let mut endpoint = Endpoint::from_shared(url.to_string())
             .map_err(|_| ClientError::Url(url.to_string()))?;
         let https = url.starts_with("https://");

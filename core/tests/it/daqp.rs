@@ -40,7 +40,7 @@ fn daqp_law_is_the_exact_optimum_of_every_fixture_qp() {
             let r = qp
                 .kkt_residuals(
                     law.decision(),
-                    &law.last_solve().unwrap().linear_term.to_vec(),
+                    law.last_solve().unwrap().linear_term,
                     &c.u_prev,
                     law.multipliers(),
                 )

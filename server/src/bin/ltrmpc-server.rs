@@ -1,6 +1,5 @@
 //! `ltrmpc-server`: the gRPC service of ltrmpc.
 
-use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -8,16 +7,19 @@ use clap::Parser;
 use std::time::Duration;
 
 use ltrmpc_server::service::{
-    bind, serve_service, Auth, Limits, LtrMpcService, ServerConfig, TlsConfig,
+    bind, bind_unix, serve_service, serve_service_unix, Auth, Limits, ListenAddr, LtrMpcService,
+    ServerConfig, TlsConfig,
 };
 
 /// Tune output-feedback MPC by the frequency-domain method and run it step by step, over gRPC.
 #[derive(Parser, Debug)]
 #[command(name = "ltrmpc-server", version)]
 struct Args {
-    /// Address to listen on; port 0 picks a free one (printed as `listening on HOST:PORT`).
+    /// Address to listen on: HOST:PORT (port 0 picks a free one, printed as `listening on
+    /// HOST:PORT`) or unix:PATH, a Unix domain socket for co-located control loops (printed as
+    /// `listening on unix:PATH`; the socket file is removed on shutdown).
     #[arg(long, default_value = "127.0.0.1:50051")]
-    addr: SocketAddr,
+    addr: ListenAddr,
     /// Directory of the embedded controller store.
     #[arg(long, default_value = "./ltrmpc-data")]
     data_dir: PathBuf,
@@ -217,15 +219,33 @@ async fn run() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let (listener, local) = match bind(args.addr).await {
-        Ok(v) => v,
-        Err(e) => {
-            eprintln!("error: cannot listen on {}: {e}", args.addr);
-            return ExitCode::FAILURE;
+    let served = match &args.addr {
+        ListenAddr::Tcp(addr) => {
+            let (listener, local) = match bind(*addr).await {
+                Ok(v) => v,
+                Err(e) => {
+                    eprintln!("error: cannot listen on {addr}: {e}");
+                    return ExitCode::FAILURE;
+                }
+            };
+            println!("listening on {local}");
+            serve_service(service, listener, shutdown).await
+        }
+        ListenAddr::Unix(path) => {
+            let listener = match bind_unix(path).await {
+                Ok(v) => v,
+                Err(e) => {
+                    eprintln!("error: cannot listen on unix:{}: {e}", path.display());
+                    return ExitCode::FAILURE;
+                }
+            };
+            println!("listening on unix:{}", path.display());
+            let r = serve_service_unix(service, listener, shutdown).await;
+            let _ = std::fs::remove_file(path);
+            r
         }
     };
-    println!("listening on {local}");
-    match serve_service(service, listener, shutdown).await {
+    match served {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");

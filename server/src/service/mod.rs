@@ -31,7 +31,9 @@ pub use auth::{Auth, TokenError};
 pub use config::{ServerConfig, TlsConfig};
 pub use error::ServeError;
 pub use limits::Limits;
-pub use serve::{bind, serve_service, serve_with_shutdown};
+pub use serve::{
+    bind, bind_unix, serve_service, serve_service_unix, serve_with_shutdown, ListenAddr,
+};
 
 use crate::store::{controller_id, Store};
 use cache::ControllerCache;

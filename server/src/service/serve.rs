@@ -17,8 +17,8 @@ use std::time::Duration;
 
 use ltrmpc_proto::v1::ltr_mpc_server::LtrMpcServer;
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
-use tokio::net::{TcpListener, TcpStream};
-use tokio_stream::wrappers::TcpListenerStream;
+use tokio::net::{TcpListener, TcpStream, UnixListener, UnixStream};
+use tokio_stream::wrappers::{TcpListenerStream, UnixListenerStream};
 use tokio_stream::{Stream, StreamExt};
 use tonic::transport::server::Connected;
 
@@ -34,6 +34,56 @@ pub async fn bind(addr: SocketAddr) -> Result<(TcpListener, SocketAddr), ServeEr
     let listener = TcpListener::bind(addr).await?;
     let local = listener.local_addr()?;
     Ok((listener, local))
+}
+
+/// Where the server listens: a TCP address, or a Unix domain socket path (`unix:PATH`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ListenAddr {
+    /// A TCP address (port 0 picks a free port).
+    Tcp(SocketAddr),
+    /// A Unix domain socket at this path.
+    Unix(std::path::PathBuf),
+}
+
+impl std::str::FromStr for ListenAddr {
+    type Err = String;
+
+    /// `unix:PATH` or `HOST:PORT`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if let Some(path) = s.strip_prefix("unix:") {
+            if path.is_empty() {
+                return Err("unix: needs a socket path, e.g. unix:/run/ltrmpc.sock".into());
+            }
+            return Ok(Self::Unix(path.into()));
+        }
+        s.parse()
+            .map(Self::Tcp)
+            .map_err(|e| format!("{s:?} is neither HOST:PORT nor unix:PATH ({e})"))
+    }
+}
+
+/// Bind a Unix domain socket at `path`. A socket file left by a server that is gone (nothing
+/// accepts on it) is removed first; a socket in use, or any other file there, is an error.
+pub async fn bind_unix(path: &std::path::Path) -> Result<UnixListener, ServeError> {
+    use std::os::unix::fs::FileTypeExt;
+    if let Ok(meta) = std::fs::symlink_metadata(path) {
+        if !meta.file_type().is_socket() {
+            return Err(io::Error::new(
+                io::ErrorKind::AlreadyExists,
+                format!("{} exists and is not a socket", path.display()),
+            )
+            .into());
+        }
+        if UnixStream::connect(path).await.is_ok() {
+            return Err(io::Error::new(
+                io::ErrorKind::AddrInUse,
+                format!("another server accepts on {}", path.display()),
+            )
+            .into());
+        }
+        std::fs::remove_file(path)?;
+    }
+    Ok(UnixListener::bind(path)?)
 }
 
 /// Serve the ltrmpc, health and reflection services on `listener` until `shutdown` resolves;
@@ -64,6 +114,48 @@ pub async fn serve_service<F>(
 ) -> Result<(), ServeError>
 where
     F: std::future::Future<Output = ()> + Send,
+{
+    serve_connections(service, shutdown, move |close_rx| {
+        AcceptBackoff::new(TcpListenerStream::new(listener)).map(move |conn| {
+            conn.map(|s| {
+                // Control loops send small messages: no Nagle delay.
+                let _ = s.set_nodelay(true);
+                Conn::new(s, close_rx.clone())
+            })
+        })
+    })
+    .await
+}
+
+/// As [`serve_service`] on a Unix domain socket (co-located control loops: no TCP stack).
+pub async fn serve_service_unix<F>(
+    service: LtrMpcService,
+    listener: UnixListener,
+    shutdown: F,
+) -> Result<(), ServeError>
+where
+    F: std::future::Future<Output = ()> + Send,
+{
+    serve_connections(service, shutdown, move |close_rx| {
+        AcceptBackoff::new(UnixListenerStream::new(listener))
+            .map(move |conn| conn.map(|s| Conn::new(s, close_rx.clone())))
+    })
+    .await
+}
+
+/// The serve loop over the connections `incoming` makes from the close signal.
+async fn serve_connections<F, M, S, T>(
+    service: LtrMpcService,
+    shutdown: F,
+    incoming: M,
+) -> Result<(), ServeError>
+where
+    F: std::future::Future<Output = ()> + Send,
+    M: FnOnce(tokio::sync::watch::Receiver<bool>) -> S,
+    S: Stream<Item = io::Result<Conn<T>>> + Send + 'static,
+    T: AsyncRead + AsyncWrite + Send + Unpin + 'static,
+    Conn<T>: Connected,
+    <Conn<T> as Connected>::ConnectInfo: Clone + Send + Sync + 'static,
 {
     let config = service.config.clone();
     let (health_reporter, health_service) = tonic_health::server::health_reporter();
@@ -125,13 +217,7 @@ where
     }
     // Set after the shutdown grace: every connection still open fails its next read or write.
     let (close_tx, close_rx) = tokio::sync::watch::channel(false);
-    let incoming = AcceptBackoff::new(TcpListenerStream::new(listener)).map(move |conn| {
-        conn.map(|s| {
-            // Control loops send small messages: no Nagle delay.
-            let _ = s.set_nodelay(true);
-            Conn::new(s, close_rx.clone())
-        })
-    });
+    let incoming = incoming(close_rx);
     let (signalled_tx, signalled_rx) = tokio::sync::oneshot::channel::<()>();
     let signal = async move {
         shutdown.await;
@@ -353,6 +439,14 @@ impl<T: AsyncWrite + Unpin> AsyncWrite for Conn<T> {
 
 impl Connected for Conn<TcpStream> {
     type ConnectInfo = <TcpStream as Connected>::ConnectInfo;
+
+    fn connect_info(&self) -> Self::ConnectInfo {
+        self.io.connect_info()
+    }
+}
+
+impl Connected for Conn<UnixStream> {
+    type ConnectInfo = <UnixStream as Connected>::ConnectInfo;
 
     fn connect_info(&self) -> Self::ConnectInfo {
         self.io.connect_info()

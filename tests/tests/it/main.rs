@@ -20,3 +20,4 @@ mod service;
 mod status_codes;
 mod study;
 mod transport;
+mod unix_socket;
