@@ -171,6 +171,7 @@ pub fn random_spec(m: usize, horizon: usize) -> TuningSpec {
             integral_bandwidth: 0.5,
             gamma_factor: 1.1,
             w1: None,
+            input_weight: None,
             w2: None,
         },
         discretization: Discretization::Zoh,

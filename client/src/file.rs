@@ -324,6 +324,7 @@ impl TuneFile {
                 integral_bandwidth: ls.integral_bandwidth.unwrap_or(0.0),
                 gamma_factor: ls.gamma_factor.unwrap_or(0.0),
                 w1: None,
+                input_weight: None,
             }),
             (None, Some(k)) => pb::observer_design::Design::Kalman(pb::Kalman {
                 process_noise: opt_matrix("spec.observer.kalman.process_noise", &k.process_noise)?,

@@ -103,6 +103,7 @@ pub fn spec(preset: WeightPreset) -> TuningSpec {
             integral_bandwidth: 0.5 * OMEGA_B,
             gamma_factor: 1.1,
             w1: None,
+            input_weight: None,
             w2: None,
         },
         discretization: Discretization::Zoh,

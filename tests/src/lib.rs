@@ -118,6 +118,7 @@ pub fn quadrotor_request(preset: pb::WeightPreset) -> pb::TuneRequest {
                     integral_bandwidth: 0.0,
                     gamma_factor: 0.0,
                     w1: None,
+                    input_weight: None,
                 })),
             }),
             discretization: pb::Discretization::Unspecified as i32,

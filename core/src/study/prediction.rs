@@ -189,6 +189,7 @@ fn design_spec(
                 integral_bandwidth: *integral_bandwidth,
                 gamma_factor: *gamma_factor,
                 w1: None,
+                input_weight: None,
                 w2: w2.clone(),
             },
             ObserverSpec::Kalman { .. } => return Err(invalid(

@@ -253,6 +253,7 @@ fn tune_without_sweep_by(
             integral_bandwidth,
             gamma_factor,
             w1,
+            input_weight,
             w2,
         } => {
             let params = observer::LoopShapingParams {
@@ -261,6 +262,7 @@ fn tune_without_sweep_by(
                 integral_bandwidth: *integral_bandwidth,
                 gamma_factor: *gamma_factor,
                 w1: w1.as_deref(),
+                input_weight: input_weight.as_deref(),
                 w2: w2.as_deref(),
             };
             let design = observer::design_j(plant, &params)?;

@@ -44,15 +44,17 @@ pub struct LoopShapingParams<'a> {
     pub integral_bandwidth: f64,
     /// γ factor.
     pub gamma_factor: f64,
-    /// W1 for Custom.
+    /// W1 for Custom (n×l, on state injections).
     pub w1: Option<&'a StateSpace>,
+    /// The plant-side weight W for Custom (m×l), applied as `W1 = Bn·W`.
+    pub input_weight: Option<&'a StateSpace>,
     /// W2 (identity when absent).
     pub w2: Option<&'a StateSpace>,
 }
 
 /// Design J(s) by Glover–McFarlane loop shaping of `Gs = W2 Ψ W1` (docs/method.md §2; `J = W1 Ks W2`).
 pub fn design_j(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<LoopShapedJ, TuningError> {
-    let (n, l) = (plant.nstates(), plant.noutputs());
+    let l = plant.noutputs();
     let w1 = match params.preset {
         WeightPreset::Inverse => {
             loopshape::inverse_weight(&plant.a, &plant.c_meas, params.bandwidth)?
@@ -65,21 +67,12 @@ pub fn design_j(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<LoopSha
             params.integral_bandwidth,
         )?,
         WeightPreset::Static => loopshape::static_weight(&plant.c_meas, params.bandwidth)?,
-        WeightPreset::Custom => {
-            let w = params.w1.ok_or_else(|| {
-                TuningError::Invalid(FieldError::new(
-                    "spec.observer.loop_shaping.w1",
-                    "the custom preset needs W1",
-                ))
-            })?;
-            check_weight(w, n, l, "spec.observer.loop_shaping.w1")?;
-            w.clone()
-        }
+        WeightPreset::Custom => custom_w1(plant, params)?.0,
     };
     let psi = psi(plant)?;
     let mut gs = lti::series(&w1, &psi)?; // Ψ W1 (l×l)
     if let Some(w2) = params.w2 {
-        check_weight(w2, l, l, "spec.observer.loop_shaping.w2")?;
+        check_weight(w2, l, l, FIELD_W2)?;
         gs = lti::series(&gs, w2)?; // W2 Ψ W1
     }
     // Modes the shaped plant hides (cancelled or unobservable) must be strictly stable.
@@ -88,6 +81,7 @@ pub fn design_j(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<LoopSha
     if let Some(&mode) = hidden_c.iter().chain(hidden_o.iter()).next() {
         return Err(match params.preset {
             WeightPreset::Inverse => LoopShapeError::CancelsUnstableMode(mode).into(),
+            WeightPreset::Custom => hidden_by_custom_weight(plant, params, &w1, mode),
             _ => TuningError::Precondition(format!(
                 "the shaped plant W2·Ψ·W1 hides the mode at s = {:.6}{:+.6}i, which is not strictly \
                  stable: the plant is not detectable from the measurements, or W1 cancels that mode",
@@ -130,16 +124,118 @@ fn check_weight(w: &StateSpace, rows: usize, cols: usize, field: &str) -> Result
     for (part, m) in [("a", &w.a), ("b", &w.b), ("c", &w.c), ("d", &w.d)] {
         super::validate::finite(&format!("{field}.{part}"), m).map_err(TuningError::Invalid)?;
     }
-    if let Some(p) = lti::eigenvalues(&w.a).into_iter().find(|p| p.re >= 0.0) {
+    // Poles on the imaginary axis (integrators, resonators) are allowed: the synthesis needs a
+    // stabilisable and detectable Gs, checked on Gs itself. Open-RHP poles are not (method.md §2).
+    let tol = 1e-8 * w.a.amax().max(1.0);
+    if let Some(p) = lti::eigenvalues(&w.a).into_iter().find(|p| p.re > tol) {
         return Err(TuningError::Invalid(FieldError::new(
             field,
             format!(
-                "must be stable (a weight pole at s = {:.6}{:+.6}i is not); integrators belong in a preset",
+                "has a pole at s = {:.6}{:+.6}i in the open right half-plane: the weight's states \
+                 become disturbance states that the MPC predicts open loop (the input does not \
+                 reach them), so an unstable one grows without bound over the horizon; poles on \
+                 the imaginary axis (integrators, e.g. (s+2)/s) are allowed",
                 p.re, p.im
             ),
         )));
     }
     Ok(())
+}
+
+/// The custom W1 (docs/method.md §2): `w1` as given (n×l), or `W1 = Bn·W` from the plant-side
+/// `input_weight` W (m×l); exactly one of the two. Returns W1 and the field it came from.
+fn custom_w1(
+    plant: &Plant,
+    params: &LoopShapingParams<'_>,
+) -> Result<(StateSpace, &'static str), TuningError> {
+    let (n, m, l) = (plant.nstates(), plant.ninputs(), plant.noutputs());
+    match (params.w1, params.input_weight) {
+        (Some(_), Some(_)) => Err(TuningError::Invalid(FieldError::new(
+            FIELD_INPUT_WEIGHT,
+            "give exactly one of w1 (n×l, on state injections) and input_weight (m×l, applied as \
+             Bn·W), not both",
+        ))),
+        (None, None) => Err(TuningError::Invalid(FieldError::new(
+            FIELD_W1,
+            "the custom preset needs W1 (w1, n×l) or the plant-side weight (input_weight, m×l)",
+        ))),
+        (Some(w), None) => {
+            check_weight(w, n, l, FIELD_W1)?;
+            Ok((w.clone(), FIELD_W1))
+        }
+        (None, Some(w)) => {
+            check_weight(w, m, l, FIELD_INPUT_WEIGHT)?;
+            let w1 = StateSpace::new(
+                w.a.clone(),
+                w.b.clone(),
+                &plant.b * &w.c,
+                &plant.b * &w.d,
+                Domain::Continuous,
+            )?;
+            Ok((w1, FIELD_INPUT_WEIGHT))
+        }
+    }
+}
+
+const FIELD_W1: &str = "spec.observer.loop_shaping.w1";
+const FIELD_INPUT_WEIGHT: &str = "spec.observer.loop_shaping.input_weight";
+const FIELD_W2: &str = "spec.observer.loop_shaping.w2";
+
+/// The refusal when `Gs = W2·Ψ·W1` of a custom design hides `mode` (not strictly stable), naming
+/// the weight responsible; a plant that is itself undetectable from the measurements is a
+/// precondition failure instead.
+fn hidden_by_custom_weight(
+    plant: &Plant,
+    params: &LoopShapingParams<'_>,
+    w1: &StateSpace,
+    mode: num_complex::Complex64,
+) -> TuningError {
+    let at = format!("s = {:.6}{:+.6}i", mode.re, mode.im);
+    if !lti::undetectable_modes(&plant.a, &plant.c_meas, Domain::Continuous).is_empty() {
+        return TuningError::Precondition(format!(
+            "the shaped plant hides the mode at {at}: the plant is not detectable from the \
+             measurements"
+        ));
+    }
+    let is_pole_of = |w: &StateSpace| {
+        lti::eigenvalues(&w.a)
+            .iter()
+            .any(|p| (p - mode).norm() <= 1e-6 * p.norm().max(1.0))
+    };
+    let w1_field = if params.input_weight.is_some() {
+        FIELD_INPUT_WEIGHT
+    } else {
+        FIELD_W1
+    };
+    let gs = "the shaped plant W2·Ψ·W1 must be stabilisable and detectable for the \
+              Glover–McFarlane synthesis";
+    let (field, why) = match params.w2 {
+        Some(w2) if is_pole_of(w2) && !is_pole_of(w1) => (
+            FIELD_W2,
+            format!("its pole at {at} is cancelled by a zero of Ψ·W1 (or is hidden in W2's own realisation)"),
+        ),
+        _ if is_pole_of(w1) => (
+            w1_field,
+            format!(
+                "its pole at {at} is cancelled by a plant zero there (an integrator against a \
+                 plant zero at s = 0, for instance), or is hidden in the weight's own realisation"
+            ),
+        ),
+        _ if params.input_weight.is_some()
+            && !lti::unstabilizable_modes(&plant.a, &plant.b, Domain::Continuous).is_empty() =>
+        (
+            w1_field,
+            format!(
+                "the plant mode at {at} is not reachable from the inputs, so Bn·W hides it; give \
+                 w1 on state injections instead"
+            ),
+        ),
+        _ => (
+            w1_field,
+            format!("a zero of the weight cancels the plant mode at {at}"),
+        ),
+    };
+    TuningError::Invalid(FieldError::new(field, format!("{why}; {gs}")))
 }
 
 /// The discrete observer and disturbance model every design ends in: predictor recursion (eq. 8)

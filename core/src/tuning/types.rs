@@ -79,7 +79,9 @@ pub enum WeightPreset {
     InputDisturbance,
     /// `W1 = ω_B C_meas⁺`.
     Static,
-    /// A user-given stable, proper W1 (and W2).
+    /// A user-given proper W1 (n×l on state injections, `w1`) or plant-side weight W (m×l,
+    /// `input_weight`, W1 = Bn·W), optional W2; poles in the closed left half-plane (integrators
+    /// allowed where the shaped plant stays stabilisable and detectable).
     Custom,
 }
 
@@ -107,8 +109,14 @@ pub enum ObserverSpec {
         integral_bandwidth: f64,
         /// γ = factor·γ_min (default 1.1).
         gamma_factor: f64,
-        /// W1 for `Custom` (n×l, continuous, stable, proper).
+        /// W1 for `Custom` (n×l on state injections, continuous, proper, no pole in the open
+        /// right half-plane).
         w1: Option<Box<StateSpace>>,
+        /// The plant-side weight W for `Custom` (m×l, continuous, proper, no pole in the open
+        /// right half-plane), applied as `W1 = Bn·W` (S&P's W1 at the plant input, so that
+        /// `Gs = W2·G·W`); exactly one of `w1` / `input_weight`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        input_weight: Option<Box<StateSpace>>,
         /// W2 (l×l), identity when absent.
         w2: Option<Box<StateSpace>>,
     },

@@ -410,6 +410,7 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
             integral_bandwidth,
             gamma_factor,
             w1,
+            input_weight,
             ..
         } => {
             let f = "spec.observer.loop_shaping";
@@ -445,11 +446,24 @@ pub fn validate(plant: &Plant, spec: &TuningSpec) -> Result<(), FieldError> {
                 ));
             }
             moderate(&format!("{f}.gamma_factor"), "the factor", *gamma_factor)?;
-            if *preset == WeightPreset::Custom && w1.is_none() {
-                return Err(FieldError::new(
-                    format!("{f}.w1"),
-                    "the custom preset needs W1",
-                ));
+            if *preset == WeightPreset::Custom {
+                match (w1, input_weight) {
+                    (None, None) => {
+                        return Err(FieldError::new(
+                            format!("{f}.w1"),
+                            "the custom preset needs W1 (w1, n×l on state injections) or the \
+                             plant-side weight (input_weight, m×l, applied as Bn·W)",
+                        ))
+                    }
+                    (Some(_), Some(_)) => {
+                        return Err(FieldError::new(
+                            format!("{f}.input_weight"),
+                            "give exactly one of w1 (n×l, on state injections) and input_weight \
+                             (m×l, applied as Bn·W), not both",
+                        ))
+                    }
+                    _ => {}
+                }
             }
         }
         ObserverSpec::Kalman {

@@ -95,6 +95,7 @@ fn hang_spec() -> TuningSpec {
             integral_bandwidth: 1199.0166307793443,
             gamma_factor: 1000.0,
             w1: None,
+            input_weight: None,
             w2: None,
         },
         discretization: Discretization::Zoh,

@@ -60,6 +60,7 @@ fn regulator_spec(rho: f64, horizon: usize) -> TuningSpec {
             integral_bandwidth: 0.5,
             gamma_factor: 1.1,
             w1: None,
+            input_weight: None,
             w2: None,
         },
         discretization: Discretization::Zoh,

@@ -31,6 +31,7 @@ fn spec(bandwidth: f64, preset: WeightPreset) -> TuningSpec {
             integral_bandwidth: 0.5 * bandwidth,
             gamma_factor: 1.1,
             w1: None,
+            input_weight: None,
             w2: None,
         },
         discretization: Discretization::Zoh,

@@ -396,16 +396,18 @@ pub fn tune_request(req: &pb::TuneRequest, limits: &Limits) -> Result<(Plant, Tu
     let observer = match observer_pb {
         pb::observer_design::Design::LoopShaping(ls) => {
             let preset = preset(ls.preset)?;
-            let w1 = match (&ls.w1, preset) {
+            let weight = |field: &str, w: &Option<pb::StateSpace>| match (w, preset) {
                 (Some(w), WeightPreset::Custom) => {
-                    let w = state_space("spec.observer.loop_shaping.w1", w, limits)?;
+                    let w = state_space(field, w, limits)?;
                     if w.nstates() > limits.max_states {
-                        return Err(invalid("spec.observer.loop_shaping.w1", "too many states"));
+                        return Err(invalid(field, "too many states"));
                     }
-                    Some(Box::new(w))
+                    Ok(Some(Box::new(w)))
                 }
-                _ => None,
+                _ => Ok(None),
             };
+            let w1 = weight("spec.observer.loop_shaping.w1", &ls.w1)?;
+            let input_weight = weight("spec.observer.loop_shaping.input_weight", &ls.input_weight)?;
             let integral_bandwidth = if ls.integral_bandwidth == 0.0 {
                 0.5 * ls.bandwidth
             } else {
@@ -422,6 +424,7 @@ pub fn tune_request(req: &pb::TuneRequest, limits: &Limits) -> Result<(Plant, Tu
                 integral_bandwidth,
                 gamma_factor,
                 w1,
+                input_weight,
                 w2: None,
             }
         }

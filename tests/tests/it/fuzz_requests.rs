@@ -159,6 +159,7 @@ fn observer() -> impl Strategy<Value = Option<pb::ObserverDesign>> {
                 integral_bandwidth: ib,
                 gamma_factor: gf,
                 w1,
+                input_weight: None,
             })
         });
     let kalman = (matrix(), matrix(), -1i32..5).prop_map(|(q, r, d)| {
@@ -216,6 +217,7 @@ fn tame_spec() -> impl Strategy<Value = Option<pb::TuningSpec>> {
             integral_bandwidth: if k == 1 { 0.3 * bw } else { 0.0 },
             gamma_factor: if k == 1 { 1.5 } else { 0.0 },
             w1: None,
+            input_weight: None,
         })
     });
     let kalman = enum_or(4).prop_map(|d| {

@@ -58,6 +58,7 @@ fn request() -> impl Strategy<Value = pb::TuneRequest> {
                     integral_bandwidth: 0.0,
                     gamma_factor: 0.0,
                     w1: None,
+                    input_weight: None,
                 })
             };
             pb::TuneRequest {
