@@ -32,3 +32,4 @@ mod systems_fixture;
 mod tuning_ltr;
 mod tuning_quadrotor;
 mod warnings;
+mod weights;
