@@ -308,3 +308,27 @@ fn weights_the_shaped_plant_cannot_carry_are_refused_by_field() {
     assert_eq!(field, iw_field);
     assert!(reason.contains("must be 1x1"), "{reason}");
 }
+
+#[test]
+fn input_weight_is_left_out_of_the_serde_record_when_absent() {
+    // controller ids hash the spec's JSON: a spec without input_weight serialises as before, an
+    // old record (no such key) decodes, and a given weight round-trips
+    let lag = siso2(1.1, 0.1, 0.0, 1.0);
+    let old = spec(
+        0.05,
+        Some(on_injections(&lag, &weight(2.0, 2.0, 0.0))),
+        None,
+        1,
+    );
+    let text = serde_json::to_string(&old).expect("serialises");
+    assert!(!text.contains("input_weight"), "{text}");
+    let back: TuningSpec = serde_json::from_str(&text).expect("an old record decodes");
+    assert_eq!(back, old);
+    let new = spec(0.05, None, Some(weight(2.0, 2.0, 0.0)), 1);
+    let text = serde_json::to_string(&new).expect("serialises");
+    assert!(text.contains("\"input_weight\""), "{text}");
+    assert_eq!(
+        serde_json::from_str::<TuningSpec>(&text).expect("decodes"),
+        new
+    );
+}

@@ -19,3 +19,4 @@ mod service;
 mod status_codes;
 mod study;
 mod transport;
+mod weights_api;
