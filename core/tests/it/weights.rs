@@ -332,3 +332,28 @@ fn input_weight_is_left_out_of_the_serde_record_when_absent() {
         new
     );
 }
+
+#[test]
+fn an_integrator_in_w2_is_accepted_and_an_unstable_w2_is_refused() {
+    // W2 = (s+1)/s at the measured output with the static preset W1 = ω_B C⁺ (library only)
+    let p = siso2(1.1, 0.1, 0.0, 1.0);
+    let with_w2 = |w2: StateSpace| {
+        let mut s = spec(0.05, None, None, 1);
+        if let ObserverSpec::LoopShaping {
+            preset, w2: slot, ..
+        } = &mut s.observer
+        {
+            *preset = WeightPreset::Static;
+            *slot = Some(Box::new(w2));
+        }
+        s
+    };
+    let ctrl = tuning::tune_without_sweep(&p, &with_w2(weight(1.0, 1.0, 0.0))).expect("tunes");
+    let j = ctrl.j.as_ref().expect("loop-shaped");
+    assert!(lti::eigenvalues(&j.j.a).iter().any(|l| l.norm() < 1e-9));
+    let offset = final_offset(ctrl, 0.5, 1.0, 1600);
+    println!("W2 = (s+1)/s: |z − r| after 80 s {offset:.2e}");
+    assert!(offset < 1e-6, "offset {offset:e}");
+    let (field, reason) = refused(&p, &with_w2(weight(1.0, 1.0, 1.0)));
+    assert_eq!(field, "spec.observer.loop_shaping.w2", "{reason}");
+}
