@@ -67,7 +67,7 @@ pub fn design_j(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<LoopSha
             params.integral_bandwidth,
         )?,
         WeightPreset::Static => loopshape::static_weight(&plant.c_meas, params.bandwidth)?,
-        WeightPreset::Custom => custom_w1(plant, params)?.0,
+        WeightPreset::Custom => custom_w1(plant, params)?,
     };
     let psi = psi(plant)?;
     let mut gs = lti::series(&w1, &psi)?; // Ψ W1 (l×l)
@@ -143,11 +143,8 @@ fn check_weight(w: &StateSpace, rows: usize, cols: usize, field: &str) -> Result
 }
 
 /// The custom W1 (docs/method.md §2): `w1` as given (n×l), or `W1 = Bn·W` from the plant-side
-/// `input_weight` W (m×l); exactly one of the two. Returns W1 and the field it came from.
-fn custom_w1(
-    plant: &Plant,
-    params: &LoopShapingParams<'_>,
-) -> Result<(StateSpace, &'static str), TuningError> {
+/// `input_weight` W (m×l); exactly one of the two.
+fn custom_w1(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<StateSpace, TuningError> {
     let (n, m, l) = (plant.nstates(), plant.ninputs(), plant.noutputs());
     match (params.w1, params.input_weight) {
         (Some(_), Some(_)) => Err(TuningError::Invalid(FieldError::new(
@@ -161,18 +158,17 @@ fn custom_w1(
         ))),
         (Some(w), None) => {
             check_weight(w, n, l, FIELD_W1)?;
-            Ok((w.clone(), FIELD_W1))
+            Ok(w.clone())
         }
         (None, Some(w)) => {
             check_weight(w, m, l, FIELD_INPUT_WEIGHT)?;
-            let w1 = StateSpace::new(
+            Ok(StateSpace::new(
                 w.a.clone(),
                 w.b.clone(),
                 &plant.b * &w.c,
                 &plant.b * &w.d,
                 Domain::Continuous,
-            )?;
-            Ok((w1, FIELD_INPUT_WEIGHT))
+            )?)
         }
     }
 }
@@ -197,11 +193,8 @@ fn hidden_by_custom_weight(
              measurements"
         ));
     }
-    let is_pole_of = |w: &StateSpace| {
-        lti::eigenvalues(&w.a)
-            .iter()
-            .any(|p| (p - mode).norm() <= 1e-6 * p.norm().max(1.0))
-    };
+    let near = |p: &num_complex::Complex64| (p - mode).norm() <= 1e-6 * p.norm().max(1.0);
+    let is_pole_of = |w: &StateSpace| lti::eigenvalues(&w.a).iter().any(near);
     let w1_field = if params.input_weight.is_some() {
         FIELD_INPUT_WEIGHT
     } else {
@@ -217,12 +210,15 @@ fn hidden_by_custom_weight(
         _ if is_pole_of(w1) => (
             w1_field,
             format!(
-                "its pole at {at} is cancelled by a plant zero there (an integrator against a \
-                 plant zero at s = 0, for instance), or is hidden in the weight's own realisation"
+                "its pole at {at} is hidden in Gs: cancelled by a plant zero there (an integrator \
+                 against a plant zero at s = 0, for instance), injected where the measurements \
+                 cannot see it, or uncontrollable or unobservable in the weight's own realisation"
             ),
         ),
         _ if params.input_weight.is_some()
-            && !lti::unstabilizable_modes(&plant.a, &plant.b, Domain::Continuous).is_empty() =>
+            && lti::unstabilizable_modes(&plant.a, &plant.b, Domain::Continuous)
+                .iter()
+                .any(near) =>
         (
             w1_field,
             format!(
