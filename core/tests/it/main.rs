@@ -33,3 +33,4 @@ mod systems_fixture;
 mod tuning_ltr;
 mod tuning_quadrotor;
 mod warnings;
+mod weights;

@@ -21,3 +21,4 @@ mod status_codes;
 mod study;
 mod transport;
 mod unix_socket;
+mod weights_api;
