@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::tuning::{self, Formulation, LoopSweep, Plant, TuningSpec};
+use crate::tuning::{self, Formulation, LoopSweep, Plant, RecoveryMetrics, TuningSpec};
 
 use super::{invalid, report, Progress, StudyError};
 
@@ -29,6 +29,10 @@ pub struct LtrPoint {
     pub ltr_error_other_estimate: Option<f64>,
     /// The sweep: ω and the singular values of L_DFL, L_AFL, T_DFL, T_AFL, S_AFL.
     pub sweep: LoopSweep,
+    /// Structural bound, controlled-output block error and the loop at the plant input, each with
+    /// its ω (docs/method.md §6).
+    #[serde(default)]
+    pub recovery: Option<RecoveryMetrics>,
     /// Tuning warnings.
     pub warnings: Vec<String>,
 }
@@ -87,6 +91,7 @@ pub fn ltr(
             loop_error: sweep.loop_error,
             ltr_error_other_estimate: ctrl.diagnostics.ltr_error_other_estimate,
             sweep,
+            recovery: ctrl.diagnostics.recovery.clone(),
             warnings: ctrl.diagnostics.warnings.clone(),
         });
     }

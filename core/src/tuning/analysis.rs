@@ -103,7 +103,9 @@ pub struct DiskMargin {
 }
 
 impl DiskMargin {
-    fn from_peak(peak: f64) -> Self {
+    /// The margin of a loop with `max_ω σ̄(S − T) = peak` (α = 2/peak, Blight et al. 1994; Seiler,
+    /// Packard & Gahinet 2020, skew σ = 0).
+    pub fn from_peak(peak: f64) -> Self {
         let alpha = if peak > 0.0 {
             2.0 / peak
         } else {

@@ -9,6 +9,7 @@ pub mod analysis;
 pub mod discretize;
 pub(crate) mod limits_serde;
 pub mod observer;
+pub mod recovery;
 pub mod types;
 mod validate;
 
@@ -28,6 +29,7 @@ use crate::riccati;
 pub use crate::error::MAX_MAGNITUDE;
 pub use analysis::{DiskMargin, LoopSweep};
 pub use observer::{DiscreteObserver, LoopShapedJ};
+pub use recovery::{Peak, RecoveryMetrics};
 pub use types::*;
 pub use validate::{input_bounds, input_bounds_at, output_bounds, rate_bounds, validate};
 
@@ -84,6 +86,9 @@ pub struct Diagnostics {
     pub sweep: Option<LoopSweep>,
     /// `ltr_error` with the other estimate (predicted when filtered is chosen, and vice versa).
     pub ltr_error_other_estimate: Option<f64>,
+    /// What recovers and what cannot, on the sweep's grid (docs/method.md §6; absent without it).
+    #[serde(default)]
+    pub recovery: Option<RecoveryMetrics>,
     /// Things the user should know.
     pub warnings: Vec<String>,
 }
@@ -179,6 +184,11 @@ pub fn tune_by(
             Err(TuningError::Expired(e)) => return Err(e.into()),
             Err(_) => None,
         };
+    let rec = recovery::recovery(&ctrl.observer, &plant.c_control, &k_u, &grid, deadline)?;
+    ctrl.diagnostics
+        .warnings
+        .extend(structural_bound_warning(&rec, plant));
+    ctrl.diagnostics.recovery = Some(rec);
     ctrl.diagnostics.sweep = Some(sweep);
     Ok(ctrl)
 }
@@ -191,7 +201,6 @@ pub fn tune_without_sweep(
     tune_without_sweep_by(plant, spec, Deadline::none())
 }
 
-/// [`tune_without_sweep`] that stops once `deadline` has passed (checked between the stages).
 /// Above this γ_min a loop-shaping design is flagged (a coprime-factor margin below 0.25).
 const GAMMA_MIN_WARN: f64 = 4.0;
 
@@ -236,6 +245,30 @@ fn rhp_zero_warning(plant: &Plant) -> Option<String> {
     ))
 }
 
+/// e_LTR within this factor of its structural bound is flagged as at the bound.
+const AT_BOUND_FACTOR: f64 = 1.05;
+
+/// The warning when e_LTR is at its structural bound `max_ω σ_{m+1}(T_DFL)` (non-square plants,
+/// docs/method.md §6): no ρ brings it lower. `None` when below the factor or the bound is ~0.
+fn structural_bound_warning(rec: &RecoveryMetrics, plant: &Plant) -> Option<String> {
+    let bound = rec.structural_bound?;
+    let e = rec.ltr_error.value;
+    if !(bound.value > 1e-3 && e <= AT_BOUND_FACTOR * bound.value) {
+        return None;
+    }
+    Some(format!(
+        "e_LTR = {e:.3} is at its structural bound {:.3} (σ_{}(T_DFL) at ω = {:.3} rad/s): LTR \
+         cannot go below it here, the plant has {} inputs for {} measured outputs; judge the \
+         recovery by the controlled-output block error and the input-side margins",
+        bound.value,
+        plant.ninputs() + 1,
+        bound.omega,
+        plant.ninputs(),
+        plant.noutputs()
+    ))
+}
+
+/// [`tune_without_sweep`] that stops once `deadline` has passed (checked between the stages).
 fn tune_without_sweep_by(
     plant: &Plant,
     spec: &TuningSpec,
@@ -400,6 +433,7 @@ fn tune_without_sweep_by(
             closed_loop_poles,
             sweep: None,
             ltr_error_other_estimate: None,
+            recovery: None,
             warnings,
         },
     })

@@ -13,6 +13,7 @@ mod hardening;
 mod limits;
 mod limits_fixture;
 mod loopshape_fixtures;
+mod ltr_metrics;
 mod mpc_alloc;
 mod mpc_fixtures;
 mod mpc_properties;
