@@ -94,12 +94,20 @@ pub fn closed_loop_poles(g: &StateSpace, k_u: &StateSpace) -> Vec<Complex64> {
 /// phase margin `2·atan(α/2)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DiskMargin {
-    /// α.
+    /// α (infinite for a loop with `S − T = 0`; JSON `null`).
+    #[serde(deserialize_with = "infinite_if_null")]
     pub alpha: f64,
-    /// Upper gain margin (≥ 1); the lower one is its reciprocal. Infinite for α ≥ 2.
+    /// Upper gain margin (≥ 1); the lower one is its reciprocal. Infinite for α ≥ 2 (JSON `null`,
+    /// which serde_json writes for ±∞ and this reads back as +∞).
+    #[serde(deserialize_with = "infinite_if_null")]
     pub gain_margin: f64,
     /// Phase margin, degrees.
     pub phase_margin_deg: f64,
+}
+
+/// A number that JSON writes as `null` when infinite: `null` reads back as +∞.
+fn infinite_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
 }
 
 impl DiskMargin {

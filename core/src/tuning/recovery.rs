@@ -112,11 +112,11 @@ pub fn recovery_metrics(
     let eye_m = DMatrix::<Complex64>::identity(m, m);
     for (((&w, gm), km), ld) in omega.iter().zip(&gz).zip(&kz).zip(&ldz) {
         deadline.check()?;
-        let la = -(gm * km);
-        let diff = complementary(&la)? - complementary(ld)?;
+        let td = complementary(ld)?;
+        let diff = complementary(&-(gm * km))? - &td;
         ltr.offer(sigma_max(&diff)?, w);
         if l > m {
-            let sv = lti::complex_singular_values(&complementary(ld)?)?;
+            let sv = lti::complex_singular_values(&td)?;
             bound.offer(sv.get(m).copied().unwrap_or(0.0), w);
         }
         if let Some((e, e_pinv)) = &block {

@@ -350,3 +350,14 @@ fn recovery_metrics_match_numpy_and_python_control() {
         }
     }
 }
+
+/// An infinite disk margin (α ≥ 2) survives the JSON round trip of a report (`null` ↔ +∞).
+#[test]
+fn infinite_disk_margin_round_trips_through_json() {
+    let dm = tuning::DiskMargin::from_peak(0.5);
+    assert!(dm.gain_margin.is_infinite() && (dm.alpha - 4.0).abs() < 1e-15);
+    let text = serde_json::to_string(&dm).expect("serialises");
+    assert!(text.contains("null"), "{text}");
+    let back: tuning::DiskMargin = serde_json::from_str(&text).expect("reads back");
+    assert_eq!(back, dm);
+}
