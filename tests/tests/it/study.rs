@@ -215,7 +215,32 @@ async fn prediction_and_ltr_studies_report() {
         assert_eq!((p.rho, p.ltr_error), (s.rho, s.ltr_error));
         assert!(p.ltr_error.is_finite() && p.loop_error.is_finite());
         assert_eq!(p.sweep.omega.len(), p.sweep.sigma_t_afl.len());
+        // the recovery figures of the 4×2 quadrotor arrive in the summary as in the report
+        let r = p.recovery.as_ref().expect("recovery metrics in the report");
+        let bound = r.structural_bound.expect("non-square: a bound");
+        let block = r
+            .controlled_block_error
+            .expect("positions among the measured");
+        assert_eq!(s.structural_bound, bound.value);
+        assert_eq!(s.structural_bound_omega, bound.omega);
+        assert!(s.structural_bound > 0.3 && s.structural_bound <= s.ltr_error);
+        assert_eq!(s.controlled_block_error, block.value);
+        assert!(s.controlled_block_error > 0.0 && s.controlled_block_error < s.ltr_error);
+        assert_eq!(s.input_sensitivity_peak, r.input_sensitivity_peak.value);
+        assert!(s.input_sensitivity_peak >= 1.0);
+        assert_eq!(s.input_disk_gain_margin, r.input_disk_margin.gain_margin);
+        assert!(s.input_disk_gain_margin > 1.0);
+        assert_eq!(
+            s.input_disk_phase_margin_deg,
+            r.input_disk_margin.phase_margin_deg
+        );
+        assert!(s.input_disk_phase_margin_deg > 0.0 && s.input_disk_phase_margin_deg < 90.0);
+        assert_eq!(s.input_disk_margin_omega, r.input_disk_margin_omega);
     }
+    // smaller ρ: the position block recovers further
+    assert!(
+        report.ltr_points[1].controlled_block_error < report.ltr_points[0].controlled_block_error
+    );
     srv.stop().await;
 }
 

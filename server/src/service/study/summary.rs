@@ -158,10 +158,27 @@ fn ltr_summary(rep: &LtrReport) -> pb::StudyReport {
     let ltr_points = rep
         .points
         .iter()
-        .map(|p| pb::LtrPointSummary {
-            rho: p.rho,
-            ltr_error: p.ltr_error,
-            loop_error: p.loop_error,
+        .map(|p| {
+            let r = p.recovery.as_ref();
+            let bound = r.and_then(|r| r.structural_bound);
+            let block = r.and_then(|r| r.controlled_block_error);
+            pb::LtrPointSummary {
+                rho: p.rho,
+                ltr_error: p.ltr_error,
+                loop_error: p.loop_error,
+                structural_bound: bound.map_or(0.0, |b| b.value),
+                controlled_block_error: block.map_or(0.0, |b| b.value),
+                input_sensitivity_peak: r.map_or(0.0, |r| r.input_sensitivity_peak.value),
+                input_disk_gain_margin: r.map_or(0.0, |r| r.input_disk_margin.gain_margin),
+                input_disk_phase_margin_deg: r
+                    .map_or(0.0, |r| r.input_disk_margin.phase_margin_deg),
+                input_complementary_peak: r.map_or(0.0, |r| r.input_complementary_peak.value),
+                ltr_error_omega: r.map_or(0.0, |r| r.ltr_error.omega),
+                structural_bound_omega: bound.map_or(0.0, |b| b.omega),
+                controlled_block_error_omega: block.map_or(0.0, |b| b.omega),
+                input_sensitivity_peak_omega: r.map_or(0.0, |r| r.input_sensitivity_peak.omega),
+                input_disk_margin_omega: r.map_or(0.0, |r| r.input_disk_margin_omega),
+            }
         })
         .collect();
     pb::StudyReport {
