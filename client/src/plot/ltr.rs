@@ -177,6 +177,7 @@ impl Figure for LtrErrors<'_> {
         let area = titled(root, "Loop-transfer recovery error vs the input weight ρ")?;
         let pts: Vec<_> = r.points.iter().filter(|p| p.rho > 0.0).collect();
         let xr = log_range(positive(pts.iter().map(|p| &p.rho)));
+        let (xr_lo, xr_hi) = (xr.start, xr.end);
         let ys = pts
             .iter()
             .flat_map(|p| {
@@ -184,6 +185,16 @@ impl Figure for LtrErrors<'_> {
                     Some(p.ltr_error),
                     Some(p.loop_error),
                     p.ltr_error_other_estimate,
+                    p.recovery
+                        .as_ref()
+                        .and_then(|r| r.structural_bound)
+                        .map(|b| b.value),
+                    p.recovery
+                        .as_ref()
+                        .and_then(|r| r.controlled_block_error)
+                        .map(|b| b.value),
+                    p.recovery.as_ref().map(|r| r.input_sensitivity_peak.value),
+                    p.recovery.as_ref().map(|r| r.input_disk_margin.gain_margin),
                 ]
             })
             .flatten()
@@ -198,7 +209,7 @@ impl Figure for LtrErrors<'_> {
         chart
             .configure_mesh()
             .x_desc("ρ (input weight, log scale)")
-            .y_desc("error (log scale)")
+            .y_desc("error, σ_max peak or gain margin (log scale)")
             .x_label_formatter(&sci_label)
             .y_label_formatter(&log_label)
             .label_style(font(14))
@@ -207,7 +218,7 @@ impl Figure for LtrErrors<'_> {
             .map_err(de)?;
         let mut sorted = pts.clone();
         sorted.sort_by(|a, b| a.rho.total_cmp(&b.rho));
-        let series: [(&str, PickError); 3] = [
+        let series: [(&str, PickError); 6] = [
             ("e_LTR = max_ω σ_max(T_AFL − T_DFL)", |p| {
                 Some(p.ltr_error)
             }),
@@ -217,6 +228,21 @@ impl Figure for LtrErrors<'_> {
             ),
             ("e_LTR with the other estimate", |p| {
                 p.ltr_error_other_estimate
+            }),
+            (
+                "controlled-output block max_ω σ_max of (T_AFL − T_DFL)",
+                |p| {
+                    p.recovery
+                        .as_ref()
+                        .and_then(|r| r.controlled_block_error)
+                        .map(|b| b.value)
+                },
+            ),
+            ("plant input: peak σ_max(S_i)", |p| {
+                p.recovery.as_ref().map(|r| r.input_sensitivity_peak.value)
+            }),
+            ("plant input: disk gain margin", |p| {
+                p.recovery.as_ref().map(|r| r.input_disk_margin.gain_margin)
             }),
         ];
         for (k, (label, f)) in series.iter().enumerate() {
@@ -239,12 +265,31 @@ impl Figure for LtrErrors<'_> {
                 .draw_series(data.iter().map(|&p| Circle::new(p, 5, c.filled())))
                 .map_err(de)?;
         }
+        // The structural bound max_ω σ_{m+1}(T_DFL) does not depend on ρ: one dashed line each.
+        let mut bounds: Vec<f64> = sorted
+            .iter()
+            .filter_map(|p| p.recovery.as_ref().and_then(|r| r.structural_bound))
+            .map(|b| b.value)
+            .filter(|v| *v > 0.0 && v.is_finite())
+            .collect();
+        bounds.dedup_by(|a, b| (*a - *b).abs() <= 1e-9 * b.abs());
+        let st = stroke(BLACK, 2);
+        for (i, b) in bounds.iter().enumerate() {
+            let s = chart
+                .draw_series(DashedLineSeries::new([(xr_lo, *b), (xr_hi, *b)], 10, 5, st))
+                .map_err(de)?;
+            if i == 0 {
+                s.label("structural bound of e_LTR, max_ω σ_(m+1)(T_DFL)")
+                    .legend(dash_key(st));
+            }
+        }
         legend(&mut chart, SeriesLabelPosition::LowerRight)
     }
 }
 
-/// `e_LTR`, the relative loop error and (when given) `e_LTR` with the other estimate vs ρ,
-/// log-log (ρ = 0 cannot be shown and is left out).
+/// `e_LTR`, the relative loop error, (when given) `e_LTR` with the other estimate, the
+/// controlled-output block error, the peak σ̄(S_i) and disk gain margin at the plant input vs ρ,
+/// log-log, with the structural bound as a dashed line (ρ = 0 cannot be shown and is left out).
 pub fn ltr_error(report: &LtrReport, path: &Path, format: Format) -> Result<(), PlotError> {
     if !report.points.iter().any(|p| p.rho > 0.0) {
         return Err(invalid("points", "no ρ > 0 to plot on a log axis"));

@@ -78,15 +78,33 @@ pub(super) fn ltr_text(md: &mut String, r: &LtrReport) {
         md.push_str("The ltr report has no point.\n\n");
         return;
     };
-    md.push_str("| ρ | e_LTR | loop error | e_LTR, other estimate |\n| --- | --- | --- | --- |\n");
+    md.push_str(
+        "| ρ | e_LTR | loop error | e_LTR, other estimate | structural bound | controlled block \
+         | σ̄(S_i) | σ̄(T_i) | input disk GM | input disk PM |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+    );
+    let dash = || "—".to_string();
     for p in &r.points {
+        let rec = p.recovery.as_ref();
         let _ = writeln!(
             md,
-            "| {:e} | {} | {} | {} |",
+            "| {:e} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             p.rho,
             num(p.ltr_error),
             num(p.loop_error),
-            p.ltr_error_other_estimate.map_or("—".to_string(), num)
+            p.ltr_error_other_estimate.map_or_else(dash, num),
+            rec.map_or_else(dash, |r| r
+                .structural_bound
+                .map_or("0".to_string(), |b| num(b.value))),
+            rec.and_then(|r| r.controlled_block_error)
+                .map_or_else(dash, |b| num(b.value)),
+            rec.map_or_else(dash, |r| num(r.input_sensitivity_peak.value)),
+            rec.map_or_else(dash, |r| num(r.input_complementary_peak.value)),
+            rec.map_or_else(dash, |r| num(r.input_disk_margin.gain_margin)),
+            rec.map_or_else(dash, |r| format!(
+                "{:.1}°",
+                r.input_disk_margin.phase_margin_deg
+            )),
         );
     }
     md.push('\n');
@@ -177,19 +195,18 @@ pub(super) fn ltr_text(md: &mut String, r: &LtrReport) {
     if f.rank_afl < f.rank_dfl {
         let _ = writeln!(
             md,
-            "Why the recovery stops short: the loops are {0}×{0} (broken at the {0} measured \
-             outputs). Over the sweep the desired loop L_DFL = Ψ_k J has numerical rank {1}, but \
-             the actual loop L_AFL = G K passes through the plant inputs and has rank at most {2}. \
-             The plant is non-square (more measured outputs than inputs), so the LTR theorem's \
-             condition fails (docs/method.md §6): in {3} of the {0} output directions the actual loop \
-             cannot follow the desired one whatever ρ (for the quadrotor, whose measured outputs \
-             are the positions and velocities of both axes, these are the velocity channels). \
-             e_LTR measures that unrecoverable part together with what a finite ρ leaves, so it \
-             need not go to 0 as ρ → 0.",
+            "Why e_LTR stops short: the loops are {0}×{0} (broken at the {0} measured outputs). \
+             Over the sweep the desired loop L_DFL = Ψ_k J has numerical rank {1}, but the actual \
+             loop L_AFL = G K passes through the plant inputs and has rank at most {2}. At each \
+             frequency the nearest matrix of rank {2} to T_DFL lies σ_{3}(T_DFL) away \
+             (Eckart–Young), so no ρ brings e_LTR below the structural bound \
+             max over ω of σ_{3}(T_DFL) (docs/method.md §6). The directions the actual loop cannot \
+             follow are not fixed output channels: they are the singular directions of T_DFL \
+             beyond the first {2}, mixtures of the measured outputs that change with frequency.",
             f.outputs,
             f.rank_dfl,
             f.rank_afl,
-            f.rank_dfl - f.rank_afl
+            f.rank_afl + 1
         );
     } else {
         let _ = writeln!(
@@ -198,6 +215,119 @@ pub(super) fn ltr_text(md: &mut String, r: &LtrReport) {
              nothing structural prevents the recovery as ρ → 0.",
             f.rank_dfl
         );
+    }
+    md.push('\n');
+    recovery_text(md, r);
+    md.push('\n');
+}
+
+/// The recovery figures in words: the bound against e_LTR, the controlled-output block, the loop
+/// at the plant input, and the noise let through above the desired bandwidth.
+fn recovery_text(md: &mut String, r: &LtrReport) {
+    let mut pts: Vec<_> = r
+        .points
+        .iter()
+        .filter_map(|p| p.recovery.as_ref().map(|rec| (p, rec)))
+        .collect();
+    pts.sort_by(|a, b| b.0.rho.total_cmp(&a.0.rho));
+    let (Some(&(p0, r0)), Some(&(p1, r1))) = (pts.first(), pts.last()) else {
+        return;
+    };
+    if let Some(b) = r1.structural_bound {
+        let at = r1.ltr_error.value <= 1.05 * b.value;
+        let _ = writeln!(
+            md,
+            "Here the bound is {} (at ω = {} rad/s). At ρ = {:e}, e_LTR = {} is {}.",
+            num(b.value),
+            num(b.omega),
+            p1.rho,
+            num(r1.ltr_error.value),
+            if at {
+                "at the bound: e_LTR says nothing about ρ here, the recovery must be judged by \
+                 the figures below"
+                    .to_string()
+            } else {
+                format!(
+                    "{:.2}× the bound: the bound is what no loop through the plant inputs can \
+                     beat, the rest is what this design leaves at this ρ",
+                    r1.ltr_error.value / b.value
+                )
+            }
+        );
+    }
+    let trend = |a: f64, b: f64| {
+        if b < a {
+            "falls"
+        } else if b > a {
+            "rises"
+        } else {
+            "stays"
+        }
+    };
+    let mut lines = Vec::new();
+    if let (Some(a), Some(b)) = (r0.controlled_block_error, r1.controlled_block_error) {
+        lines.push(format!(
+            "the controlled-output block of T_AFL − T_DFL (the rows and columns of the controlled \
+             outputs among the measured ones) {} from {} to {} (at ω = {} rad/s)",
+            trend(a.value, b.value),
+            num(a.value),
+            num(b.value),
+            num(b.omega)
+        ));
+    }
+    let (s0, s1) = (r0.input_sensitivity_peak, r1.input_sensitivity_peak);
+    lines.push(format!(
+        "at the plant input the peak σ̄(S_i) {} from {} to {} (at ω = {} rad/s), σ̄(T_i) from {} to \
+         {}",
+        trend(s0.value, s1.value),
+        num(s0.value),
+        num(s1.value),
+        num(s1.omega),
+        num(r0.input_complementary_peak.value),
+        num(r1.input_complementary_peak.value)
+    ));
+    let (d0, d1) = (r0.input_disk_margin, r1.input_disk_margin);
+    lines.push(format!(
+        "the input disk margin goes from gain {} and phase {:.1}° to gain {} and phase {:.1}° \
+         (symmetric, all inputs at once, unstructured so conservative)",
+        num(d0.gain_margin),
+        d0.phase_margin_deg,
+        num(d1.gain_margin),
+        d1.phase_margin_deg
+    ));
+    if pts.len() >= 2 {
+        let _ = writeln!(
+            md,
+            "What recovers from ρ = {:e} to ρ = {:e}: {}.",
+            p0.rho,
+            p1.rho,
+            lines.join("; ")
+        );
+    }
+    // Above the desired bandwidth: the largest ratio σ̄(T_AFL)/σ̄(T_DFL) where σ̄(T_DFL) < 0.1.
+    let s = &p1.sweep;
+    let top = |v: &Vec<f64>| v.iter().copied().fold(0.0, f64::max);
+    let worst = s
+        .omega
+        .iter()
+        .zip(s.sigma_t_afl.iter().zip(&s.sigma_t_dfl))
+        .map(|(w, (a, d))| (*w, top(a), top(d)))
+        .filter(|(_, _, d)| *d < 0.1 && *d > 0.0)
+        .max_by(|x, y| (x.1 / x.2).total_cmp(&(y.1 / y.2)));
+    if let Some((w, a, d)) = worst {
+        if a > 2.0 * d {
+            let _ = writeln!(
+                md,
+                "What does not: above the desired bandwidth the actual loop's crossover has moved \
+                 up; at ω = {} rad/s σ̄(T_AFL) = {} against σ̄(T_DFL) = {} at ρ = {:e}, {:.0}× \
+                 more measurement noise through than designed.",
+                num(w),
+                num(a),
+                num(d),
+                p1.rho,
+                a / d
+            );
+        }
     }
     md.push('\n');
 }
