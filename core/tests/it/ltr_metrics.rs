@@ -38,6 +38,7 @@ fn square_spec(rho: f64) -> TuningSpec {
             gamma_factor: 1.1,
             w1: None,
             w2: None,
+            input_weight: None,
         },
         discretization: Discretization::Zoh,
         formulation: Formulation::Regulator,
