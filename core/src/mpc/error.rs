@@ -78,6 +78,9 @@ pub enum MpcError {
     /// Numerical trouble: the result would not be trustworthy.
     #[error("numerical failure: {0}")]
     Numerical(String),
+    /// A direct output disturbance that the controlled outputs cannot be given (docs/method.md §4).
+    #[error("output disturbance: {0}")]
+    OutputDisturbance(String),
     /// The caller's deadline passed while the problem was being condensed.
     #[error("condensing {0}")]
     Expired(#[from] crate::deadline::Expired),

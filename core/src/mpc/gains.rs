@@ -96,6 +96,33 @@ impl FirstMoveGains {
         Self::pack(kind, factor.method(), g_x, g_u, g_r, g_r_held)
     }
 
+    /// Add `Yᵀ ΔF` to the state gain columns `first..first + ΔF.ncols()`, `Yᵀ = −(H⁻¹ E₀)ᵀ`: the
+    /// first move after the linear term `F_x` gained `ΔF` on those columns (the regulator's
+    /// steady-state target, docs/method.md §4.1).
+    pub(crate) fn add_state_columns(
+        &mut self,
+        factor: &HessianFactor,
+        first: usize,
+        delta_f: &Mat,
+    ) -> Result<(), MpcError> {
+        let m = self.ninputs();
+        let y = first_columns_of_inverse(factor, m)?;
+        let mut g_x = self.g_x.clone();
+        {
+            let mut cols = g_x.columns_mut(first, delta_f.ncols());
+            cols += y.tr_mul(delta_f);
+        }
+        *self = Self::pack(
+            self.kind,
+            self.method,
+            g_x,
+            self.g_u.clone(),
+            self.g_r.clone(),
+            self.g_r_held.clone(),
+        )?;
+        Ok(())
+    }
+
     /// Check the gains and keep a row-major copy for the per-step products.
     fn pack(
         kind: MoveKind,

@@ -40,6 +40,7 @@ mod qr;
 mod regulator;
 mod rows;
 mod schedule;
+mod target;
 mod tracking;
 
 pub use active_set::RowPolisher;
@@ -63,4 +64,5 @@ pub use qp::{Condensed, ConstrainedQp, QpForm, QpVariables};
 pub use regulator::{RegulatorQp, RegulatorWeights};
 pub use rows::GeneralForm;
 pub use schedule::GainSchedule;
+pub use target::SteadyTarget;
 pub use tracking::{expand_reference, expand_reference_into, TrackingQp, TrackingWeights};

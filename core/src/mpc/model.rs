@@ -11,7 +11,8 @@ const STRUCTURE_TOL: f64 = 1e-12;
 
 /// The augmented prediction model of eq. 6/8: `x = [x_n; x_d]`,
 /// `x(k+1) = [[A_nk, X_k], [0, A_dk]] x(k) + [B_nk; 0] u(k)`, measured `C_meas x_n`, controlled
-/// `C_control x_n`.
+/// `z = C_control x_n + C_dz x_d` (`C_dz`, the direct output disturbance on z, is zero unless set,
+/// docs/method.md §4), optionally with the regulator's steady-state target (§4.1).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PredictionModel {
     a_nk: Mat,
@@ -20,6 +21,12 @@ pub struct PredictionModel {
     a_dk: Mat,
     c_meas: Mat,
     c_control: Mat,
+    /// `C_dz` (p×n_d); `None` = zero.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    c_dz: Option<Mat>,
+    /// Whether the regulator form steers to the steady-state target of the disturbance estimate.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    steady_state_target: bool,
 }
 
 impl PredictionModel {
@@ -65,7 +72,65 @@ impl PredictionModel {
             a_dk,
             c_meas,
             c_control,
+            c_dz: None,
+            steady_state_target: false,
         })
+    }
+
+    /// The same model with the direct disturbance on the controlled outputs `C_dz` (p×n_d):
+    /// `z = C_control x_n + C_dz x_d` in every prediction (docs/method.md §4). An all-zero `C_dz`
+    /// is stored as none, so the condensed problems are those of the model without it.
+    pub fn with_output_disturbance(mut self, c_dz: Mat) -> Result<Self, MpcError> {
+        check_shape("C_dz", &c_dz, self.n_controlled(), self.n_disturbance())?;
+        check_finite("C_dz", &c_dz)?;
+        self.c_dz = if c_dz.iter().all(|v| *v == 0.0) {
+            None
+        } else {
+            Some(c_dz)
+        };
+        Ok(self)
+    }
+
+    /// The same model with the direct disturbance `C_dk` (l×n_d) on the *measured* outputs mapped
+    /// to the controlled ones: `C_dz = T C_dk` with `T = C_control C_meas⁺`, which requires every
+    /// controlled output to be a combination of the measured ones (`C_control = T C_meas` to a
+    /// relative 1e-9); otherwise, for a non-zero `C_dk`, an error (docs/method.md §4).
+    pub fn with_measured_disturbance(self, c_dk: &Mat) -> Result<Self, MpcError> {
+        check_shape("C_dk", c_dk, self.n_measured(), self.n_disturbance())?;
+        check_finite("C_dk", c_dk)?;
+        if c_dk.iter().all(|v| *v == 0.0) {
+            return Ok(self);
+        }
+        let t = super::target::output_combination(&self.c_meas, &self.c_control)?;
+        let c_dz = t * c_dk;
+        self.with_output_disturbance(c_dz)
+    }
+
+    /// The same model with the regulator's steady-state target switched on or off (§4.1).
+    pub fn with_steady_state_target(mut self, on: bool) -> Self {
+        self.steady_state_target = on;
+        self
+    }
+
+    /// `C_dz` (p×n_d), the direct disturbance on the controlled outputs; `None` when zero.
+    pub fn c_dz(&self) -> Option<&Mat> {
+        self.c_dz.as_ref()
+    }
+
+    /// Whether the regulator form steers to the steady-state target (§4.1).
+    pub fn steady_state_target(&self) -> bool {
+        self.steady_state_target
+    }
+
+    /// The controlled-output map on the augmented state, `[C_control, C_dz]` (p×(n_n + n_d)).
+    pub fn controlled_augmented(&self) -> Mat {
+        let (nn, nd, p) = (self.n_nominal(), self.n_disturbance(), self.n_controlled());
+        let mut c = Mat::zeros(p, nn + nd);
+        c.view_mut((0, 0), (p, nn)).copy_from(&self.c_control);
+        if let Some(cd) = &self.c_dz {
+            c.view_mut((0, nn), (p, nd)).copy_from(cd);
+        }
+        c
     }
 
     /// The nominal model without disturbance states (`n_d = 0`).

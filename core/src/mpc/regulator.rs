@@ -1,5 +1,7 @@
 //! Regulator form (eq. 5/6): `min Σ_{i=0}^{N−1} [x_n(i)ᵀ Q x_n(i) + u(i)ᵀ R u(i)] + x_n(N)ᵀ P x_n(N)`
-//! over `U = [u(0); …; u(N−1)]`, with the disturbance predicted autonomously.
+//! over `U = [u(0); …; u(N−1)]`, with the disturbance predicted autonomously; when the model asks
+//! for it, the cost is on `x_n(i) − x_s`, `u(i) − u_s` about the steady-state target of the
+//! disturbance estimate ([`SteadyTarget`], docs/method.md §4.1).
 
 use super::check::{check_out, check_vec};
 use super::condense::{
@@ -9,10 +11,11 @@ use super::condense::{
 use super::gains::{FirstMoveGains, MoveKind};
 use super::input_map::{InputMap, InputMapKind};
 use super::qr::{structured_qr, StackedLs};
-use super::{HessianFactor, MpcError, PredictionModel, SolveMethod};
+use super::{HessianFactor, MpcError, PredictionModel, SolveMethod, SteadyTarget};
 use crate::deadline::Deadline;
 use crate::lti::Mat;
 use serde::{Deserialize, Serialize};
+use std::ops::AddAssign;
 
 /// Weights of the regulator cost (eq. 5): state `Q` and terminal `P` on `x_n`, input `R`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -71,6 +74,34 @@ pub struct RegulatorQp {
     factor: HessianFactor,
     gains: FirstMoveGains,
     input_map: InputMap,
+    /// The steady-state target of the disturbance estimate (§4.1), when the model asks for it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    target: Option<SteadyTarget>,
+}
+
+/// The `x_d` columns the steady-state target adds to `F_x` (docs/method.md §4.1): with
+/// `x_s = T_x x_d`, `u_s = T_u x_d` the cost on `x_n(i) − x_s`, `u(i) − u_s` adds
+/// `−2 Γᵀ Q̄ (1_N ⊗ T_x) − 2 (1_N ⊗ R T_u)` (N·m × n_d).
+fn target_term(
+    model: &PredictionModel,
+    target: &SteadyTarget,
+    q: &Mat,
+    p: &Mat,
+    r: &Mat,
+    horizon: usize,
+) -> Mat {
+    let last = horizon - 1;
+    let y: Vec<Mat> = (0..horizon)
+        .map(|i| mul(if i == last { p } else { q }, &target.t_x))
+        .collect();
+    let mut delta = -adjoint_stack(model.a_nk(), model.b_nk(), &y);
+    let ru = mul(r, &target.t_u) * 2.0;
+    let m = r.nrows();
+    for j in 0..horizon {
+        let mut blk = delta.rows_mut(j * m, m);
+        blk -= &ru;
+    }
+    delta
 }
 
 impl RegulatorQp {
@@ -141,8 +172,19 @@ impl RegulatorQp {
         let (factor, first) = HessianFactor::from_stacked(qr, m)?;
         let empty = Mat::zeros(horizon * m, 0);
         deadline.check()?;
-        let gains =
+        let mut gains =
             FirstMoveGains::assemble(MoveKind::Input, &factor, &first, nn + nd, &empty, &empty)?;
+        let mut f_x = f_x;
+        let target = if model.steady_state_target() && nd > 0 {
+            deadline.check()?;
+            let target = SteadyTarget::of(model)?;
+            let delta = target_term(model, &target, &qw.w, &pw.w, &rw.w, horizon);
+            f_x.columns_mut(nn, nd).add_assign(&delta);
+            gains.add_state_columns(&factor, nn, &delta)?;
+            Some(target)
+        } else {
+            None
+        };
         let (q, r, p) = (qw.w, rw.w, pw.w);
         Ok(Self {
             horizon,
@@ -154,6 +196,7 @@ impl RegulatorQp {
             factor,
             gains,
             input_map: InputMap::new(InputMapKind::Identity, m, horizon),
+            target,
         })
     }
 
@@ -168,7 +211,26 @@ impl RegulatorQp {
         let Some((h, factor)) = rescaled_factor(&self.h, &self.weights.r, d) else {
             return Ok(None);
         };
-        let f_x = scaled_rows(&self.f_x, d, 0);
+        // the target's input part −2 (1_N ⊗ R T_u) does not scale with D̄: take it out, scale,
+        // and put back the scaled model's −2 (1_N ⊗ R D⁻¹ T_u) (docs/method.md §9)
+        let (nn, nd) = (self.n_nominal, self.n_disturbance);
+        let input_part = |t: &SteadyTarget| {
+            let ru = mul(&self.weights.r, &t.t_u) * 2.0;
+            let mut f = Mat::zeros(h.nrows(), nd);
+            for j in 0..self.horizon {
+                f.rows_mut(j * m, m).copy_from(&ru);
+            }
+            f
+        };
+        let mut f_x = self.f_x.clone();
+        if let Some(t) = &self.target {
+            f_x.columns_mut(nn, nd).add_assign(&input_part(t));
+        }
+        let mut f_x = scaled_rows(&f_x, d, 0);
+        let target = self.target.as_ref().map(|t| t.scaled(d));
+        if let Some(t) = &target {
+            f_x.columns_mut(nn, nd).add_assign(&(-input_part(t)));
+        }
         let empty = Mat::zeros(h.nrows(), 0);
         let gains = FirstMoveGains::from_factor(
             MoveKind::Input,
@@ -185,6 +247,7 @@ impl RegulatorQp {
             factor,
             gains,
             weights: self.weights.clone(),
+            target,
             ..*self
         }))
     }
@@ -207,6 +270,11 @@ impl RegulatorQp {
     /// Number of nominal states n_n.
     pub fn n_nominal(&self) -> usize {
         self.n_nominal
+    }
+
+    /// The steady-state target of the disturbance estimate, when the model asked for one (§4.1).
+    pub fn target(&self) -> Option<&SteadyTarget> {
+        self.target.as_ref()
     }
 
     /// The (validated, symmetrised) weights.

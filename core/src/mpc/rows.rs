@@ -435,9 +435,8 @@ fn output_prediction(qp: &ConstrainedQp, horizon: usize) -> Result<(Mat, Mat), L
     let b = model.augmented_b();
     let n = a.nrows();
     let (p, m) = (model.n_controlled(), model.ninputs());
-    let mut cz = Mat::zeros(p, n);
-    cz.view_mut((0, 0), (p, model.n_nominal()))
-        .copy_from(model.c_control());
+    // [C_control, C_dz]: a direct output disturbance shifts the limited outputs too (§4)
+    let cz = model.controlled_augmented();
     let mut phi = Mat::zeros(horizon * p, n);
     let mut gamma = Mat::zeros(horizon * p, horizon * m);
     // markov[s] = C_z A^s B, s = 0..N−1; power = C_z A^i

@@ -90,7 +90,8 @@ impl TrackingQp {
     }
 
     /// Build the condensed eq. 15/16. With the step-response blocks
-    /// `Θ_{i,j} = C_control Σ_{s≤i−1−j} A_nk^s B_nk`, `z(1..N) = Φ_z x + Θ (E₀ u_prev + ΔU)` (`u_prev`
+    /// `Θ_{i,j} = C_control Σ_{s≤i−1−j} A_nk^s B_nk`, `z(1..N) = Φ_z x + Θ (E₀ u_prev + ΔU)` (`Φ_z`
+    /// includes the model's direct disturbance `C_dz A_dk^i` on the `x_d` columns; `u_prev`
     /// acts exactly like `Δu(0)`) and `W̄ = diag(Q_z, …, Q_z, P_z)`: `H = 2(Θᵀ W̄ Θ + I ⊗ R)`,
     /// `F_x = 2 Θᵀ W̄ Φ_z`, `F_u = 2 Θᵀ W̄ Θ E₀`, `F_r = −2 Θᵀ W̄`; factor `H` once (structured QR of
     /// the least-squares form) and compute the first-move gains.
@@ -144,7 +145,16 @@ impl TrackingQp {
 
         // F_x by the adjoint recursion on the tail sums of y_i = Cᵀ W_i C M_i
         let mres = free_response_nominal(model, horizon);
-        let zfree: Vec<Mat> = mres.iter().map(|mi| mul(c, mi)).collect();
+        let mut zfree: Vec<Mat> = mres.iter().map(|mi| mul(c, mi)).collect();
+        if let Some(c_dz) = model.c_dz() {
+            // z(i) = C_control x_n(i) + C_dz A_dk^i x_d (docs/method.md §4.2)
+            let mut power = model.a_dk().clone();
+            for zi in zfree.iter_mut() {
+                let mut blk = zi.columns_mut(nn, nd);
+                blk += mul(c_dz, &power);
+                power = mul(model.a_dk(), &power);
+            }
+        }
         let ct = c.transpose();
         let mut y: Vec<Mat> = zfree
             .iter()

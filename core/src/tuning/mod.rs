@@ -113,7 +113,8 @@ pub struct TunedController {
 
 impl TunedController {
     /// The prediction model of the MPC (§4): the observer's `A_nk, B_nk, X_k, A_dk` with the
-    /// plant's `C_meas`, `C_control`.
+    /// plant's `C_meas`, `C_control`, the observer's `C_dk` mapped onto z, and the regulator's
+    /// steady-state target.
     pub fn prediction_model(&self) -> Result<PredictionModel, MpcError> {
         prediction_model(&self.observer, &self.plant)
     }
@@ -131,7 +132,9 @@ fn prediction_model(
         observer.a_dk.clone(),
         plant.c_meas.clone(),
         plant.c_control.clone(),
-    )
+    )?
+    .with_measured_disturbance(&observer.c_dk)
+    .map(|m| m.with_steady_state_target(true))
 }
 
 /// An MPC error as a tuning error, a passed deadline as [`TuningError::Expired`].
@@ -236,6 +239,23 @@ fn rhp_zero_warning(plant: &Plant) -> Option<String> {
     ))
 }
 
+/// Above this steady-state innovation gain (`observer::steady_state_innovation_gain`) a design is
+/// flagged as not offset-free.
+const OFFSET_TOL: f64 = 1e-6;
+
+/// The warning for a design that is not offset-free (docs/method.md §7): its observer leaves a
+/// steady-state innovation for constant disturbances, so the MPC predicts with a biased model.
+fn offset_warning(observer: &DiscreteObserver) -> Option<String> {
+    let gain = observer::steady_state_innovation_gain(observer)?;
+    (gain > OFFSET_TOL).then(|| {
+        format!(
+            "not offset-free: the disturbance model does not explain constant input or output \
+             disturbances (steady-state innovation gain {gain:.3}), so a constant disturbance \
+             leaves a steady-state error"
+        )
+    })
+}
+
 fn tune_without_sweep_by(
     plant: &Plant,
     spec: &TuningSpec,
@@ -316,6 +336,7 @@ fn tune_without_sweep_by(
         ));
     }
     warnings.extend(rhp_zero_warning(plant));
+    warnings.extend(offset_warning(&observer));
     let observer_poles = lti::eigenvalues(&observer.error_dynamics());
     if let Some(p) = observer_poles.iter().find(|p| p.norm() >= 1.0) {
         return Err(TuningError::Precondition(format!(
@@ -360,6 +381,15 @@ fn tune_without_sweep_by(
             (Condensed::Tracking(qp), q, r, p)
         }
     };
+    if let Condensed::Regulator(qp) = &law {
+        if let Some(t) = qp.target().filter(|t| t.residual > OFFSET_TOL) {
+            warnings.push(format!(
+                "the regulator's steady-state target cannot cancel every disturbance on the \
+                 controlled outputs (relative residual {:.2e}): not offset-free",
+                t.residual
+            ));
+        }
+    }
     if law.gains().method() != crate::mpc::SolveMethod::Cholesky {
         let rho = if spec.rho == 0.0 {
             "ρ = 0".to_string()

@@ -57,13 +57,7 @@ pub fn design_j(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<LoopSha
         WeightPreset::Inverse => {
             loopshape::inverse_weight(&plant.a, &plant.c_meas, params.bandwidth)?
         }
-        WeightPreset::InputDisturbance => loopshape::input_disturbance_weight(
-            &plant.a,
-            &plant.b,
-            &plant.c_meas,
-            params.bandwidth,
-            params.integral_bandwidth,
-        )?,
+        WeightPreset::InputDisturbance => input_disturbance_weight(plant, params)?,
         WeightPreset::Static => loopshape::static_weight(&plant.c_meas, params.bandwidth)?,
         WeightPreset::Custom => {
             let w = params.w1.ok_or_else(|| {
@@ -108,6 +102,60 @@ pub fn design_j(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<LoopSha
         shaped_plant: gs,
         synthesis,
     })
+}
+
+/// The `input_disturbance` W1 = `ω_B C_meas⁺ + (ω_I/s) Bn K_d` (docs/method.md §2). On a stable
+/// plant `K_d = κ G(0)⁺` with `G(0) = C_meas (−An)⁻¹ Bn` and `κ = ω_B σ̄(Ψ(0) C_meas⁺)`, so the
+/// integral part of the shaped loop at low frequency is `(ω_I/s)·κ·I` (every direction alike,
+/// for `l ≤ m`) and takes over from the proportional part `ω_B Ψ(0) C_meas⁺` below ω_I. On a plant
+/// with a pole at or right of the imaginary axis (G(0) is no steady-state gain there, or does not
+/// exist) the fit at ω_B, `K_d = ω_B·argmin ‖Ψ(jω_B) Bn K − I‖_F`, stays.
+fn input_disturbance_weight(
+    plant: &Plant,
+    params: &LoopShapingParams<'_>,
+) -> Result<StateSpace, TuningError> {
+    let mut w1 = loopshape::input_disturbance_weight(
+        &plant.a,
+        &plant.b,
+        &plant.c_meas,
+        params.bandwidth,
+        params.integral_bandwidth,
+    )?;
+    if let Some(k_d) = dc_integral_gain(plant, params.bandwidth, params.integral_bandwidth)? {
+        w1.b = k_d;
+    }
+    Ok(w1)
+}
+
+/// `K_d = (ω_B/ω_I) G(0)⁺`, `G(0) = C_meas (−An)⁻¹ Bn`, for a strictly stable plant, so that the
+/// integral part of the shaped loop is `(ω_I/s) G(0) K_d = (ω_B/s)·I` at low frequency (for
+/// `l ≤ m`; the least-squares fit for `l > m`); `None` otherwise (docs/method.md §2).
+pub fn dc_integral_gain(
+    plant: &Plant,
+    omega_b: f64,
+    omega_i: f64,
+) -> Result<Option<Mat>, TuningError> {
+    let a = &plant.a;
+    let stable = lti::eigenvalues(a)
+        .iter()
+        .all(|p| p.re < -1e-9 * (1.0 + p.norm()));
+    if !stable {
+        return Ok(None);
+    }
+    let Some(x) = (-a).clone().lu().solve(&plant.b) else {
+        return Ok(None);
+    };
+    let g0 = &plant.c_meas * x; // G(0) = C (−A)⁻¹ B
+    let svd = lti::svd(&g0, true, true)?;
+    let smax = svd.singular_values.max();
+    let scale = omega_b / omega_i;
+    if !(smax.is_finite() && smax > 0.0 && scale.is_finite()) {
+        return Ok(None);
+    }
+    let g0p = svd
+        .pseudo_inverse(1e-12 * smax)
+        .map_err(|e| TuningError::Numerical(format!("G(0)⁺: {e}")))?;
+    Ok(Some(g0p * scale))
 }
 
 fn check_weight(w: &StateSpace, rows: usize, cols: usize, field: &str) -> Result<(), TuningError> {
@@ -359,4 +407,41 @@ pub fn design_kalman(
         l_dk: l_aug.view((n, 0), (d, l)).into_owned(),
         filter_gain: m_gain,
     })
+}
+
+/// How far the observer is from estimating constant disturbances exactly (docs/method.md §7): at a
+/// steady state with constant input `u` and measurement `y`, the predictor (eq. 8) settles at
+/// `ξ = (I − A + L C)⁻¹ (B u + L y)` with the innovation `e = E_y y − E_u u`,
+/// `E_y = I − C (I − A + L C)⁻¹ L`, `E_u = C (I − A + L C)⁻¹ B`. Returns `σ̄([E_y, E_u])`: zero
+/// when every constant input or output disturbance is explained by the disturbance states
+/// (`e → 0`, so the MPC, which predicts with them, ends offset-free); `None` if `I − A + L C` is
+/// singular (an observer pole at z = 1, which the tuning refuses anyway).
+pub fn steady_state_innovation_gain(observer: &DiscreteObserver) -> Option<f64> {
+    let (a, b, c, l) = (
+        observer.a_aug(),
+        observer.b_aug(),
+        observer.c_aug(),
+        observer.l_aug(),
+    );
+    let nx = a.nrows();
+    let (ny, nu) = (c.nrows(), b.ncols());
+    let mut rhs = Mat::zeros(nx, ny + nu);
+    rhs.columns_mut(0, ny).copy_from(&l);
+    rhs.columns_mut(ny, nu).copy_from(&b);
+    let lhs = Mat::identity(nx, nx) - &a + &l * &c;
+    let sol = lhs.lu().solve(&rhs)?;
+    let mut e = &c * sol;
+    {
+        let mut ey = e.columns_mut(0, ny);
+        ey.neg_mut();
+        for i in 0..ny {
+            ey[(i, i)] += 1.0;
+        }
+    }
+    if !e.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    lti::svd(&e, false, false)
+        .ok()
+        .map(|s| s.singular_values.max())
 }

@@ -16,6 +16,7 @@ mod loopshape_fixtures;
 mod mpc_alloc;
 mod mpc_fixtures;
 mod mpc_properties;
+mod offset_free;
 mod qp_alloc;
 mod qp_closed_loop;
 mod qp_data;
