@@ -64,5 +64,6 @@ pub use qp::{Condensed, ConstrainedQp, QpForm, QpVariables};
 pub use regulator::{RegulatorQp, RegulatorWeights};
 pub use rows::GeneralForm;
 pub use schedule::GainSchedule;
+pub(crate) use target::output_combination;
 pub use target::SteadyTarget;
 pub use tracking::{expand_reference, expand_reference_into, TrackingQp, TrackingWeights};

@@ -239,19 +239,19 @@ fn rhp_zero_warning(plant: &Plant) -> Option<String> {
     ))
 }
 
-/// Above this steady-state innovation gain (`observer::steady_state_innovation_gain`) a design is
-/// flagged as not offset-free.
+/// Above this steady-state offset gain (`observer::steady_state_offset_gain`) a design is flagged
+/// as not offset-free.
 const OFFSET_TOL: f64 = 1e-6;
 
 /// The warning for a design that is not offset-free (docs/method.md §7): its observer leaves a
-/// steady-state innovation for constant disturbances, so the MPC predicts with a biased model.
-fn offset_warning(observer: &DiscreteObserver) -> Option<String> {
-    let gain = observer::steady_state_innovation_gain(observer)?;
+/// steady-state innovation for constant disturbances that reaches the controlled outputs.
+fn offset_warning(observer: &DiscreteObserver, plant: &Plant) -> Option<String> {
+    let gain = observer::steady_state_offset_gain(observer, &plant.c_control)?;
     (gain > OFFSET_TOL).then(|| {
         format!(
-            "not offset-free: the disturbance model does not explain constant input or output \
-             disturbances (steady-state innovation gain {gain:.3}), so a constant disturbance \
-             leaves a steady-state error"
+            "not offset-free: the disturbance model does not explain every constant input or \
+             output disturbance, so one leaves a steady-state error on the controlled outputs \
+             (gain {gain:.3})"
         )
     })
 }
@@ -336,7 +336,7 @@ fn tune_without_sweep_by(
         ));
     }
     warnings.extend(rhp_zero_warning(plant));
-    warnings.extend(offset_warning(&observer));
+    warnings.extend(offset_warning(&observer, plant));
     let observer_poles = lti::eigenvalues(&observer.error_dynamics());
     if let Some(p) = observer_poles.iter().find(|p| p.norm() >= 1.0) {
         return Err(TuningError::Precondition(format!(
@@ -384,8 +384,8 @@ fn tune_without_sweep_by(
     if let Condensed::Regulator(qp) = &law {
         if let Some(t) = qp.target().filter(|t| t.residual > OFFSET_TOL) {
             warnings.push(format!(
-                "the regulator's steady-state target cannot cancel every disturbance on the \
-                 controlled outputs (relative residual {:.2e}): not offset-free",
+                "not offset-free: the regulator's steady-state target cannot cancel every \
+                 disturbance on the controlled outputs (relative residual {:.2e})",
                 t.residual
             ));
         }

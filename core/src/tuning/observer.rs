@@ -104,12 +104,9 @@ pub fn design_j(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<LoopSha
     })
 }
 
-/// The `input_disturbance` W1 = `ω_B C_meas⁺ + (ω_I/s) Bn K_d` (docs/method.md §2). On a stable
-/// plant `K_d = κ G(0)⁺` with `G(0) = C_meas (−An)⁻¹ Bn` and `κ = ω_B σ̄(Ψ(0) C_meas⁺)`, so the
-/// integral part of the shaped loop at low frequency is `(ω_I/s)·κ·I` (every direction alike,
-/// for `l ≤ m`) and takes over from the proportional part `ω_B Ψ(0) C_meas⁺` below ω_I. On a plant
-/// with a pole at or right of the imaginary axis (G(0) is no steady-state gain there, or does not
-/// exist) the fit at ω_B, `K_d = ω_B·argmin ‖Ψ(jω_B) Bn K − I‖_F`, stays.
+/// The `input_disturbance` W1 = `ω_B C_meas⁺ + (ω_I/s) Bn K_d` (docs/method.md §2): `K_d` from
+/// [`dc_integral_gain`] on a strictly stable plant with a well-conditioned G(0), otherwise the fit
+/// at ω_B, `K_d = ω_B·argmin ‖Ψ(jω_B) Bn K − I‖_F` (`loopshape::input_disturbance_weight`).
 fn input_disturbance_weight(
     plant: &Plant,
     params: &LoopShapingParams<'_>,
@@ -129,7 +126,10 @@ fn input_disturbance_weight(
 
 /// `K_d = (ω_B/ω_I) G(0)⁺`, `G(0) = C_meas (−An)⁻¹ Bn`, for a strictly stable plant, so that the
 /// integral part of the shaped loop is `(ω_I/s) G(0) K_d = (ω_B/s)·I` at low frequency (for
-/// `l ≤ m`; the least-squares fit for `l > m`); `None` otherwise (docs/method.md §2).
+/// `l ≤ m`; the least-squares fit for `l > m`). `None` when An has an eigenvalue with `Re ≥ 0`
+/// (G(0) is no steady-state gain, or does not exist) or G(0) is ill-conditioned
+/// (`σ_min/σ_max < 1e-8` over its `min(l, m)` singular values: G(0)⁺ would be huge)
+/// (docs/method.md §2).
 pub fn dc_integral_gain(
     plant: &Plant,
     omega_b: f64,
@@ -148,8 +148,9 @@ pub fn dc_integral_gain(
     let g0 = &plant.c_meas * x; // G(0) = C (−A)⁻¹ B
     let svd = lti::svd(&g0, true, true)?;
     let smax = svd.singular_values.max();
+    let smin = svd.singular_values.min();
     let scale = omega_b / omega_i;
-    if !(smax.is_finite() && smax > 0.0 && scale.is_finite()) {
+    if !(smax.is_finite() && smax > 0.0 && smin >= 1e-8 * smax && scale.is_finite()) {
         return Ok(None);
     }
     let g0p = svd
@@ -409,14 +410,13 @@ pub fn design_kalman(
     })
 }
 
-/// How far the observer is from estimating constant disturbances exactly (docs/method.md §7): at a
-/// steady state with constant input `u` and measurement `y`, the predictor (eq. 8) settles at
+/// The observer's steady-state innovation map (docs/method.md §7): at a steady state with constant
+/// input `u` and measurement `y`, the predictor (eq. 8) settles at
 /// `ξ = (I − A + L C)⁻¹ (B u + L y)` with the innovation `e = E_y y − E_u u`,
-/// `E_y = I − C (I − A + L C)⁻¹ L`, `E_u = C (I − A + L C)⁻¹ B`. Returns `σ̄([E_y, E_u])`: zero
-/// when every constant input or output disturbance is explained by the disturbance states
-/// (`e → 0`, so the MPC, which predicts with them, ends offset-free); `None` if `I − A + L C` is
-/// singular (an observer pole at z = 1, which the tuning refuses anyway).
-pub fn steady_state_innovation_gain(observer: &DiscreteObserver) -> Option<f64> {
+/// `E_y = I − C (I − A + L C)⁻¹ L`, `E_u = C (I − A + L C)⁻¹ B`. Returns `[E_y, −E_u]` (l×(l+m)):
+/// zero when every constant input or output disturbance is explained by the disturbance states.
+/// `None` if `I − A + L C` is singular (an observer pole at z = 1, which the tuning refuses).
+pub fn steady_state_innovation(observer: &DiscreteObserver) -> Option<Mat> {
     let (a, b, c, l) = (
         observer.a_aug(),
         observer.b_aug(),
@@ -427,21 +427,36 @@ pub fn steady_state_innovation_gain(observer: &DiscreteObserver) -> Option<f64> 
     let (ny, nu) = (c.nrows(), b.ncols());
     let mut rhs = Mat::zeros(nx, ny + nu);
     rhs.columns_mut(0, ny).copy_from(&l);
-    rhs.columns_mut(ny, nu).copy_from(&b);
+    rhs.columns_mut(ny, nu).copy_from(&(-b));
     let lhs = Mat::identity(nx, nx) - &a + &l * &c;
     let sol = lhs.lu().solve(&rhs)?;
-    let mut e = &c * sol;
-    {
-        let mut ey = e.columns_mut(0, ny);
-        ey.neg_mut();
-        for i in 0..ny {
-            ey[(i, i)] += 1.0;
-        }
+    let mut e = -(&c * sol);
+    for i in 0..ny {
+        e[(i, i)] += 1.0;
     }
-    if !e.iter().all(|v| v.is_finite()) {
-        return None;
-    }
-    lti::svd(&e, false, false)
+    e.iter().all(|v| v.is_finite()).then_some(e)
+}
+
+/// `σ̄([T E_y T⁺, −T E_u])` with `T = C_control C_meas⁺` ([`steady_state_innovation`]): the
+/// steady-state error on the controlled outputs left by a constant input disturbance or a constant
+/// disturbance on the controlled outputs (`y += T⁺ d_z`). The MPC drives the model's z to the
+/// reference; the true z differs by `T e` (docs/method.md §7). Zero for an offset-free design. When
+/// z is no combination of the measured outputs, `T = I` (all of e).
+pub fn steady_state_offset_gain(observer: &DiscreteObserver, c_control: &Mat) -> Option<f64> {
+    let e = steady_state_innovation(observer)?;
+    let l = observer.c_meas.nrows();
+    let m = e.ncols() - l;
+    let t = crate::mpc::output_combination(&observer.c_meas, c_control)
+        .unwrap_or_else(|_| Mat::identity(l, l));
+    let tp = lti::svd(&t, true, true)
+        .ok()?
+        .pseudo_inverse(1e-12 * t.amax().max(f64::MIN_POSITIVE))
+        .ok()?;
+    let p = t.nrows();
+    let mut te = Mat::zeros(p, p + m);
+    te.columns_mut(0, p).copy_from(&(&t * e.columns(0, l) * tp));
+    te.columns_mut(p, m).copy_from(&(&t * e.columns(l, m)));
+    lti::svd(&te, false, false)
         .ok()
         .map(|s| s.singular_values.max())
 }

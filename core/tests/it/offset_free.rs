@@ -507,3 +507,67 @@ fn regulator_rejects_input_disturbances_through_the_target() {
         }
     }
 }
+
+/// The warning follows the design on the plant: on the quadrotor `input_disturbance` is
+/// offset-free and `inverse` (integrators along `An C_meas⁺`, not where the inputs enter) is not.
+#[test]
+fn quadrotor_warns_for_inverse_only() {
+    let plant = ltrmpc::quadrotor::plant();
+    for (preset, warns) in [
+        (WeightPreset::InputDisturbance, false),
+        (WeightPreset::Inverse, true),
+        (WeightPreset::Static, true),
+    ] {
+        let ctrl = tuning::tune_without_sweep(&plant, &ltrmpc::quadrotor::spec(preset))
+            .expect("quadrotor tunes");
+        let gain = tuning::observer::steady_state_offset_gain(&ctrl.observer, &plant.c_control);
+        println!("quadrotor {preset:?}: steady-state offset gain {gain:?}");
+        assert_eq!(
+            not_offset_free(&ctrl.diagnostics.warnings),
+            warns,
+            "{preset:?}: {:?}",
+            ctrl.diagnostics.warnings
+        );
+    }
+}
+
+/// The rescaled regulator with a target (scheduled B, docs/method.md §9) is the regulator built
+/// from the scaled model: same `F_x`, same first-move gains (the target of a square plant is
+/// unique, so `u_s → D⁻¹ u_s` is that model's target).
+#[test]
+fn rescaled_target_equals_the_target_of_the_scaled_model() {
+    use ltrmpc::mpc::{PredictionModel, RegulatorQp, RegulatorWeights};
+    let a = Mat::from_row_slice(2, 2, &[0.9, 0.05, 0.0, 0.95]);
+    let b = Mat::from_row_slice(2, 2, &[0.1, 0.0, 0.02, 0.08]);
+    let x = Mat::from_row_slice(2, 2, &[0.1, 0.0, 0.0, 0.08]);
+    let ad = Mat::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 0.9]);
+    let c = Mat::identity(2, 2);
+    let c_dk = Mat::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]);
+    let model = PredictionModel::new(a, b.clone(), x, ad, c.clone(), c.clone())
+        .and_then(|m| m.with_measured_disturbance(&c_dk))
+        .expect("model")
+        .with_steady_state_target(true);
+    let w = RegulatorWeights::paper(&model, 1e-2, Mat::identity(2, 2)).expect("weights");
+    let qp = RegulatorQp::new(&model, &w, 8).expect("regulator");
+    let t = qp.target().expect("a target");
+    assert!(t.residual < 1e-12, "square plant: exact target");
+    let d = [0.7, 1.3];
+    let rescaled = qp.scaled(&d).expect("scaled").expect("accurate factor");
+    let mut bd = b.clone();
+    for (j, f) in d.iter().enumerate() {
+        bd.column_mut(j).scale_mut(*f);
+    }
+    let direct = RegulatorQp::new(&model.with_input_matrix(bd).expect("B D"), &w, 8).expect("qp");
+    let rel = |p: &Mat, q: &Mat| (p - q).amax() / q.amax();
+    assert!(
+        rel(rescaled.f_x(), direct.f_x()) < 1e-12,
+        "F_x {:e}",
+        rel(rescaled.f_x(), direct.f_x())
+    );
+    let (g1, g2) = (rescaled.gains().g_x(), direct.gains().g_x());
+    assert!(rel(g1, g2) < 1e-9, "G_x {:e}", rel(g1, g2));
+    // the target makes the x_d gains differ from the paper's regulator (the check can fail)
+    let paper =
+        RegulatorQp::new(&model.clone().with_steady_state_target(false), &w, 8).expect("qp");
+    assert!(rel(qp.gains().g_x(), paper.gains().g_x()) > 1e-3);
+}
