@@ -59,13 +59,7 @@ pub fn design_j(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<LoopSha
         WeightPreset::Inverse => {
             loopshape::inverse_weight(&plant.a, &plant.c_meas, params.bandwidth)?
         }
-        WeightPreset::InputDisturbance => loopshape::input_disturbance_weight(
-            &plant.a,
-            &plant.b,
-            &plant.c_meas,
-            params.bandwidth,
-            params.integral_bandwidth,
-        )?,
+        WeightPreset::InputDisturbance => input_disturbance_weight(plant, params)?,
         WeightPreset::Static => loopshape::static_weight(&plant.c_meas, params.bandwidth)?,
         WeightPreset::Custom => custom_w1(plant, params)?,
     };
@@ -102,6 +96,61 @@ pub fn design_j(plant: &Plant, params: &LoopShapingParams<'_>) -> Result<LoopSha
         shaped_plant: gs,
         synthesis,
     })
+}
+
+/// The `input_disturbance` W1 = `ω_B C_meas⁺ + (ω_I/s) Bn K_d` (docs/method.md §2): `K_d` from
+/// [`dc_integral_gain`] on a strictly stable plant with a well-conditioned G(0), otherwise the fit
+/// at ω_B, `K_d = ω_B·argmin ‖Ψ(jω_B) Bn K − I‖_F` (`loopshape::input_disturbance_weight`).
+fn input_disturbance_weight(
+    plant: &Plant,
+    params: &LoopShapingParams<'_>,
+) -> Result<StateSpace, TuningError> {
+    let mut w1 = loopshape::input_disturbance_weight(
+        &plant.a,
+        &plant.b,
+        &plant.c_meas,
+        params.bandwidth,
+        params.integral_bandwidth,
+    )?;
+    if let Some(k_d) = dc_integral_gain(plant, params.bandwidth, params.integral_bandwidth)? {
+        w1.b = k_d;
+    }
+    Ok(w1)
+}
+
+/// `K_d = (ω_B/ω_I) G(0)⁺`, `G(0) = C_meas (−An)⁻¹ Bn`, for a strictly stable plant, so that the
+/// integral part of the shaped loop is `(ω_I/s) G(0) K_d = (ω_B/s)·I` at low frequency (for
+/// `l ≤ m`; the least-squares fit for `l > m`). `None` when An has an eigenvalue with `Re ≥ 0`
+/// (G(0) is no steady-state gain, or does not exist) or G(0) is ill-conditioned
+/// (`σ_min/σ_max < 1e-8` over its `min(l, m)` singular values: G(0)⁺ would be huge)
+/// (docs/method.md §2).
+pub fn dc_integral_gain(
+    plant: &Plant,
+    omega_b: f64,
+    omega_i: f64,
+) -> Result<Option<Mat>, TuningError> {
+    let a = &plant.a;
+    let stable = lti::eigenvalues(a)
+        .iter()
+        .all(|p| p.re < -1e-9 * (1.0 + p.norm()));
+    if !stable {
+        return Ok(None);
+    }
+    let Some(x) = (-a).clone().lu().solve(&plant.b) else {
+        return Ok(None);
+    };
+    let g0 = &plant.c_meas * x; // G(0) = C (−A)⁻¹ B
+    let svd = lti::svd(&g0, true, true)?;
+    let smax = svd.singular_values.max();
+    let smin = svd.singular_values.min();
+    let scale = omega_b / omega_i;
+    if !(smax.is_finite() && smax > 0.0 && smin >= 1e-8 * smax && scale.is_finite()) {
+        return Ok(None);
+    }
+    let g0p = svd
+        .pseudo_inverse(1e-12 * smax)
+        .map_err(|e| TuningError::Numerical(format!("G(0)⁺: {e}")))?;
+    Ok(Some(g0p * scale))
 }
 
 fn check_weight(w: &StateSpace, rows: usize, cols: usize, field: &str) -> Result<(), TuningError> {
@@ -451,4 +500,55 @@ pub fn design_kalman(
         l_dk: l_aug.view((n, 0), (d, l)).into_owned(),
         filter_gain: m_gain,
     })
+}
+
+/// The observer's steady-state innovation map (docs/method.md §7): at a steady state with constant
+/// input `u` and measurement `y`, the predictor (eq. 8) settles at
+/// `ξ = (I − A + L C)⁻¹ (B u + L y)` with the innovation `e = E_y y − E_u u`,
+/// `E_y = I − C (I − A + L C)⁻¹ L`, `E_u = C (I − A + L C)⁻¹ B`. Returns `[E_y, −E_u]` (l×(l+m)):
+/// zero when every constant input or output disturbance is explained by the disturbance states.
+/// `None` if `I − A + L C` is singular (an observer pole at z = 1, which the tuning refuses).
+pub fn steady_state_innovation(observer: &DiscreteObserver) -> Option<Mat> {
+    let (a, b, c, l) = (
+        observer.a_aug(),
+        observer.b_aug(),
+        observer.c_aug(),
+        observer.l_aug(),
+    );
+    let nx = a.nrows();
+    let (ny, nu) = (c.nrows(), b.ncols());
+    let mut rhs = Mat::zeros(nx, ny + nu);
+    rhs.columns_mut(0, ny).copy_from(&l);
+    rhs.columns_mut(ny, nu).copy_from(&(-b));
+    let lhs = Mat::identity(nx, nx) - &a + &l * &c;
+    let sol = lhs.lu().solve(&rhs)?;
+    let mut e = -(&c * sol);
+    for i in 0..ny {
+        e[(i, i)] += 1.0;
+    }
+    e.iter().all(|v| v.is_finite()).then_some(e)
+}
+
+/// `σ̄([T E_y T⁺, −T E_u])` with `T = C_control C_meas⁺` ([`steady_state_innovation`]): the
+/// steady-state error on the controlled outputs left by a constant input disturbance or a constant
+/// disturbance on the controlled outputs (`y += T⁺ d_z`). The MPC drives the model's z to the
+/// reference; the true z differs by `T e` (docs/method.md §7). Zero for an offset-free design. When
+/// z is no combination of the measured outputs, `T = I` (all of e).
+pub fn steady_state_offset_gain(observer: &DiscreteObserver, c_control: &Mat) -> Option<f64> {
+    let e = steady_state_innovation(observer)?;
+    let l = observer.c_meas.nrows();
+    let m = e.ncols() - l;
+    let t = crate::mpc::output_combination(&observer.c_meas, c_control)
+        .unwrap_or_else(|_| Mat::identity(l, l));
+    let tp = lti::svd(&t, true, true)
+        .ok()?
+        .pseudo_inverse(1e-12 * t.amax().max(f64::MIN_POSITIVE))
+        .ok()?;
+    let p = t.nrows();
+    let mut te = Mat::zeros(p, p + m);
+    te.columns_mut(0, p).copy_from(&(&t * e.columns(0, l) * tp));
+    te.columns_mut(p, m).copy_from(&(&t * e.columns(l, m)));
+    lti::svd(&te, false, false)
+        .ok()
+        .map(|s| s.singular_values.max())
 }

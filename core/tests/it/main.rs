@@ -18,6 +18,7 @@ mod ltr_metrics;
 mod mpc_alloc;
 mod mpc_fixtures;
 mod mpc_properties;
+mod offset_free;
 mod qp_alloc;
 mod qp_closed_loop;
 mod qp_data;
