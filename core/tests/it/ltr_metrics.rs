@@ -52,10 +52,11 @@ fn square_spec(rho: f64) -> TuningSpec {
 const AT_BOUND: &str = "at its structural bound";
 
 /// In discrete time the cheap-control gain is analytic in ρ at ρ = 0 (det(C B) ≠ 0), so both errors
-/// are O(ρ), not O(√ρ) as in continuous-time LTR: a decade of ρ is a decade of error. Measured per
-/// decade: e_LTR 10.04, 9.95, 9.995, 9.9995 over ρ = 1e-2 … 1e-6; the loop error only once its
-/// first-order term dominates, 9.84, 9.98, 9.98 over ρ = 1e-5 … 1e-8 (above, it first rises:
-/// 6.28, 10.2, 7.32, 1.70 for ρ = 1e-1 … 1e-4). A 5 % band holds these and rules out √ρ (3.16).
+/// are O(ρ), not O(√ρ) as in continuous-time LTR: once the first-order term dominates, a decade of ρ
+/// is a decade of error. Measured per decade (`input_disturbance` with its DC integral gain, the
+/// regulator with its steady-state target): e_LTR 7.54, 6.93, 9.14, 9.85, 9.98, 9.998 and the loop
+/// error 1.69, 4.48, 8.70, 9.85, 9.98, 9.998 over ρ = 1e-2 … 1e-8. A 5 % band over ρ = 1e-5 … 1e-8
+/// holds both and rules out √ρ (3.16).
 #[test]
 fn square_plant_errors_fall_in_proportion_to_rho() {
     let errors = |k: i32| {
@@ -76,7 +77,7 @@ fn square_plant_errors_fall_in_proportion_to_rho() {
     for (k, w) in e.windows(2).enumerate() {
         let rho = 10f64.powi(-(k as i32 + 2));
         let ratio_ltr = w[0].0 / w[1].0;
-        if rho >= 1e-6 * 1.01 {
+        if rho <= 1e-5 * 1.01 {
             assert!(
                 (ratio_ltr - 10.0).abs() <= 0.5,
                 "e_LTR {:.3e} → {:.3e} from ρ = {rho:e}: ratio {ratio_ltr}",
