@@ -12,13 +12,16 @@
 //! any other.
 //!
 //! Files: `closed_loop` (one run of the loop through a session), `tracking`, `limits` (a run
-//! against the controller's rate and output limits), `prediction`, `ltr`;
+//! against the controller's rate and output limits), `prediction`, `ltr`, `seeds` (the reruns
+//! over noise seeds and their summary), `stats` (mean and 95 % t-interval over the seeds);
 //! this module holds the shared errors, progress and request checks.
 
 mod closed_loop;
 mod limits;
 mod ltr;
 mod prediction;
+mod seeds;
+mod stats;
 mod tracking;
 
 use crate::error::FieldError;
@@ -34,6 +37,11 @@ pub use prediction::{
     kalman_covariances, prediction, DesignPrediction, ObserverDesign, PredictionParams,
     PredictionReport, PredictionTrace,
 };
+pub use seeds::{
+    consecutive_seeds, DesignSeeds, PredictionSeeds, RunSeeds, TrackingSeeds, MAX_SEEDS,
+    PREDICTION_BASELINE,
+};
+pub use stats::{t975, SeedInterval};
 pub use tracking::{
     tracking, InputMetrics, MoveMetrics, OutputMetrics, SolverRun, StatusCounts, TimeStats,
     TrackingParams, TrackingReport,

@@ -15,6 +15,7 @@ use crate::tuning::{
     TuningError, TuningSpec, WeightPreset,
 };
 
+use super::seeds::PredictionSeeds;
 use super::{
     check_compatible, invalid, per_channel, report, solver_name, steps_for, Progress, StudyError,
     PROGRESS_EVERY_MAX,
@@ -86,11 +87,14 @@ pub struct PredictionParams {
     pub schedule_input_gain: bool,
     /// Number of example prediction traces per design (evenly spread over the scored instants).
     pub traces: usize,
+    /// Noise seeds to rerun the study with (docs/method.md §15); empty = the true plant's own
+    /// seed, once. At most [`super::MAX_SEEDS`], all different.
+    pub seeds: Vec<u64>,
 }
 
 impl PredictionParams {
     /// All designs, driven by the `input_disturbance` controller, horizons 0.6/1.5/3 s, 5 s warm-up,
-    /// τ_d = 1 s, scheduled input gain, 4 traces.
+    /// τ_d = 1 s, scheduled input gain, 4 traces, the true plant's own seed.
     pub fn new(truth: TruePlant, reference: ReferenceSpec) -> Self {
         Self {
             truth,
@@ -103,6 +107,7 @@ impl PredictionParams {
             kalman_disturbance_time: 1.0,
             schedule_input_gain: true,
             traces: 4,
+            seeds: Vec::new(),
         }
     }
 }
@@ -161,6 +166,10 @@ pub struct PredictionReport {
     pub measured: Vec<Vec<f64>>,
     /// Sample times, s.
     pub time: Vec<f64>,
+    /// The figures over the seeds, when the study ran more than one (the rest of the report is
+    /// the first seed's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seeds: Option<PredictionSeeds>,
 }
 
 /// The spec of `design` derived from `base` (loop-shaping parameters taken from `base.observer`
@@ -293,12 +302,61 @@ fn tune_design(
 /// predict the measured outputs `h` samples ahead with the design's own `A_aug, B_aug, C_aug` from
 /// the filtered estimate `x̂(k|k)` and the known future inputs; compare with the noise-free true
 /// outputs. Designs that do not tune on the plant are reported as skipped.
+///
+/// With several `seeds` the driving loop and the designs rerun on the noise of each (the tuning is
+/// done once) and the report is the first seed's with the `seeds` section (see [`super::seeds`]).
 pub fn prediction(
     plant: &Plant,
     spec: &TuningSpec,
     params: &PredictionParams,
     progress: Progress<'_>,
 ) -> Result<PredictionReport, StudyError> {
+    let seeds = super::seeds::resolve(&params.seeds, params.truth.seed)?;
+    let setup = setup(plant, spec, params, progress)?;
+    let n = seeds.len();
+    let mut reps = Vec::with_capacity(n);
+    for (i, &seed) in seeds.iter().enumerate() {
+        let truth = TruePlant {
+            seed,
+            ..params.truth.clone()
+        };
+        let suffix = if n > 1 {
+            format!(" (seed {}/{n})", i + 1)
+        } else {
+            String::new()
+        };
+        let sub = |f: f64, stage: &str| {
+            progress(
+                0.1 + 0.9 * (i as f64 + (f - 0.1) / 0.9) / n as f64,
+                &format!("{stage}{suffix}"),
+            )
+        };
+        reps.push(run_seed(plant, spec, params, &setup, &truth, &sub)?);
+    }
+    let summary = (n > 1).then(|| super::seeds::prediction_seeds(&seeds, &reps));
+    let mut first = reps.swap_remove(0);
+    first.seeds = summary;
+    report(progress, 1.0, "prediction: done")?;
+    Ok(first)
+}
+
+/// What every seed of a prediction study shares: the checked request, the tuned driver and designs.
+struct Setup {
+    horizon_steps: Vec<usize>,
+    h_max: usize,
+    driver: Arc<TunedController>,
+    reference: Reference,
+    steps: usize,
+    warm: usize,
+    tuned: Vec<Result<TunedController, String>>,
+}
+
+fn setup(
+    plant: &Plant,
+    spec: &TuningSpec,
+    params: &PredictionParams,
+    progress: Progress<'_>,
+) -> Result<Setup, StudyError> {
     let ts = spec.sample_time;
     if !(ts.is_finite() && ts > 0.0) {
         return Err(invalid("spec.sample_time", "must be finite and > 0"));
@@ -385,13 +443,44 @@ pub fn prediction(
             Err(e) => return Err(e),
         }
     }
+    Ok(Setup {
+        horizon_steps,
+        h_max,
+        driver,
+        reference,
+        steps,
+        warm,
+        tuned,
+    })
+}
+
+/// One seed of the prediction study: the driving loop on `truth` and every design on its data.
+fn run_seed(
+    plant: &Plant,
+    spec: &TuningSpec,
+    params: &PredictionParams,
+    setup: &Setup,
+    truth: &TruePlant,
+    progress: Progress<'_>,
+) -> Result<PredictionReport, StudyError> {
+    let ts = spec.sample_time;
+    let Setup {
+        horizon_steps,
+        h_max,
+        driver,
+        reference,
+        steps,
+        warm,
+        tuned,
+    } = setup;
+    let (h_max, steps, warm) = (*h_max, *steps, *warm);
     let prep = Arc::new(
-        Prepared::new(Arc::clone(&driver))
+        Prepared::new(Arc::clone(driver))
             .map_err(|e| StudyError::Numerical(format!("preparing the driver: {e}")))?,
     );
     let mut sess = Session::open(prep, SolverKind::UnconstrainedLs, &[], &[])
         .map_err(|e| StudyError::Numerical(format!("opening the driving session: {e}")))?;
-    let mut sim = Simulator::new(&params.truth, ts)?;
+    let mut sim = Simulator::new(truth, ts)?;
     // The driving loop (as `run_loop`, keeping the noisy measurements the observers are fed).
     let horizon = driver.spec.horizon;
     let mut y_meas = Vec::with_capacity(steps);
@@ -475,7 +564,7 @@ pub fn prediction(
             Err(reason) => {
                 designs.push(DesignPrediction {
                     design: design.name().into(),
-                    skipped: Some(reason),
+                    skipped: Some(reason.clone()),
                     disturbance_states: 0,
                     position_rmse: Vec::new(),
                     output_rmse: Vec::new(),
@@ -563,10 +652,9 @@ pub fn prediction(
             traces,
         });
     }
-    report(progress, 1.0, "prediction: done")?;
     Ok(PredictionReport {
         horizons: params.horizons.clone(),
-        horizon_steps,
+        horizon_steps: horizon_steps.clone(),
         position_outputs,
         instants: scored.len(),
         driver: params.driver.name().into(),
@@ -575,5 +663,6 @@ pub fn prediction(
         driver_saturated_fraction: sat as f64 / steps as f64,
         measured: per_channel(&y_clean),
         time: (0..steps).map(|k| k as f64 * ts).collect(),
+        seeds: None,
     })
 }

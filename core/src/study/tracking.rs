@@ -14,6 +14,7 @@ use crate::tuning::{Formulation, TunedController};
 
 use super::closed_loop::run_loop;
 use super::limits::{limit_metrics, LimitMetrics, LimitTraces};
+use super::seeds::TrackingSeeds;
 use super::{
     check_compatible, invalid, per_channel, report, solver_name, steps_for, Progress, StudyError,
 };
@@ -33,10 +34,14 @@ pub struct TrackingParams {
     pub preview: bool,
     /// Settling band as a fraction of each move (0.02 = 2 %).
     pub settling_band: f64,
+    /// Noise seeds to rerun the study with (docs/method.md §15); empty = the true plant's own
+    /// seed, once. At most [`super::MAX_SEEDS`], all different.
+    pub seeds: Vec<u64>,
 }
 
 impl TrackingParams {
-    /// The given plant and reference with the unconstrained law, preview and a 2 % band.
+    /// The given plant and reference with the unconstrained law, preview, a 2 % band and the true
+    /// plant's own seed.
     pub fn new(truth: TruePlant, reference: ReferenceSpec) -> Self {
         Self {
             truth,
@@ -45,6 +50,7 @@ impl TrackingParams {
             duration: None,
             preview: true,
             settling_band: 0.02,
+            seeds: Vec::new(),
         }
     }
 }
@@ -205,6 +211,10 @@ pub struct TrackingReport {
     pub runs: Vec<SolverRun>,
     /// The controller's tuning warnings.
     pub warnings: Vec<String>,
+    /// The figures over the seeds, when the study ran more than one (the rest of the report is
+    /// the first seed's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seeds: Option<TrackingSeeds>,
 }
 
 /// The moves of one reference channel (see [`MoveMetrics`]).
@@ -305,6 +315,9 @@ fn input_metrics(cmd: &[f64], app: &[f64], lo: f64, hi: f64, ts: f64) -> InputMe
 /// The `tracking` study: the closed loop of `truth` with `ctrl` (through [`Session`]) for each
 /// requested solver, following the reference; metrics per output, input and solver, and the time
 /// series. Each run starts from the plant's `x0`, a zero estimate and the same noise seed.
+///
+/// With several `seeds` every run repeats on the noise of each, and the report is the first
+/// seed's with the `seeds` section (see [`super::seeds`]).
 pub fn tracking(
     ctrl: Arc<TunedController>,
     params: &TrackingParams,
@@ -340,14 +353,51 @@ pub fn tracking(
         ));
     }
     let steps = steps_for(params.duration, &reference, ts)?;
+    let seeds = super::seeds::resolve(&params.seeds, params.truth.seed)?;
     let prep = Arc::new(
         Prepared::new(Arc::clone(&ctrl))
             .map_err(|e| StudyError::Numerical(format!("preparing the controller: {e}")))?,
     );
+    let n = seeds.len();
+    let mut reps = Vec::with_capacity(n);
+    for (i, &seed) in seeds.iter().enumerate() {
+        let truth = TruePlant {
+            seed,
+            ..params.truth.clone()
+        };
+        let suffix = if n > 1 {
+            format!(" (seed {}/{n})", i + 1)
+        } else {
+            String::new()
+        };
+        let sub =
+            |f: f64, stage: &str| progress((i as f64 + f) / n as f64, &format!("{stage}{suffix}"));
+        reps.push(run_seed(
+            &ctrl, params, &prep, &reference, steps, &truth, &sub,
+        )?);
+    }
+    let summary = (n > 1).then(|| super::seeds::tracking_seeds(&seeds, &reps));
+    let mut first = reps.swap_remove(0);
+    first.seeds = summary;
+    report(progress, 1.0, "tracking: done")?;
+    Ok(first)
+}
+
+/// One seed of the tracking study: a run of `truth` per solver.
+fn run_seed(
+    ctrl: &Arc<TunedController>,
+    params: &TrackingParams,
+    prep: &Arc<Prepared>,
+    reference: &Reference,
+    steps: usize,
+    truth: &TruePlant,
+    progress: Progress<'_>,
+) -> Result<TrackingReport, StudyError> {
+    let ts = ctrl.spec.sample_time;
     // Open every session first so an unavailable solver is refused before any work.
     let mut sessions = Vec::with_capacity(params.solvers.len());
     for (i, &s) in params.solvers.iter().enumerate() {
-        let sess = Session::open(Arc::clone(&prep), s, &[], &[]).map_err(|e| match e {
+        let sess = Session::open(Arc::clone(prep), s, &[], &[]).map_err(|e| match e {
             SessionError::Unavailable(reason) => invalid(format!("solvers[{i}]"), reason),
             other => invalid(format!("solvers[{i}]"), other.to_string()),
         })?;
@@ -364,13 +414,13 @@ pub fn tracking(
     let mut runs = Vec::with_capacity(sessions.len());
     for (i, (mut sess, &solver)) in sessions.into_iter().zip(&params.solvers).enumerate() {
         let stage = format!("tracking: {}", solver_name(solver));
-        let mut sim = Simulator::new(&params.truth, ts)?;
+        let mut sim = Simulator::new(truth, ts)?;
         let mut cb = |f: f64| report(progress, (i as f64 + f) / nsol, &stage);
         let rec = run_loop(
             &mut sess,
             solver,
             &mut sim,
-            &reference,
+            reference,
             steps,
             params.preview,
             &mut cb,
@@ -426,7 +476,6 @@ pub fn tracking(
             limits,
         });
     }
-    report(progress, 1.0, "tracking: done")?;
     Ok(TrackingReport {
         ts,
         time: (0..steps).map(|k| k as f64 * ts).collect(),
@@ -439,5 +488,6 @@ pub fn tracking(
         settling_band: params.settling_band,
         runs,
         warnings: ctrl.diagnostics.warnings.clone(),
+        seeds: None,
     })
 }

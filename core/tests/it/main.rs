@@ -27,6 +27,7 @@ mod structure_fixtures;
 mod study_limits;
 mod study_reference;
 mod study_runs;
+mod study_seeds;
 mod study_sim;
 mod systems_fixture;
 mod tuning_ltr;
