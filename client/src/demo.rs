@@ -7,7 +7,8 @@
 //! input), tunes the same plant and weights with N = 30, rate limits (±0.15 per sample) and a soft
 //! position limit (output 0 within [−0.25, 4.25] m, weight 50) and runs the aggressive reference with it
 //! against the same two baselines, then the
-//! prediction study (paper Fig. 3) and the LTR study (ρ = 1e-1 … 1e-6), measures the per-step
+//! prediction study (paper Fig. 3) over 5 noise seeds on two true plants (the docs/quadrotor.md
+//! one, and the same with wind and noise only) and the LTR study (ρ = 1e-1 … 1e-6), measures the per-step
 //! round trip of `Control`, and writes the study files, the plots and `report.md`.
 
 use std::fmt::Write as _;
@@ -19,7 +20,7 @@ use ltrmpc_proto::v1 as pb;
 
 use crate::file::TuneFile;
 use crate::plot::Format;
-use crate::report::{self, Studies, TuningFacts};
+use crate::report::{self, PlantLabel, Studies, TuningFacts};
 use crate::{Client, ClientError};
 
 /// The example plant and spec the demo tunes.
@@ -44,6 +45,62 @@ pub const LIMITS_SOFT_WEIGHT: f64 = 50.0;
 /// N = 30 on the development machine (docs/reproduction.md); N = 30 is also the horizon of the
 /// limits fixture checked against cvxpy (`fixtures/limits_ref.json`).
 pub const LIMITS_HORIZON: u32 = 30;
+
+/// Noise seeds of each prediction study of the demo (seeds 1 … 5). Few, to keep the demo fast:
+/// each seed reruns the driving loop and every design; `core/tests/it/study_seeds.rs` runs 10.
+pub const PREDICTION_SEEDS: u32 = 5;
+
+/// The true plant of the demo's first prediction study, as the report names it: the
+/// docs/quadrotor.md true plant.
+pub const FULL_PLANT: PlantLabel<'static> = PlantLabel {
+    short: "full mismatch",
+    description: "the docs/quadrotor.md true plant: real input gains ×0.85 (u_θ) and ×1.1 (u_ψ) \
+                  against the controller's table, 5 % cross-coupling, wind d = (0.03, −0.03), \
+                  measurement noise σ = 0.02 m on positions and 0.05 m/s on velocities, actuator \
+                  bounds ±1.",
+};
+
+/// The true plant of the demo's second prediction study: the same without gain mismatch or
+/// coupling (the earlier prototype's true plant).
+pub const WIND_NOISE_PLANT: PlantLabel<'static> = PlantLabel {
+    short: "wind + noise",
+    description: "the docs/quadrotor.md true plant with wind and noise only: the controller's own \
+                  input gains (factors 1, no cross-coupling), wind d = (0.03, −0.03), measurement \
+                  noise σ = 0.02 m on positions and 0.05 m/s on velocities, actuator bounds ±1.",
+};
+
+/// The wind + noise true plant ([`WIND_NOISE_PLANT`]) as a request field.
+pub fn wind_noise_truth() -> pb::TruePlant {
+    let t = ltrmpc::sim::quadrotor_truth();
+    let m = |a: &ltrmpc::lti::Mat| pb::Matrix {
+        rows: a.nrows() as u32,
+        cols: a.ncols() as u32,
+        data: a.transpose().as_slice().to_vec(),
+    };
+    pb::TruePlant {
+        nominal: false,
+        a: Some(m(&t.a)),
+        b: Some(m(&t.b)),
+        coupling: None,
+        c_meas: Some(m(&t.c_meas)),
+        c_control: Some(m(&t.c_control)),
+        input_gain: t
+            .input_gain
+            .iter()
+            .map(|g| pb::InputGainTable {
+                abs_input: g.abs_input.clone(),
+                relative_gain: g.relative_gain.clone(),
+            })
+            .collect(),
+        gain_factor: vec![1.0; t.ninputs()],
+        disturbance: t.disturbance.clone(),
+        lower: t.lower.clone(),
+        upper: t.upper.clone(),
+        noise_std: t.noise_std.clone(),
+        seed: t.seed,
+        x0: Vec::new(),
+    }
+}
 
 /// Steps of the `Control` round-trip measurement, per solver.
 pub const ROUND_TRIP_STEPS: usize = 400;
@@ -262,6 +319,7 @@ fn tracking_request(id: &str, aggressive: bool, duration: Option<f64>) -> pb::St
             duration,
             preview: Some(true),
             settling_band: None,
+            ..Default::default()
         })),
     }
 }
@@ -394,7 +452,9 @@ fn demo_section(
          noise, actuator saturating at ±1), the aggressive reference again with the same plant \
          and weights tuned with N = {LIMITS_HORIZON}, rate limits ±{LIMITS_RATE} per sample and a \
          soft limit [{}, {}] m (weight {LIMITS_SOFT_WEIGHT}) on output 0 (controller \
-         `{}`), the prediction study on the normal reference and the LTR study for ρ = {}.",
+         `{}`), the prediction study on the normal reference over {PREDICTION_SEEDS} noise seeds \
+         on two true plants (the docs/quadrotor.md one, and the same with wind and noise only) \
+         and the LTR study for ρ = {}.",
         facts.controller_id.as_deref().unwrap_or("?"),
         LIMITS_POSITION[0],
         LIMITS_POSITION[1],
@@ -515,16 +575,42 @@ async fn run_through(
         "tracking, aggressive reference, rate and soft position limits".to_string(),
         t,
     ));
-    let prediction_req = pb::StudyRequest {
+    let prediction_req = |truth: Option<pb::TruePlant>| pb::StudyRequest {
         controller_id: id.clone(),
         kind: Some(pb::study_request::Kind::Prediction(pb::PredictionStudy {
+            truth,
             duration: opts.duration,
+            seed_count: PREDICTION_SEEDS,
             ..Default::default()
         })),
     };
-    let (prediction, t): (PredictionReport, f64) =
-        study(&mut client, prediction_req, "prediction", opts, &mut files).await?;
-    times.push(("prediction".to_string(), t));
+    let (prediction, t): (PredictionReport, f64) = study(
+        &mut client,
+        prediction_req(None),
+        "prediction",
+        opts,
+        &mut files,
+    )
+    .await?;
+    times.push((
+        format!("prediction, {}, {PREDICTION_SEEDS} seeds", FULL_PLANT.short),
+        t,
+    ));
+    let (prediction_wind, t): (PredictionReport, f64) = study(
+        &mut client,
+        prediction_req(Some(wind_noise_truth())),
+        "prediction_wind_noise",
+        opts,
+        &mut files,
+    )
+    .await?;
+    times.push((
+        format!(
+            "prediction, {}, {PREDICTION_SEEDS} seeds",
+            WIND_NOISE_PLANT.short
+        ),
+        t,
+    ));
     let ltr_req = pb::StudyRequest {
         controller_id: id.clone(),
         kind: Some(pb::study_request::Kind::Ltr(pb::LtrStudy {
@@ -547,6 +633,8 @@ async fn run_through(
         tracking_aggressive: Some(&aggressive),
         tracking_limits: Some(&limits),
         prediction: Some(&prediction),
+        prediction_plant: Some(FULL_PLANT),
+        prediction_other: Some((WIND_NOISE_PLANT, &prediction_wind)),
         ltr: Some(&ltr),
     };
     let (report_path, plots) = report::write_report(&studies, &facts, &opts.out, opts.format)?;

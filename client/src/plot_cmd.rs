@@ -115,6 +115,9 @@ pub struct Loaded {
     pub tracking_limits: Option<(PathBuf, TrackingReport)>,
     /// Prediction.
     pub prediction: Option<(PathBuf, PredictionReport)>,
+    /// Prediction on the wind + noise true plant (a file named `*wind_noise*`, as the demo
+    /// writes it).
+    pub prediction_wind_noise: Option<(PathBuf, PredictionReport)>,
     /// LTR.
     pub ltr: Option<(PathBuf, LtrReport)>,
 }
@@ -153,7 +156,21 @@ impl Loaded {
                         put(&mut l.tracking_normal, f, "normal tracking", r)?;
                     }
                 }
-                StudyFile::Prediction(r) => put(&mut l.prediction, f, "prediction", r)?,
+                StudyFile::Prediction(r) => {
+                    let wind_noise = f
+                        .file_name()
+                        .is_some_and(|n| n.to_string_lossy().contains("wind_noise"));
+                    if wind_noise {
+                        put(
+                            &mut l.prediction_wind_noise,
+                            f,
+                            "wind + noise prediction",
+                            r,
+                        )?;
+                    } else {
+                        put(&mut l.prediction, f, "prediction", r)?;
+                    }
+                }
                 StudyFile::Ltr(r) => put(&mut l.ltr, f, "ltr", r)?,
             }
         }
@@ -167,6 +184,11 @@ impl Loaded {
             tracking_aggressive: self.tracking_aggressive.as_ref().map(|x| &x.1),
             tracking_limits: self.tracking_limits.as_ref().map(|x| &x.1),
             prediction: self.prediction.as_ref().map(|x| &x.1),
+            prediction_plant: None,
+            prediction_other: self
+                .prediction_wind_noise
+                .as_ref()
+                .map(|x| (crate::demo::WIND_NOISE_PLANT, &x.1)),
             ltr: self.ltr.as_ref().map(|x| &x.1),
         }
     }

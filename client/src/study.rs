@@ -81,6 +81,10 @@ pub struct PlantArgs {
     /// Simulated duration, s (default: the reference's).
     #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
+    /// Rerun the study with the true plant's noise from this many seeds (its own seed and the
+    /// next ones) and report each figure's mean and 95 % interval (default: one run).
+    #[arg(long, default_value_t = 0)]
+    pub seeds: u32,
     /// Output file (default: ./ltrmpc-out/<kind>.json).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -204,6 +208,8 @@ impl StudyCommand {
                     duration: plant.duration,
                     preview: Some(!hold),
                     settling_band: *settling_band,
+                    seed_count: plant.seeds,
+                    seeds: Vec::new(),
                 })),
             },
             StudyCommand::Prediction {
@@ -226,6 +232,8 @@ impl StudyCommand {
                     kalman_disturbance_time: None,
                     schedule_input_gain: None,
                     traces: *traces,
+                    seed_count: plant.seeds,
+                    seeds: Vec::new(),
                 })),
             },
             StudyCommand::Ltr {

@@ -26,7 +26,8 @@ use plotters::prelude::*;
 pub use limits::{has_slack, increments, tracking_rates, tracking_slack};
 pub use ltr::{ltr_error, ltr_loops};
 pub use prediction::{
-    is_kalman, prediction_rmse, prediction_traces, prediction_traces_of, trace_designs,
+    is_kalman, prediction_rmse, prediction_rmse_on, prediction_traces, prediction_traces_of,
+    trace_designs,
 };
 pub use style::time_label;
 pub use tracking::{solve_time_histogram, tracking_inputs, tracking_outputs, tracking_xy};

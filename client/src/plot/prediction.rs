@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use ltrmpc::study::PredictionReport;
+use ltrmpc::study::{DesignPrediction, PredictionReport};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -17,22 +17,52 @@ pub fn is_kalman(design: &str) -> bool {
     design.starts_with("kalman")
 }
 
-struct PredictionRmse<'a>(&'a PredictionReport);
+struct PredictionRmse<'a>(&'a PredictionReport, Option<&'a str>);
+
+/// The bar of each design and horizon, m: the mean over the seeds when the report has them (with
+/// the 95 % interval), else the single run's RMSE.
+fn bars(r: &PredictionReport, design: &DesignPrediction) -> Vec<(f64, Option<(f64, f64)>)> {
+    let over_seeds = r
+        .seeds
+        .as_ref()
+        .and_then(|s| s.designs.iter().find(|d| d.design == design.design))
+        .filter(|d| d.position_rmse.len() == design.position_rmse.len());
+    match over_seeds {
+        Some(d) => d
+            .position_rmse
+            .iter()
+            .map(|iv| (iv.mean, Some((iv.low, iv.high))))
+            .collect(),
+        None => design.position_rmse.iter().map(|&v| (v, None)).collect(),
+    }
+}
 
 impl Figure for PredictionRmse<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
         let r = self.0;
-        let area = titled(
-            root,
-            "Open-loop prediction: position RMSE per observer design and horizon",
-        )?;
+        let seeds = r.seeds.as_ref().map_or(1, |s| s.seeds.len());
+        let mut title = if seeds > 1 {
+            format!(
+                "Open-loop prediction: position RMSE per design and horizon, mean over {seeds} \
+                 seeds with its 95 % interval"
+            )
+        } else {
+            "Open-loop prediction: position RMSE per observer design and horizon".to_string()
+        };
+        if let Some(plant) = self.1 {
+            title = format!("{title} ({plant})");
+        }
+        let area = titled(root, &title)?;
         let designs: Vec<_> = r.designs.iter().filter(|d| d.skipped.is_none()).collect();
+        let values: Vec<_> = designs.iter().map(|d| bars(r, d)).collect();
         let nh = r.horizons.len();
-        let top = designs
+        let top = values
             .iter()
-            .flat_map(|d| d.position_rmse.iter())
+            .flatten()
+            .flat_map(|(v, iv)| [Some(*v), iv.map(|i| i.1)])
+            .flatten()
             .filter(|v| v.is_finite())
-            .fold(0.0_f64, |a, &v| a.max(v * 1e3));
+            .fold(0.0_f64, |a, v| a.max(v * 1e3));
         let mut chart = ChartBuilder::on(&area)
             .margin(15)
             .x_label_area_size(50)
@@ -65,7 +95,7 @@ impl Figure for PredictionRmse<'_> {
             .map_err(de)?;
         let nd = designs.len().max(1) as f64;
         let width = 0.8 / nd;
-        for (j, d) in designs.iter().enumerate() {
+        for (j, (d, vals)) in designs.iter().zip(&values).enumerate() {
             let c = color(j);
             let style = if is_kalman(&d.design) {
                 c.mix(0.45).filled()
@@ -75,11 +105,10 @@ impl Figure for PredictionRmse<'_> {
             let x0 = |h: usize| h as f64 - 0.4 + j as f64 * width;
             chart
                 .draw_series(
-                    d.position_rmse
-                        .iter()
+                    vals.iter()
                         .enumerate()
-                        .filter(|(_, v)| v.is_finite())
-                        .map(|(h, v)| {
+                        .filter(|(_, (v, _))| v.is_finite())
+                        .map(|(h, (v, _))| {
                             Rectangle::new([(x0(h), 0.0), (x0(h) + 0.92 * width, v * 1e3)], style)
                         }),
                 )
@@ -97,16 +126,35 @@ impl Figure for PredictionRmse<'_> {
                 .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], style));
             chart
                 .draw_series(
-                    d.position_rmse
-                        .iter()
+                    vals.iter()
                         .enumerate()
-                        .filter(|(_, v)| v.is_finite())
-                        .map(|(h, v)| {
+                        .filter(|(_, (v, _))| v.is_finite())
+                        .map(|(h, (v, _))| {
                             Rectangle::new(
                                 [(x0(h), 0.0), (x0(h) + 0.92 * width, v * 1e3)],
                                 stroke(BLACK, 1),
                             )
                         }),
+                )
+                .map_err(de)?;
+            // The 95 % interval over the seeds: an error bar with whiskers.
+            let whisker = 0.2 * width;
+            chart
+                .draw_series(
+                    vals.iter()
+                        .enumerate()
+                        .filter_map(|(h, (_, iv))| iv.map(|i| (h, i)))
+                        .filter(|(_, (lo, hi))| lo.is_finite() && hi.is_finite())
+                        .flat_map(|(h, (lo, hi))| {
+                            let xc = x0(h) + 0.46 * width;
+                            let (lo, hi) = (lo.max(0.0) * 1e3, hi * 1e3);
+                            [
+                                vec![(xc, lo), (xc, hi)],
+                                vec![(xc - whisker, lo), (xc + whisker, lo)],
+                                vec![(xc - whisker, hi), (xc + whisker, hi)],
+                            ]
+                        })
+                        .map(|pts| PathElement::new(pts, stroke(BLACK, 2))),
                 )
                 .map_err(de)?;
             // The value over each bar.
@@ -116,14 +164,14 @@ impl Figure for PredictionRmse<'_> {
             ));
             chart
                 .draw_series(
-                    d.position_rmse
-                        .iter()
+                    vals.iter()
                         .enumerate()
-                        .filter(|(_, v)| v.is_finite())
-                        .map(|(h, v)| {
+                        .filter(|(_, (v, _))| v.is_finite())
+                        .map(|(h, (v, iv))| {
+                            let above = iv.map_or(*v, |i| i.1.max(*v));
                             Text::new(
                                 format!("{:.1}", v * 1e3),
-                                (x0(h) + 0.46 * width, v * 1e3 + 0.01 * top),
+                                (x0(h) + 0.46 * width, above * 1e3 + 0.01 * top),
                                 centre.clone(),
                             )
                         }),
@@ -135,9 +183,20 @@ impl Figure for PredictionRmse<'_> {
 }
 
 /// Grouped bars of the position RMSE (mm) of each (non-skipped) design at each horizon; the
-/// Kalman baselines are drawn lighter (paper Fig. 3).
+/// Kalman baselines are drawn lighter (paper Fig. 3). With seeds: the mean over the seeds with its
+/// 95 % interval as an error bar.
 pub fn prediction_rmse(
     report: &PredictionReport,
+    path: &Path,
+    format: Format,
+) -> Result<(), PlotError> {
+    prediction_rmse_on(report, None, path, format)
+}
+
+/// [`prediction_rmse`] with the true plant of the study named in the title.
+pub fn prediction_rmse_on(
+    report: &PredictionReport,
+    plant: Option<&str>,
     path: &Path,
     format: Format,
 ) -> Result<(), PlotError> {
@@ -159,7 +218,7 @@ pub fn prediction_rmse(
             ));
         }
     }
-    render(&PredictionRmse(report), path, format)
+    render(&PredictionRmse(report, plant), path, format)
 }
 
 /// The designs [`prediction_traces`] shows: the first Kalman baseline with traces

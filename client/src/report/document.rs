@@ -86,8 +86,17 @@ pub fn render_markdown(s: &Studies<'_>, facts: &TuningFacts, plots: &[PlotFile])
         None => md.push_str("No prediction study was given.\n\n"),
         Some(r) => {
             embed(&mut md, plots, "prediction_");
-            prediction_text(&mut md, r);
+            prediction_text(&mut md, r, s.prediction_plant.map(|p| p.description));
         }
+    }
+    if let Some((plant, r)) = s.prediction_other {
+        let _ = writeln!(
+            md,
+            "### The same study on another true plant: {}\n",
+            plant.short
+        );
+        embed(&mut md, plots, "other_prediction_");
+        prediction_text(&mut md, r, Some(plant.description));
     }
 
     // (b) constraints

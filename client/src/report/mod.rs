@@ -46,8 +46,22 @@ pub struct Studies<'a> {
     pub tracking_limits: Option<&'a TrackingReport>,
     /// Open-loop prediction per observer design (paper Fig. 3).
     pub prediction: Option<&'a PredictionReport>,
+    /// The true plant `prediction` ran on, as the report names it (`None`: not said).
+    pub prediction_plant: Option<PlantLabel<'a>>,
+    /// The prediction study on a second true plant with its name (the demo: wind and noise only),
+    /// reported after `prediction`.
+    pub prediction_other: Option<(PlantLabel<'a>, &'a PredictionReport)>,
     /// The ρ sweep of loop-transfer recovery.
     pub ltr: Option<&'a LtrReport>,
+}
+
+/// How the report names the true plant of a study.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlantLabel<'a> {
+    /// A few words for titles and table rows, e.g. `wind + noise`.
+    pub short: &'a str,
+    /// One sentence: what the plant has (gains, coupling, disturbance, noise).
+    pub description: &'a str,
 }
 
 /// Facts of the tuned controller quoted in the report.

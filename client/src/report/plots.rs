@@ -80,19 +80,37 @@ pub fn write_plots(
             &|p| plot::solve_time_histogram(r, &label, p, format),
         )?;
     }
-    if let Some(r) = s.prediction {
+    let predictions = s
+        .prediction
+        .map(|r| ("prediction", s.prediction_plant, r))
+        .into_iter()
+        .chain(
+            s.prediction_other
+                .map(|(p, r)| ("other_prediction", Some(p), r)),
+        );
+    for (stem, plant, r) in predictions {
+        let on = plant.map_or(String::new(), |p| format!(", true plant: {}", p.short));
+        let seeds = r.seeds.as_ref().map_or(1, |s| s.seeds.len());
+        let over = if seeds > 1 {
+            format!(", mean over {seeds} seeds with its 95 % interval")
+        } else {
+            String::new()
+        };
         run(
-            "prediction_rmse".into(),
-            "Position RMSE of the open-loop prediction per observer design and horizon (Fig. 3)"
-                .into(),
-            &|p| plot::prediction_rmse(r, p, format),
+            format!("{stem}_rmse"),
+            format!(
+                "Position RMSE of the open-loop prediction per observer design and horizon \
+                 (Fig. 3){over}{on}"
+            ),
+            &|p| plot::prediction_rmse_on(r, plant.map(|l| l.short), p, format),
         )?;
         let designs = plot::trace_designs(r);
         if !designs.is_empty() {
+            let first = if seeds > 1 { " (the first seed)" } else { "" };
             run(
-                "prediction_traces".into(),
+                format!("{stem}_traces"),
                 format!(
-                    "Example open-loop predictions against the noise-free outputs: {}",
+                    "Example open-loop predictions against the noise-free outputs{first}: {}{on}",
                     designs.join(", ")
                 ),
                 &|p| plot::prediction_traces_of(r, &designs, p, format),

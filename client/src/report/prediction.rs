@@ -52,7 +52,96 @@ pub fn prediction_findings(r: &PredictionReport) -> Vec<PredictionFinding> {
     out
 }
 
-pub(super) fn prediction_text(md: &mut String, r: &PredictionReport) {
+/// The figures over the seeds: the position RMSE per design and horizon (mm) and the advantage
+/// over the baseline, each as `mean [low, high]` of its 95 % interval.
+fn seeds_text(md: &mut String, r: &PredictionReport) {
+    let Some(s) = &r.seeds else { return };
+    let n = s.seeds.len();
+    let _ = writeln!(
+        md,
+        "Over {n} noise seeds ({}; the tables above and the traces are the first seed's): the \
+         mean position RMSE (mm) with its 95 % t-interval, mean ± t₀.₉₇₅,ₙ₋₁·s/√n{}.\n",
+        seed_list(&s.seeds),
+        match &s.baseline {
+            Some(b) => format!(
+                ", and the advantage over `{b}` (its RMSE over the design's, per seed; geometric \
+                 mean and the interval of the log-ratios; above 1: the design predicts better)"
+            ),
+            None => String::new(),
+        }
+    );
+    md.push_str("| design |");
+    for h in &r.horizons {
+        let _ = write!(md, " RMSE {h} s |");
+    }
+    if s.baseline.is_some() {
+        for h in &r.horizons {
+            let _ = write!(md, " advantage {h} s |");
+        }
+    }
+    md.push_str("\n| --- |");
+    let cols = r.horizons.len() * if s.baseline.is_some() { 2 } else { 1 };
+    md.push_str(&" --- |".repeat(cols));
+    md.push('\n');
+    for d in s.designs.iter().filter(|d| !d.position_rmse.is_empty()) {
+        let _ = write!(md, "| `{}` |", d.design);
+        for iv in &d.position_rmse {
+            let _ = write!(
+                md,
+                " {:.2} [{:.2}, {:.2}] |",
+                iv.mean * 1e3,
+                iv.low * 1e3,
+                iv.high * 1e3
+            );
+        }
+        if s.baseline.is_some() {
+            if d.advantage.is_empty() {
+                md.push_str(&" (baseline) |".repeat(r.horizons.len()));
+            }
+            for iv in &d.advantage {
+                let _ = write!(md, " {:.2}× [{:.2}, {:.2}] |", iv.mean, iv.low, iv.high);
+            }
+        }
+        md.push('\n');
+    }
+    md.push('\n');
+    for d in s.designs.iter().filter(|d| !d.advantage.is_empty()) {
+        let lows: Vec<_> = d.advantage.iter().map(|iv| iv.low).collect();
+        let highs: Vec<_> = d.advantage.iter().map(|iv| iv.high).collect();
+        let verdict = if lows.iter().all(|l| *l > 1.0) {
+            "better at every horizon, the whole interval above 1"
+        } else if highs.iter().all(|h| *h < 1.0) {
+            "worse at every horizon, the whole interval below 1"
+        } else {
+            "not better at every horizon beyond the seeds' spread (an interval reaches 1)"
+        };
+        let _ = writeln!(md, "- Over the seeds `{}` predicts {verdict}.", d.design);
+    }
+    md.push('\n');
+}
+
+/// `1, 2, …, 5` or the list.
+fn seed_list(seeds: &[u64]) -> String {
+    let consecutive = seeds.windows(2).all(|w| w[1] == w[0].wrapping_add(1));
+    if consecutive && seeds.len() > 3 {
+        format!("seeds {} … {}", seeds[0], seeds[seeds.len() - 1])
+    } else {
+        format!(
+            "seeds {}",
+            seeds
+                .iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    }
+}
+
+/// The prediction section's text; `plant` describes the true plant the study ran on.
+pub(super) fn prediction_text(md: &mut String, r: &PredictionReport, plant: Option<&str>) {
+    if let Some(p) = plant {
+        let _ = writeln!(md, "True plant of this study: {p}\n");
+    }
     let _ = writeln!(
         md,
         "Every design's observer runs on the same closed-loop data (driven by the `{}` \
@@ -137,6 +226,7 @@ pub(super) fn prediction_text(md: &mut String, r: &PredictionReport) {
         }
     }
     md.push('\n');
+    seeds_text(md, r);
     let findings = prediction_findings(r);
     if findings.is_empty() {
         md.push_str(
@@ -151,6 +241,9 @@ pub(super) fn prediction_text(md: &mut String, r: &PredictionReport) {
         if !pairs.contains(&key) {
             pairs.push(key);
         }
+    }
+    if r.seeds.is_some() {
+        md.push_str("The first seed's run, design by design:\n\n");
     }
     for (d, b) in pairs {
         let fs: Vec<_> = findings

@@ -49,11 +49,38 @@ fn summary_rows(s: &Studies<'_>) -> (Vec<&'static str>, Vec<[String; 6]>) {
             ]);
         }
     }
-    if let Some(r) = s.prediction {
+    let predictions = s
+        .prediction
+        .map(|r| (s.prediction_plant.map(|p| p.short), r))
+        .into_iter()
+        .chain(s.prediction_other.map(|(p, r)| (Some(p.short), r)));
+    for (plant, r) in predictions {
+        let study = match plant {
+            Some(p) => format!("prediction ({p})"),
+            None => "prediction".to_string(),
+        };
         for d in &r.designs {
-            let mut cells: Vec<String> = match &d.skipped {
-                Some(_) => vec!["skipped".into()],
-                None => r
+            let over_seeds = r
+                .seeds
+                .as_ref()
+                .and_then(|s| s.designs.iter().find(|x| x.design == d.design))
+                .filter(|x| x.position_rmse.len() == d.position_rmse.len());
+            let mut cells: Vec<String> = match (&d.skipped, over_seeds) {
+                (Some(_), _) => vec!["skipped".into()],
+                (None, Some(x)) => r
+                    .horizons
+                    .iter()
+                    .zip(&x.position_rmse)
+                    .map(|(h, iv)| {
+                        format!(
+                            "{h} s: {:.2} [{:.2}, {:.2}] mm",
+                            iv.mean * 1e3,
+                            iv.low * 1e3,
+                            iv.high * 1e3
+                        )
+                    })
+                    .collect(),
+                (None, None) => r
                     .horizons
                     .iter()
                     .zip(&d.position_rmse)
@@ -65,7 +92,7 @@ fn summary_rows(s: &Studies<'_>) -> (Vec<&'static str>, Vec<[String; 6]>) {
                 cells[3] = format!("… ({} horizons)", r.horizons.len());
             }
             rows.push([
-                "prediction".into(),
+                study.clone(),
                 d.design.clone(),
                 cells[0].clone(),
                 cells[1].clone(),

@@ -142,6 +142,63 @@ fn run_table(md: &mut String, r: &TrackingReport) {
     md.push('\n');
 }
 
+/// The figures over the seeds, when the study ran several: each run's RMSE and largest error per
+/// output, `mean [low, high]` of the 95 % t-interval, and the advantage over the baseline run.
+fn seeds_table(md: &mut String, r: &TrackingReport) {
+    let Some(s) = &r.seeds else { return };
+    let p = r.reference.len();
+    let base = s
+        .baseline
+        .and_then(|b| r.runs.get(b))
+        .map(|b| b.solver.as_str());
+    let _ = writeln!(
+        md,
+        "Over {} noise seeds ({}; the table above is the first seed's): mean and 95 % t-interval \
+         (mean ± t₀.₉₇₅,ₙ₋₁·s/√n){}.\n",
+        s.seeds.len(),
+        s.seeds
+            .iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(", "),
+        base.map_or(String::new(), |b| format!(
+            "; advantage = `{b}`'s RMSE over the run's, geometric mean and the interval of the \
+             log-ratios (above 1: the run tracks better)"
+        ))
+    );
+    md.push_str("| solver |");
+    for i in 0..p {
+        let _ = write!(md, " RMSE z{i} (m) | max err z{i} (m) |");
+        if base.is_some() {
+            let _ = write!(md, " RMSE advantage z{i} |");
+        }
+    }
+    let cols = p * if base.is_some() { 3 } else { 2 };
+    let _ = writeln!(md, "\n| --- |{}", " --- |".repeat(cols));
+    let iv = |v: &ltrmpc::study::SeedInterval| {
+        format!("{} [{}, {}]", num(v.mean), num(v.low), num(v.high))
+    };
+    for run in &s.runs {
+        let _ = write!(md, "| `{}` |", run.solver);
+        for i in 0..p {
+            let (Some(a), Some(b)) = (run.rmse.get(i), run.max_error.get(i)) else {
+                continue;
+            };
+            let _ = write!(md, " {} | {} |", iv(a), iv(b));
+            if base.is_some() {
+                match run.rmse_advantage.get(i) {
+                    Some(adv) => {
+                        let _ = write!(md, " {:.3}× [{:.3}, {:.3}] |", adv.mean, adv.low, adv.high);
+                    }
+                    None => md.push_str(" (baseline) |"),
+                }
+            }
+        }
+        md.push('\n');
+    }
+    md.push('\n');
+}
+
 /// How much of the naive baseline's tracking error is windup: the clipped baseline's RMSE per
 /// output against the naive one's.
 fn windup_text(md: &mut String, r: &TrackingReport) {
@@ -168,6 +225,7 @@ fn windup_text(md: &mut String, r: &TrackingReport) {
 
 pub(super) fn constraint_text(md: &mut String, r: &TrackingReport) {
     run_table(md, r);
+    seeds_table(md, r);
     constraint_comparison(md, r);
     limits_text(md, r);
 }
@@ -255,6 +313,7 @@ fn constraint_comparison(md: &mut String, r: &TrackingReport) {
 
 pub(super) fn normal_text(md: &mut String, r: &TrackingReport) {
     run_table(md, r);
+    seeds_table(md, r);
     normal_bounds(md, r);
     limits_text(md, r);
 }

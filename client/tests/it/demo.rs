@@ -136,5 +136,26 @@ async fn demo_writes_the_studies_the_plots_and_the_report() {
     assert!(excess("unconstrained_clipped") > Some(0));
     assert_eq!(excess("clarabel_qp"), Some(0));
     assert!(outcome.summary.contains("prediction"));
+    // the prediction study on both true plants, over the seeds, each named in the report
+    for (file, plant) in [
+        ("prediction.json", demo::FULL_PLANT),
+        ("prediction_wind_noise.json", demo::WIND_NOISE_PLANT),
+    ] {
+        let doc: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join(file)).expect(file)).expect("json");
+        let seeds = doc["report"]["seeds"]["seeds"].as_array().expect("seeds");
+        assert_eq!(seeds.len(), demo::PREDICTION_SEEDS as usize, "{file}");
+        let line = format!("True plant of this study: {}", plant.description);
+        assert!(md.contains(&line), "{line}");
+        assert!(outcome
+            .summary
+            .contains(&format!("prediction ({})", plant.short)));
+    }
+    assert!(out.join("other_prediction_rmse.svg").exists());
+    assert!(md.contains(&format!(
+        "Over {} noise seeds (seeds 1 … {};",
+        demo::PREDICTION_SEEDS,
+        demo::PREDICTION_SEEDS
+    )));
     let _ = std::fs::remove_dir_all(&out);
 }

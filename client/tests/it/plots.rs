@@ -131,6 +131,7 @@ fn studies(r: &Reports) -> Studies<'_> {
         tracking_limits: Some(&r.limits),
         prediction: Some(&r.prediction),
         ltr: Some(&r.ltr),
+        ..Studies::default()
     }
 }
 

@@ -31,6 +31,8 @@ pub struct Limits {
     pub max_study_traces: usize,
     /// Values of ρ of one ltr study.
     pub max_study_rhos: usize,
+    /// Noise seeds of one prediction or tracking study (each reruns the whole study).
+    pub max_study_seeds: usize,
     /// Largest study report (its JSON), bytes; checked on an estimate before the study runs and
     /// on the JSON after. The server's encoding limit is raised to fit it.
     pub max_report_bytes: usize,
@@ -60,6 +62,7 @@ impl Default for Limits {
             max_study_horizons: 16,
             max_study_traces: 16,
             max_study_rhos: 64,
+            max_study_seeds: 32,
             max_report_bytes: 48 << 20,
             max_decision_variables: 1024,
             max_qp_decision_variables: 256,

@@ -18,4 +18,5 @@ mod server_smoke;
 mod service;
 mod status_codes;
 mod study;
+mod study_seeds;
 mod transport;

@@ -101,6 +101,48 @@ fn count_limit(field: &str, got: usize, max: usize, what: &str) -> Result<(), St
     }
 }
 
+/// The seeds of a prediction or tracking study: `seed_count` consecutive seeds from the true
+/// plant's, or the explicit `seeds` (all different), at most one of the two, at most
+/// `max_study_seeds`; neither = empty (the true plant's own seed, once).
+fn seeds(
+    kind: &str,
+    count: u32,
+    list: &[u64],
+    truth: &TruePlant,
+    limits: &Limits,
+) -> Result<Vec<u64>, Status> {
+    if count > 0 && !list.is_empty() {
+        return Err(invalid(
+            &format!("{kind}.seeds"),
+            "give either seed_count or seeds, not both",
+        ));
+    }
+    let (field, n) = if count > 0 {
+        ("seed_count", count as usize)
+    } else {
+        ("seeds", list.len())
+    };
+    count_limit(
+        &format!("{kind}.{field}"),
+        n,
+        limits.max_study_seeds,
+        "seeds (each reruns the whole study)",
+    )?;
+    for (i, s) in list.iter().enumerate() {
+        if let Some(j) = list[..i].iter().position(|t| t == s) {
+            return Err(invalid(
+                &format!("{kind}.seeds[{i}]"),
+                format!("repeats seeds[{j}] ({s}): each seed must be different"),
+            ));
+        }
+    }
+    Ok(if count > 0 {
+        ltrmpc::study::consecutive_seeds(truth.seed, n)
+    } else {
+        list.to_vec()
+    })
+}
+
 /// Samples of a span of `duration` s at `ts` (`floor(d/Ts) + 1`, as the studies count), checked
 /// against the study limit.
 fn samples(field: &str, duration: f64, ts: f64, limits: &Limits) -> Result<usize, Status> {
@@ -519,6 +561,7 @@ fn tracking(
         limits,
     )?;
     let settling_band = finite_positive("tracking.settling_band", t.settling_band.unwrap_or(0.02))?;
+    let seeds = seeds("tracking", t.seed_count, &t.seeds, &truth, limits)?;
     let (p, m) = (plant.ncontrolled() as f64, plant.ninputs() as f64);
     // Per run and sample: z, both inputs, the solve time, and with rate or output limits the
     // slack and the two active-limit counts.
@@ -527,9 +570,16 @@ fn tracking(
     } else {
         0.0
     };
+    // With seeds, per run and output five figures over the seeds (each n values and 3 more).
+    let seed_figures = if seeds.len() > 1 {
+        solvers.len() as f64 * p * 5.0 * (seeds.len() as f64 + 3.0)
+    } else {
+        0.0
+    };
     report_fits(
         "tracking.duration",
-        steps as f64 * (1.0 + p + solvers.len() as f64 * (p + 2.0 * m + 1.0 + limit_traces)),
+        steps as f64 * (1.0 + p + solvers.len() as f64 * (p + 2.0 * m + 1.0 + limit_traces))
+            + seed_figures,
         limits,
         "shorten the study or compare fewer solvers",
     )?;
@@ -540,6 +590,7 @@ fn tracking(
         duration,
         preview: t.preview.unwrap_or(true),
         settling_band,
+        seeds,
     };
     Ok(StudyJob::Tracking {
         ctrl: Arc::clone(ctrl),
@@ -632,6 +683,7 @@ fn prediction(
     if let Some(s) = q.schedule_input_gain {
         params.schedule_input_gain = s;
     }
+    params.seeds = seeds("prediction", q.seed_count, &q.seeds, &params.truth, limits)?;
     if let Some(tr) = q.traces {
         count_limit(
             "prediction.traces",
@@ -663,7 +715,8 @@ fn prediction(
         "prediction.duration",
         steps as f64 * (1.0 + l)
             + nd * params.traces as f64 * (1.0 + 2.0 * l) * h_max as f64
-            + nd * params.horizons.len() as f64 * (1.0 + l),
+            + nd * params.horizons.len() as f64 * (1.0 + l)
+            + nd * params.horizons.len() as f64 * 2.0 * (params.seeds.len() as f64 + 3.0),
         limits,
         "shorten the study, or ask for fewer traces or designs",
     )?;

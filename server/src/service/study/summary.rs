@@ -10,7 +10,10 @@ use super::StudyJob;
 use crate::service::convert::invalid;
 use ltrmpc::error::FieldError;
 use ltrmpc::session::SolverKind;
-use ltrmpc::study::{self, LtrReport, PredictionReport, StudyError, TrackingReport};
+use ltrmpc::study::{
+    self, DesignSeeds, LtrReport, PredictionReport, RunSeeds, SeedInterval, StudyError,
+    TrackingReport,
+};
 
 impl StudyJob {
     /// Run the study and build its report (without `elapsed_seconds`); `max_report_bytes` bounds
@@ -88,7 +91,8 @@ fn tracking_summary(rep: &TrackingReport, solvers: &[SolverKind]) -> pb::StudyRe
         .runs
         .iter()
         .zip(solvers)
-        .map(|(run, &s)| pb::TrackingRunSummary {
+        .enumerate()
+        .map(|(ri, (run, &s))| pb::TrackingRunSummary {
             solver: solver_pb(s) as i32,
             rmse: run.outputs.iter().map(|o| o.rmse).collect(),
             max_error: run.outputs.iter().map(|o| o.max_error).collect(),
@@ -110,6 +114,7 @@ fn tracking_summary(rep: &TrackingReport, solvers: &[SolverKind]) -> pb::StudyRe
             }),
             slack_max: run.limits.as_ref().map_or(0.0, |l| l.largest_slack),
             slack_mean: run.limits.as_ref().map_or(0.0, |l| l.mean_slack),
+            ..seed_figures(rep.seeds.as_ref().and_then(|s| s.runs.get(ri)))
         })
         .collect();
     pb::StudyReport {
@@ -132,10 +137,13 @@ fn prediction_summary(rep: &PredictionReport) -> pb::StudyReport {
     let prediction_designs = rep
         .designs
         .iter()
-        .map(|d| pb::PredictionDesignSummary {
+        .enumerate()
+        .map(|(di, d)| pb::PredictionDesignSummary {
             design: d.design.clone(),
             skipped: d.skipped.clone().unwrap_or_default(),
             position_rmse: d.position_rmse.clone(),
+            position_rmse_seeds: seed_design(rep, di, |s| &s.position_rmse),
+            advantage: seed_design(rep, di, |s| &s.advantage),
         })
         .collect();
     pb::StudyReport {
@@ -143,6 +151,43 @@ fn prediction_summary(rep: &PredictionReport) -> pb::StudyReport {
         prediction_designs,
         ..Default::default()
     }
+}
+
+/// A figure over the seeds in the proto form.
+fn interval_pb(iv: &SeedInterval) -> pb::SeedInterval {
+    pb::SeedInterval {
+        values: iv.values.clone(),
+        mean: iv.mean,
+        low: iv.low,
+        high: iv.high,
+    }
+}
+
+/// The seed figures of one tracking run (none with one seed).
+fn seed_figures(run: Option<&RunSeeds>) -> pb::TrackingRunSummary {
+    let all = |v: &[SeedInterval]| v.iter().map(interval_pb).collect();
+    match run {
+        None => pb::TrackingRunSummary::default(),
+        Some(r) => pb::TrackingRunSummary {
+            rmse_seeds: all(&r.rmse),
+            max_error_seeds: all(&r.max_error),
+            rmse_advantage: all(&r.rmse_advantage),
+            max_error_advantage: all(&r.max_error_advantage),
+            ..Default::default()
+        },
+    }
+}
+
+/// One figure of design `di` over the seeds (empty with one seed).
+fn seed_design(
+    rep: &PredictionReport,
+    di: usize,
+    figure: fn(&DesignSeeds) -> &Vec<SeedInterval>,
+) -> Vec<pb::SeedInterval> {
+    rep.seeds
+        .as_ref()
+        .and_then(|s| s.designs.get(di))
+        .map_or_else(Vec::new, |d| figure(d).iter().map(interval_pb).collect())
 }
 
 fn ltr_summary(rep: &LtrReport) -> pb::StudyReport {
