@@ -716,7 +716,12 @@ fn prediction(
         steps as f64 * (1.0 + l)
             + nd * params.traces as f64 * (1.0 + 2.0 * l) * h_max as f64
             + nd * params.horizons.len() as f64 * (1.0 + l)
-            + nd * params.horizons.len() as f64 * 2.0 * (params.seeds.len() as f64 + 3.0),
+            + if params.seeds.len() > 1 {
+                // with seeds: per design and horizon the RMSE and the advantage over the seeds
+                nd * params.horizons.len() as f64 * 2.0 * (params.seeds.len() as f64 + 3.0)
+            } else {
+                0.0
+            },
         limits,
         "shorten the study, or ask for fewer traces or designs",
     )?;
