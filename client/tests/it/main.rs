@@ -4,3 +4,4 @@
 
 mod demo;
 mod plots;
+mod seeds_report;
