@@ -19,6 +19,7 @@ mod server_smoke;
 mod service;
 mod status_codes;
 mod study;
+mod study_seeds;
 mod transport;
 mod unix_socket;
 mod weights_api;
