@@ -24,6 +24,7 @@
 mod active_set;
 mod bounds;
 mod check;
+mod combination;
 mod condense;
 mod csc;
 mod error;
@@ -45,6 +46,7 @@ mod tracking;
 
 pub use active_set::RowPolisher;
 pub use bounds::{InputBounds, ACTIVE_TOL};
+pub(crate) use combination::output_combination;
 pub use csc::Csc;
 pub use error::{LawError, MpcError};
 pub use factor::{HessianFactor, SolveMethod};
@@ -64,6 +66,5 @@ pub use qp::{Condensed, ConstrainedQp, QpForm, QpVariables};
 pub use regulator::{RegulatorQp, RegulatorWeights};
 pub use rows::GeneralForm;
 pub use schedule::GainSchedule;
-pub(crate) use target::output_combination;
 pub use target::SteadyTarget;
 pub use tracking::{expand_reference, expand_reference_into, TrackingQp, TrackingWeights};

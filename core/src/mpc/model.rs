@@ -101,7 +101,7 @@ impl PredictionModel {
         if c_dk.iter().all(|v| *v == 0.0) {
             return Ok(self);
         }
-        let t = super::target::output_combination(&self.c_meas, &self.c_control)?;
+        let t = super::combination::output_combination(&self.c_meas, &self.c_control)?;
         let c_dz = t * c_dk;
         self.with_output_disturbance(c_dz)
     }

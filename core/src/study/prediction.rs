@@ -15,7 +15,8 @@ use crate::tuning::{
     TuningError, TuningSpec, WeightPreset,
 };
 
-use super::seeds::PredictionSeeds;
+use super::seeds::{DesignSeeds, PredictionSeeds, PREDICTION_BASELINE};
+use super::stats::SeedInterval;
 use super::{
     check_compatible, invalid, per_channel, report, solver_name, steps_for, Progress, StudyError,
     PROGRESS_EVERY_MAX,
@@ -334,7 +335,7 @@ pub fn prediction(
         };
         reps.push(run_seed(plant, spec, params, &setup, &truth, &sub)?);
     }
-    let summary = (n > 1).then(|| super::seeds::prediction_seeds(&seeds, &reps));
+    let summary = (n > 1).then(|| prediction_seeds(&seeds, &reps));
     let mut first = reps.swap_remove(0);
     first.seeds = summary;
     report(progress, 1.0, "prediction: done")?;
@@ -666,4 +667,50 @@ fn run_seed(
         time: (0..steps).map(|k| k as f64 * ts).collect(),
         seeds: None,
     })
+}
+
+/// Summarise the per-seed prediction reports (same designs and horizons, seed order).
+fn prediction_seeds(seeds: &[u64], reps: &[PredictionReport]) -> PredictionSeeds {
+    let first = &reps[0];
+    let base = first
+        .designs
+        .iter()
+        .position(|d| d.design == PREDICTION_BASELINE && d.skipped.is_none());
+    let nh = first.horizons.len();
+    let per_seed = |di: usize, h: usize| -> Vec<f64> {
+        reps.iter()
+            .map(|r| r.designs[di].position_rmse[h])
+            .collect()
+    };
+    let designs = first
+        .designs
+        .iter()
+        .enumerate()
+        .map(|(di, d)| {
+            if d.skipped.is_some() {
+                return DesignSeeds {
+                    design: d.design.clone(),
+                    position_rmse: Vec::new(),
+                    advantage: Vec::new(),
+                };
+            }
+            let position_rmse = (0..nh).map(|h| SeedInterval::of(per_seed(di, h))).collect();
+            let advantage = match base {
+                Some(b) if b != di => (0..nh)
+                    .map(|h| SeedInterval::ratio(&per_seed(b, h), &per_seed(di, h)))
+                    .collect(),
+                _ => Vec::new(),
+            };
+            DesignSeeds {
+                design: d.design.clone(),
+                position_rmse,
+                advantage,
+            }
+        })
+        .collect();
+    PredictionSeeds {
+        seeds: seeds.to_vec(),
+        baseline: base.map(|b| first.designs[b].design.clone()),
+        designs,
+    }
 }

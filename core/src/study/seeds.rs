@@ -9,7 +9,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::stats::SeedInterval;
-use super::{invalid, PredictionReport, StudyError, TrackingReport};
+use super::{invalid, StudyError};
 
 /// Most seeds of one study.
 pub const MAX_SEEDS: usize = 100;
@@ -72,52 +72,6 @@ pub struct PredictionSeeds {
 /// The baseline of the prediction advantages.
 pub const PREDICTION_BASELINE: &str = "kalman_nominal";
 
-/// Summarise the per-seed prediction reports (same designs and horizons, seed order).
-pub(super) fn prediction_seeds(seeds: &[u64], reps: &[PredictionReport]) -> PredictionSeeds {
-    let first = &reps[0];
-    let base = first
-        .designs
-        .iter()
-        .position(|d| d.design == PREDICTION_BASELINE && d.skipped.is_none());
-    let nh = first.horizons.len();
-    let per_seed = |di: usize, h: usize| -> Vec<f64> {
-        reps.iter()
-            .map(|r| r.designs[di].position_rmse[h])
-            .collect()
-    };
-    let designs = first
-        .designs
-        .iter()
-        .enumerate()
-        .map(|(di, d)| {
-            if d.skipped.is_some() {
-                return DesignSeeds {
-                    design: d.design.clone(),
-                    position_rmse: Vec::new(),
-                    advantage: Vec::new(),
-                };
-            }
-            let position_rmse = (0..nh).map(|h| SeedInterval::of(per_seed(di, h))).collect();
-            let advantage = match base {
-                Some(b) if b != di => (0..nh)
-                    .map(|h| SeedInterval::ratio(&per_seed(b, h), &per_seed(di, h)))
-                    .collect(),
-                _ => Vec::new(),
-            };
-            DesignSeeds {
-                design: d.design.clone(),
-                position_rmse,
-                advantage,
-            }
-        })
-        .collect();
-    PredictionSeeds {
-        seeds: seeds.to_vec(),
-        baseline: base.map(|b| first.designs[b].design.clone()),
-        designs,
-    }
-}
-
 /// One run (solver) of a tracking study over the seeds, per controlled output.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSeeds {
@@ -146,51 +100,4 @@ pub struct TrackingSeeds {
     pub baseline: Option<usize>,
     /// Per run, in request order.
     pub runs: Vec<RunSeeds>,
-}
-
-/// Summarise the per-seed tracking reports (same runs, seed order).
-pub(super) fn tracking_seeds(seeds: &[u64], reps: &[TrackingReport]) -> TrackingSeeds {
-    let first = &reps[0];
-    let find = |name: &str| first.runs.iter().position(|r| r.solver == name);
-    let base = find("unconstrained_clipped").or_else(|| find("unconstrained_ls"));
-    let per_seed = |ri: usize, o: usize, f: fn(&super::OutputMetrics) -> f64| -> Vec<f64> {
-        reps.iter().map(|r| f(&r.runs[ri].outputs[o])).collect()
-    };
-    let rmse = |o: &super::OutputMetrics| o.rmse;
-    let max_error = |o: &super::OutputMetrics| o.max_error;
-    let iae = |o: &super::OutputMetrics| o.iae;
-    let runs = first
-        .runs
-        .iter()
-        .enumerate()
-        .map(|(ri, run)| {
-            let np = run.outputs.len();
-            let over = |f: fn(&super::OutputMetrics) -> f64| -> Vec<SeedInterval> {
-                (0..np)
-                    .map(|o| SeedInterval::of(per_seed(ri, o, f)))
-                    .collect()
-            };
-            let against = |f: fn(&super::OutputMetrics) -> f64| -> Vec<SeedInterval> {
-                match base {
-                    Some(b) if b != ri => (0..np)
-                        .map(|o| SeedInterval::ratio(&per_seed(b, o, f), &per_seed(ri, o, f)))
-                        .collect(),
-                    _ => Vec::new(),
-                }
-            };
-            RunSeeds {
-                solver: run.solver.clone(),
-                rmse: over(rmse),
-                max_error: over(max_error),
-                iae: over(iae),
-                rmse_advantage: against(rmse),
-                max_error_advantage: against(max_error),
-            }
-        })
-        .collect();
-    TrackingSeeds {
-        seeds: seeds.to_vec(),
-        baseline: base,
-        runs,
-    }
 }

@@ -14,7 +14,8 @@ use crate::tuning::{Formulation, TunedController};
 
 use super::closed_loop::run_loop;
 use super::limits::{limit_metrics, LimitMetrics, LimitTraces};
-use super::seeds::TrackingSeeds;
+use super::seeds::{RunSeeds, TrackingSeeds};
+use super::stats::SeedInterval;
 use super::{
     check_compatible, invalid, per_channel, report, solver_name, steps_for, Progress, StudyError,
 };
@@ -376,7 +377,7 @@ pub fn tracking(
             &ctrl, params, &prep, &reference, steps, &truth, &sub,
         )?);
     }
-    let summary = (n > 1).then(|| super::seeds::tracking_seeds(&seeds, &reps));
+    let summary = (n > 1).then(|| tracking_seeds(&seeds, &reps));
     let mut first = reps.swap_remove(0);
     first.seeds = summary;
     report(progress, 1.0, "tracking: done")?;
@@ -490,4 +491,51 @@ fn run_seed(
         warnings: ctrl.diagnostics.warnings.clone(),
         seeds: None,
     })
+}
+
+/// Summarise the per-seed tracking reports (same runs, seed order).
+fn tracking_seeds(seeds: &[u64], reps: &[TrackingReport]) -> TrackingSeeds {
+    let first = &reps[0];
+    let find = |name: &str| first.runs.iter().position(|r| r.solver == name);
+    let base = find("unconstrained_clipped").or_else(|| find("unconstrained_ls"));
+    let per_seed = |ri: usize, o: usize, f: fn(&OutputMetrics) -> f64| -> Vec<f64> {
+        reps.iter().map(|r| f(&r.runs[ri].outputs[o])).collect()
+    };
+    let rmse = |o: &OutputMetrics| o.rmse;
+    let max_error = |o: &OutputMetrics| o.max_error;
+    let iae = |o: &OutputMetrics| o.iae;
+    let runs = first
+        .runs
+        .iter()
+        .enumerate()
+        .map(|(ri, run)| {
+            let np = run.outputs.len();
+            let over = |f: fn(&OutputMetrics) -> f64| -> Vec<SeedInterval> {
+                (0..np)
+                    .map(|o| SeedInterval::of(per_seed(ri, o, f)))
+                    .collect()
+            };
+            let against = |f: fn(&OutputMetrics) -> f64| -> Vec<SeedInterval> {
+                match base {
+                    Some(b) if b != ri => (0..np)
+                        .map(|o| SeedInterval::ratio(&per_seed(b, o, f), &per_seed(ri, o, f)))
+                        .collect(),
+                    _ => Vec::new(),
+                }
+            };
+            RunSeeds {
+                solver: run.solver.clone(),
+                rmse: over(rmse),
+                max_error: over(max_error),
+                iae: over(iae),
+                rmse_advantage: against(rmse),
+                max_error_advantage: against(max_error),
+            }
+        })
+        .collect();
+    TrackingSeeds {
+        seeds: seeds.to_vec(),
+        baseline: base,
+        runs,
+    }
 }

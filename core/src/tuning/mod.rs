@@ -271,7 +271,6 @@ fn structural_bound_warning(rec: &RecoveryMetrics, plant: &Plant) -> Option<Stri
     ))
 }
 
-
 /// Above this steady-state offset gain (`observer::steady_state_offset_gain`) a design is flagged
 /// as not offset-free.
 const OFFSET_TOL: f64 = 1e-6;
