@@ -14,75 +14,48 @@ async fn channel(url: &str) -> tonic::transport::Channel {
         .expect("connect")
 }
 
-/// The services listed over v1, and whether the ltrmpc service's file descriptor comes back.
-async fn v1(url: &str) -> (Vec<String>, bool) {
-    use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
-    use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
-    use tonic_reflection::pb::v1::server_reflection_response::MessageResponse;
-    use tonic_reflection::pb::v1::ServerReflectionRequest;
-    let mut client = ServerReflectionClient::new(channel(url).await);
-    let req = |m| ServerReflectionRequest {
-        host: String::new(),
-        message_request: Some(m),
-    };
-    let mut stream = client
-        .server_reflection_info(tokio_stream::iter(vec![
-            req(MessageRequest::ListServices(String::new())),
-            req(MessageRequest::FileContainingSymbol(SERVICE.into())),
-        ]))
-        .await
-        .expect("v1 reflection")
-        .into_inner();
-    let mut names = Vec::new();
-    let mut described = false;
-    while let Some(r) = stream.message().await.expect("v1 message") {
-        match r.message_response {
-            Some(MessageResponse::ListServicesResponse(l)) => {
-                names = l.service.into_iter().map(|s| s.name).collect();
+/// `async fn $name(url) -> (services listed, whether the ltrmpc file is described)` over the
+/// reflection protocol version `$v` (the two versions' messages are the same, in other modules).
+macro_rules! lister {
+    ($name:ident, $v:ident) => {
+        async fn $name(url: &str) -> (Vec<String>, bool) {
+            use tonic_reflection::pb::$v::server_reflection_client::ServerReflectionClient;
+            use tonic_reflection::pb::$v::server_reflection_request::MessageRequest;
+            use tonic_reflection::pb::$v::server_reflection_response::MessageResponse;
+            use tonic_reflection::pb::$v::ServerReflectionRequest;
+            let mut client = ServerReflectionClient::new(channel(url).await);
+            let req = |m| ServerReflectionRequest {
+                host: String::new(),
+                message_request: Some(m),
+            };
+            let mut stream = client
+                .server_reflection_info(tokio_stream::iter(vec![
+                    req(MessageRequest::ListServices(String::new())),
+                    req(MessageRequest::FileContainingSymbol(SERVICE.into())),
+                ]))
+                .await
+                .expect(concat!(stringify!($v), " reflection"))
+                .into_inner();
+            let mut names = Vec::new();
+            let mut described = false;
+            while let Some(r) = stream.message().await.expect("reflection message") {
+                match r.message_response {
+                    Some(MessageResponse::ListServicesResponse(l)) => {
+                        names = l.service.into_iter().map(|s| s.name).collect();
+                    }
+                    Some(MessageResponse::FileDescriptorResponse(f)) => {
+                        described = !f.file_descriptor_proto.is_empty();
+                    }
+                    other => panic!("unexpected answer {other:?}"),
+                }
             }
-            Some(MessageResponse::FileDescriptorResponse(f)) => {
-                described = !f.file_descriptor_proto.is_empty();
-            }
-            other => panic!("unexpected v1 answer {other:?}"),
+            (names, described)
         }
-    }
-    (names, described)
+    };
 }
 
-/// As [`v1`] over v1alpha.
-async fn v1alpha(url: &str) -> (Vec<String>, bool) {
-    use tonic_reflection::pb::v1alpha::server_reflection_client::ServerReflectionClient;
-    use tonic_reflection::pb::v1alpha::server_reflection_request::MessageRequest;
-    use tonic_reflection::pb::v1alpha::server_reflection_response::MessageResponse;
-    use tonic_reflection::pb::v1alpha::ServerReflectionRequest;
-    let mut client = ServerReflectionClient::new(channel(url).await);
-    let req = |m| ServerReflectionRequest {
-        host: String::new(),
-        message_request: Some(m),
-    };
-    let mut stream = client
-        .server_reflection_info(tokio_stream::iter(vec![
-            req(MessageRequest::ListServices(String::new())),
-            req(MessageRequest::FileContainingSymbol(SERVICE.into())),
-        ]))
-        .await
-        .expect("v1alpha reflection")
-        .into_inner();
-    let mut names = Vec::new();
-    let mut described = false;
-    while let Some(r) = stream.message().await.expect("v1alpha message") {
-        match r.message_response {
-            Some(MessageResponse::ListServicesResponse(l)) => {
-                names = l.service.into_iter().map(|s| s.name).collect();
-            }
-            Some(MessageResponse::FileDescriptorResponse(f)) => {
-                described = !f.file_descriptor_proto.is_empty();
-            }
-            other => panic!("unexpected v1alpha answer {other:?}"),
-        }
-    }
-    (names, described)
-}
+lister!(v1, v1);
+lister!(v1alpha, v1alpha);
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn reflection_answers_over_v1_and_v1alpha_alike() {

@@ -91,6 +91,45 @@ pub(crate) trait QpBackend {
     }
 }
 
+/// The [`Law`](super::Law) of a QP law that is a [`QpDriver`] (`driver`) with a [`QpBackend`]
+/// (`backend`): the same delegation for every backend.
+macro_rules! qp_law {
+    ($law:ty, $name:literal) => {
+        impl $crate::mpc::Law for $law {
+            fn name(&self) -> &'static str {
+                $name
+            }
+
+            fn qp(&self) -> &$crate::mpc::ConstrainedQp {
+                &self.driver.qp
+            }
+
+            fn set_step_limits(
+                &mut self,
+                limits: Option<&$crate::mpc::LimitsOverride>,
+            ) -> Result<(), $crate::mpc::LawError> {
+                self.driver.qp.set_step_limits(limits)
+            }
+
+            fn last_solve(&self) -> Option<$crate::mpc::LastSolve<'_>> {
+                self.driver.last_solve(&self.backend)
+            }
+
+            fn step(
+                &mut self,
+                x: &[f64],
+                u_prev: &[f64],
+                reference: &[f64],
+                u_out: &mut [f64],
+            ) -> Result<$crate::mpc::StepInfo, $crate::mpc::LawError> {
+                self.driver
+                    .step(&mut self.backend, x, u_prev, reference, u_out)
+            }
+        }
+    };
+}
+pub(crate) use qp_law;
+
 /// The buffers and the per-step logic of a QP law.
 #[derive(Debug, Clone)]
 pub(crate) struct QpDriver {

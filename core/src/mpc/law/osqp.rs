@@ -5,11 +5,9 @@
 //! clipped least-squares fallback as the Clarabel law.
 
 use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
-use super::{LastSolve, Law, StepInfo, StepStatus};
+use super::StepStatus;
 use crate::lti::Mat;
-use crate::mpc::{
-    ConstrainedQp, Csc, GeneralForm, LawError, LimitsOverride, QpVariables, RowPolisher,
-};
+use crate::mpc::{ConstrainedQp, Csc, GeneralForm, LawError, QpVariables, RowPolisher};
 use osqp::{CscMatrix, Problem, Settings, Status};
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
@@ -553,31 +551,4 @@ impl OsqpLaw {
     }
 }
 
-impl Law for OsqpLaw {
-    fn name(&self) -> &'static str {
-        "osqp"
-    }
-
-    fn qp(&self) -> &ConstrainedQp {
-        &self.driver.qp
-    }
-
-    fn set_step_limits(&mut self, limits: Option<&LimitsOverride>) -> Result<(), LawError> {
-        self.driver.qp.set_step_limits(limits)
-    }
-
-    fn last_solve(&self) -> Option<LastSolve<'_>> {
-        self.driver.last_solve(&self.backend)
-    }
-
-    fn step(
-        &mut self,
-        x: &[f64],
-        u_prev: &[f64],
-        reference: &[f64],
-        u_out: &mut [f64],
-    ) -> Result<StepInfo, LawError> {
-        self.driver
-            .step(&mut self.backend, x, u_prev, reference, u_out)
-    }
-}
+super::driver::qp_law!(OsqpLaw, "osqp");

@@ -29,11 +29,9 @@
 mod general;
 
 use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
-use super::{LastSolve, Law, StepInfo, StepStatus};
+use super::StepStatus;
 use crate::lti::Mat;
-use crate::mpc::{
-    BoxPolisher, ConstrainedQp, Csc, GeneralForm, LawError, LimitsOverride, QpVariables,
-};
+use crate::mpc::{BoxPolisher, ConstrainedQp, Csc, GeneralForm, LawError, QpVariables};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -591,31 +589,4 @@ impl ClarabelLaw {
     }
 }
 
-impl Law for ClarabelLaw {
-    fn name(&self) -> &'static str {
-        "clarabel"
-    }
-
-    fn qp(&self) -> &ConstrainedQp {
-        &self.driver.qp
-    }
-
-    fn set_step_limits(&mut self, limits: Option<&LimitsOverride>) -> Result<(), LawError> {
-        self.driver.qp.set_step_limits(limits)
-    }
-
-    fn last_solve(&self) -> Option<LastSolve<'_>> {
-        self.driver.last_solve(&self.backend)
-    }
-
-    fn step(
-        &mut self,
-        x: &[f64],
-        u_prev: &[f64],
-        reference: &[f64],
-        u_out: &mut [f64],
-    ) -> Result<StepInfo, LawError> {
-        self.driver
-            .step(&mut self.backend, x, u_prev, reference, u_out)
-    }
-}
+super::driver::qp_law!(ClarabelLaw, "clarabel");

@@ -20,9 +20,9 @@
 mod ffi;
 
 use super::driver::{Answer, QpBackend, QpDriver, SolverQp};
-use super::{LastSolve, Law, StepInfo, StepStatus};
+use super::StepStatus;
 use crate::lti::Mat;
-use crate::mpc::{ConstrainedQp, GeneralForm, LawError, LimitsOverride, QpVariables};
+use crate::mpc::{ConstrainedQp, GeneralForm, LawError, QpVariables};
 use ffi::Daqp;
 use serde::{Deserialize, Serialize};
 use std::os::raw::c_int;
@@ -390,31 +390,4 @@ impl DaqpLaw {
     }
 }
 
-impl Law for DaqpLaw {
-    fn name(&self) -> &'static str {
-        "daqp"
-    }
-
-    fn qp(&self) -> &ConstrainedQp {
-        &self.driver.qp
-    }
-
-    fn set_step_limits(&mut self, limits: Option<&LimitsOverride>) -> Result<(), LawError> {
-        self.driver.qp.set_step_limits(limits)
-    }
-
-    fn last_solve(&self) -> Option<LastSolve<'_>> {
-        self.driver.last_solve(&self.backend)
-    }
-
-    fn step(
-        &mut self,
-        x: &[f64],
-        u_prev: &[f64],
-        reference: &[f64],
-        u_out: &mut [f64],
-    ) -> Result<StepInfo, LawError> {
-        self.driver
-            .step(&mut self.backend, x, u_prev, reference, u_out)
-    }
-}
+super::driver::qp_law!(DaqpLaw, "daqp");
