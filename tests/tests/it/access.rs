@@ -90,36 +90,40 @@ async fn every_rpc(
         .expect("connect");
     let header: Option<tonic::metadata::MetadataValue<_>> =
         token.map(|t| format!("Bearer {t}").parse().expect("ascii"));
-    let mut refl = tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient::with_interceptor(
-        channel,
-        move |mut req: tonic::Request<()>| {
-            if let Some(h) = &header {
-                req.metadata_mut().insert("authorization", h.clone());
+    // both reflection versions (v1alpha for the older tools), each behind the token
+    macro_rules! reflection_code {
+        ($v:ident) => {{
+            use tonic_reflection::pb::$v::server_reflection_client::ServerReflectionClient;
+            use tonic_reflection::pb::$v::server_reflection_request::MessageRequest;
+            use tonic_reflection::pb::$v::ServerReflectionRequest;
+            let header = header.clone();
+            let mut refl = ServerReflectionClient::with_interceptor(
+                channel.clone(),
+                move |mut req: tonic::Request<()>| {
+                    if let Some(h) = &header {
+                        req.metadata_mut().insert("authorization", h.clone());
+                    }
+                    Ok(req)
+                },
+            );
+            let list = ServerReflectionRequest {
+                host: String::new(),
+                message_request: Some(MessageRequest::ListServices(String::new())),
+            };
+            let r = async {
+                let mut s = refl
+                    .server_reflection_info(tokio_stream::iter(vec![list]))
+                    .await?
+                    .into_inner();
+                s.message().await?;
+                Ok::<(), tonic::Status>(())
             }
-            Ok(req)
-        },
-    );
-    let list = tonic_reflection::pb::v1::ServerReflectionRequest {
-        host: String::new(),
-        message_request: Some(
-            tonic_reflection::pb::v1::server_reflection_request::MessageRequest::ListServices(
-                String::new(),
-            ),
-        ),
-    };
-    let r = async {
-        let mut s = refl
-            .server_reflection_info(tokio_stream::iter(vec![list]))
-            .await?
-            .into_inner();
-        s.message().await?;
-        Ok::<(), tonic::Status>(())
+            .await;
+            r.err().map_or(Code::Ok, |s| s.code())
+        }};
     }
-    .await;
-    out.push((
-        "ServerReflectionInfo",
-        r.err().map_or(Code::Ok, |s| s.code()),
-    ));
+    out.push(("ServerReflectionInfo", reflection_code!(v1)));
+    out.push(("ServerReflectionInfo v1alpha", reflection_code!(v1alpha)));
     out
 }
 
@@ -163,7 +167,7 @@ async fn missing_or_wrong_token_is_unauthenticated_on_every_rpc_but_health() {
     for token in wrong {
         let mut c = Client::connect(&url, token).await.expect("connect");
         let codes = every_rpc(&mut c, &url, token, &cid, &sid).await;
-        assert_eq!(codes.len(), 8);
+        assert_eq!(codes.len(), 9);
         for (rpc, code) in codes {
             assert_eq!(code, Code::Unauthenticated, "{rpc} with token {token:?}");
         }
