@@ -305,6 +305,8 @@ impl TuneFile {
                     relative_gain: g.relative_gain.clone(),
                 })
                 .collect(),
+            transfer_matrix: None,
+            discrete: None,
         };
         let s = &self.spec;
         let design = match (&s.observer.loop_shaping, &s.observer.kalman) {

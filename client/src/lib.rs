@@ -212,6 +212,7 @@ impl Client {
             solver: solver as i32,
             initial_state,
             previous_input,
+            resume_from: String::new(),
         };
         Ok(self.inner.open_session(req).await?.into_inner().session_id)
     }

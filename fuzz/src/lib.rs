@@ -38,6 +38,7 @@ pub fn quadrotor() -> pb::TuneRequest {
             measured_output: None,
             controlled_output: Some(to_matrix(&p.c_control)),
             input_gain: vec![],
+            ..Default::default()
         }),
         spec: Some(pb::TuningSpec {
             sample_time: q::TS,

@@ -106,6 +106,7 @@ pub fn quadrotor_request(preset: pb::WeightPreset) -> pb::TuneRequest {
                     relative_gain: t.relative_gain.clone(),
                 })
                 .collect(),
+            ..Default::default()
         }),
         spec: Some(pb::TuningSpec {
             sample_time: ltrmpc::quadrotor::TS,

@@ -551,6 +551,7 @@ pub fn tune_response(id: &str, ctrl: &TunedController) -> pb::TuneResponse {
             q: Some(to_matrix(&ctrl.q)),
             r: Some(to_matrix(&ctrl.r)),
             p: Some(to_matrix(&ctrl.p)),
+            first_move: None,
         }),
         diagnostics: Some(pb::Diagnostics {
             gamma_min: d.gamma_min,

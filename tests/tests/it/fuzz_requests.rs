@@ -270,6 +270,7 @@ fn wild_tune() -> impl Strategy<Value = pb::TuneRequest> {
                 measured_output: cm,
                 controlled_output: cc,
                 input_gain,
+                ..Default::default()
             }),
             spec,
         })
@@ -293,6 +294,7 @@ fn shaped_tune() -> impl Strategy<Value = pb::TuneRequest> {
                 measured_output: None,
                 controlled_output: cc.flatten(),
                 input_gain: vec![],
+                ..Default::default()
             }),
             spec: spec.map(|mut s| {
                 s.horizon = s.horizon.clamp(1, 10);
@@ -607,6 +609,7 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
                     solver,
                     initial_state: x0,
                     previous_input: u0,
+                    ..Default::default()
                 };
                 let r = timed("open_session", svc.open_session(Request::new(req))).await?;
                 tally.record("open_session", &r)?;
@@ -779,6 +782,7 @@ fn ten_thousand_malformed_requests_all_answer_a_status_in_time() {
         solver: 1,
         initial_state: vec![0.5; 10],
         previous_input: vec![0.1; 2],
+        ..Default::default()
     }
     .encode_to_vec();
     let raw = (0usize..3).prop_flat_map(move |k| {
@@ -1052,6 +1056,7 @@ fn huge_tune() -> impl Strategy<Value = pb::TuneRequest> {
                     measured_output: None,
                     controlled_output: cc.flatten(),
                     input_gain: Vec::new(),
+                    ..Default::default()
                 }),
                 spec,
             }

@@ -67,6 +67,7 @@ fn request() -> impl Strategy<Value = pb::TuneRequest> {
                     measured_output: cm,
                     controlled_output: None,
                     input_gain: vec![],
+                    ..Default::default()
                 }),
                 spec: Some(pb::TuningSpec {
                     sample_time: ts,
