@@ -41,6 +41,7 @@ mod qr;
 mod regulator;
 mod rows;
 mod schedule;
+mod split;
 mod target;
 mod tracking;
 

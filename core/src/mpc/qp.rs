@@ -11,6 +11,7 @@
 
 use super::csc::Csc;
 use super::schedule::GainSchedule;
+use super::split::InputSplit;
 use super::{
     FirstMoveGains, HessianFactor, InputBounds, InputMap, InputMapKind, LawError, Limits,
     LimitsOverride, MpcError, OutputBounds, PredictionModel, RateBounds, RegulatorQp,
@@ -136,6 +137,9 @@ pub struct ConstrainedQp {
     condensed: Condensed,
     rescaled: u64,
     refactored: u64,
+    /// The nominal tracking Hessian split by input (scheduled first moves without a rebuild).
+    split: Option<Arc<InputSplit>>,
+    split_steps: u64,
 }
 
 /// One pair of bounds per input of `model`.
@@ -195,6 +199,8 @@ impl ConstrainedQp {
             condensed,
             rescaled: 0,
             refactored: 0,
+            split: None,
+            split_steps: 0,
         })
     }
 
@@ -210,6 +216,10 @@ impl ConstrainedQp {
             )));
         }
         self.schedule = Some(schedule);
+        self.split = match self.nominal.as_ref() {
+            Condensed::Tracking(p) => InputSplit::of(p, &self.model).map(Arc::new),
+            Condensed::Regulator(_) => None,
+        };
         Ok(self)
     }
 
@@ -304,7 +314,9 @@ impl ConstrainedQp {
 
     /// Estimated heap bytes: the condensed problem and its nominal copy.
     pub fn heap_bytes(&self) -> usize {
-        self.condensed.heap_bytes() + self.nominal.heap_bytes()
+        self.condensed.heap_bytes()
+            + self.nominal.heap_bytes()
+            + self.split.as_ref().map_or(0, |s| s.heap_bytes())
     }
 
     /// The model with the nominal `B_nk`.
@@ -457,6 +469,43 @@ impl ConstrainedQp {
         }
         self.factors.copy_from_slice(factors);
         Ok(())
+    }
+
+    /// The scheduled first input `u(k)` for `B(u(k−1))` by the per-input split of the nominal
+    /// Hessian ([`InputSplit`], no rebuild, no factorisation), when the gain factors differ from
+    /// those of the current data and the Hessian splits; `Ok(false)` otherwise (nothing written:
+    /// rebuild with [`apply_schedule`](Self::apply_schedule) as before). Inputs as for
+    /// [`check_step`](Self::check_step), which must have passed.
+    pub fn scheduled_input_into(
+        &mut self,
+        x: &[f64],
+        u_prev: &[f64],
+        reference: &[f64],
+        out: &mut [f64],
+    ) -> Result<bool, LawError> {
+        let (Some(schedule), Some(split), Condensed::Tracking(p)) =
+            (&self.schedule, &self.split, &self.condensed)
+        else {
+            return Ok(false);
+        };
+        schedule.factors(u_prev, &mut self.scratch)?;
+        if self.scratch == self.factors {
+            return Ok(false);
+        }
+        let held = reference.len() != p.preview_len();
+        if !split.increment_into(&self.scratch, x, u_prev, reference, held, out)? {
+            return Ok(false);
+        }
+        for (o, u) in out.iter_mut().zip(u_prev) {
+            *o += u;
+        }
+        self.split_steps += 1;
+        Ok(true)
+    }
+
+    /// How many scheduled first moves came from the per-input split without a rebuild.
+    pub fn split_steps(&self) -> u64 {
+        self.split_steps
     }
 
     /// How many schedule rebuilds were done by rescaling (`.0`) and by a full QR re-condensation

@@ -63,6 +63,40 @@ pub fn expand_reference_into(r: &[f64], out: &mut [f64]) -> Result<(), MpcError>
     Ok(())
 }
 
+/// Step-response blocks `Ψ_t = C Σ_{s≤t} A_nk^s B_nk`, `t = 0..N−1`: the effect of `Δu(j)` on
+/// `z(j+1+t)`.
+pub(crate) fn step_responses(model: &PredictionModel, horizon: usize) -> Vec<Mat> {
+    let c = model.c_control();
+    let mut step = Mat::zeros(model.n_nominal(), model.ninputs());
+    markov_nominal(model, horizon)
+        .iter()
+        .map(|gt| {
+            step += gt;
+            mul(c, &step)
+        })
+        .collect()
+}
+
+/// Free responses of the controlled outputs, `z(i) = C_control x_n(i) + C_dz A_dk^i x_d`
+/// (docs/method.md §4.2) as maps of the augmented state, `i = 1..N`.
+pub(crate) fn free_outputs(model: &PredictionModel, horizon: usize) -> Vec<Mat> {
+    let c = model.c_control();
+    let (nn, nd) = (model.n_nominal(), model.n_disturbance());
+    let mut zfree: Vec<Mat> = free_response_nominal(model, horizon)
+        .iter()
+        .map(|mi| mul(c, mi))
+        .collect();
+    if let Some(c_dz) = model.c_dz() {
+        let mut power = model.a_dk().clone();
+        for zi in zfree.iter_mut() {
+            let mut blk = zi.columns_mut(nn, nd);
+            blk += mul(c_dz, &power);
+            power = mul(model.a_dk(), &power);
+        }
+    }
+    zfree
+}
+
 /// Condensed tracking QP `½ ΔUᵀ H ΔU + (F_x x + F_u u_prev + F_r r)ᵀ ΔU`, factor and gains.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrackingQp {
@@ -130,31 +164,12 @@ impl TrackingQp {
         let n = nn + nd;
         let last = horizon - 1;
 
-        // step-response blocks Ψ_t = C Σ_{s≤t} A_nk^s B_nk: the effect of Δu(j) on z(j+1+t)
-        let g = markov_nominal(model, horizon);
-        let mut step = Mat::zeros(nn, m);
-        let psi: Vec<Mat> = g
-            .iter()
-            .map(|gt| {
-                step += gt;
-                mul(c, &step)
-            })
-            .collect();
+        let psi = step_responses(model, horizon);
         deadline.check()?;
         let h = toeplitz_gram(&psi, &qw.w, &pw.w, &rw.w);
 
         // F_x by the adjoint recursion on the tail sums of y_i = Cᵀ W_i C M_i
-        let mres = free_response_nominal(model, horizon);
-        let mut zfree: Vec<Mat> = mres.iter().map(|mi| mul(c, mi)).collect();
-        if let Some(c_dz) = model.c_dz() {
-            // z(i) = C_control x_n(i) + C_dz A_dk^i x_d (docs/method.md §4.2)
-            let mut power = model.a_dk().clone();
-            for zi in zfree.iter_mut() {
-                let mut blk = zi.columns_mut(nn, nd);
-                blk += mul(c_dz, &power);
-                power = mul(model.a_dk(), &power);
-            }
-        }
+        let zfree = free_outputs(model, horizon);
         let ct = c.transpose();
         let mut y: Vec<Mat> = zfree
             .iter()

@@ -279,3 +279,90 @@ fn ill_conditioned_rescaling_falls_back_to_the_qr() {
     qp.rebuild_for(&[1.0, 1.0]).unwrap();
     assert_eq!(qp.condensed(), &nominal);
 }
+
+/// The per-input split (docs/method.md §13.2): the quadrotor's Hessian has no entry between pitch
+/// and roll, so the unconstrained law's scheduled first move comes from the fixed
+/// decompositions of the two blocks, with no rebuild, and equals the law re-condensed and
+/// QR-factored from scratch for that `B` to 1e-10, with the preview and with a held reference.
+#[test]
+fn split_first_move_equals_the_refactorised_one() {
+    let n_h = 50;
+    let schedule = quadrotor_schedule();
+    let qp = quadrotor_qp(n_h, 1e-3)
+        .with_schedule(schedule.clone())
+        .unwrap();
+    let mut law = UnconstrainedLaw::new(qp, true);
+    let (mut worst, mut worst_rescaled, mut changed) = (0f64, 0f64, 0u64);
+    simulate(&mut law, 200, |k, rec, law| {
+        let mut f = [0.0; 2];
+        schedule.factors(&rec.u_prev, &mut f).unwrap();
+        // the data stay the nominal ones: every step off the nominal gain takes the split
+        changed += (f != [1.0, 1.0]) as u64;
+        assert!(!rec.info.rebuilt, "step {k}: the split needs no rebuild");
+        let mut fresh = UnconstrainedLaw::new(fresh_qp(n_h, &f), true);
+        let want = fresh
+            .step_owned(&rec.x, &rec.u_prev, &rec.reference)
+            .unwrap();
+        let d = max_abs_diff(&rec.u, &want.u);
+        // and the rescaled, refactorised data of the rebuild path, clipped as the law clips
+        let mut rebuilt = law.qp().clone();
+        rebuilt.rebuild_for(&f).unwrap();
+        let mut u2 = vec![0.0; 2];
+        rebuilt
+            .first_move_input_into(&rec.x, &rec.u_prev, &rec.reference, &mut u2)
+            .unwrap();
+        u2.iter_mut().for_each(|v| *v = v.clamp(-1.0, 1.0));
+        worst_rescaled = worst_rescaled.max(max_abs_diff(&u2, &want.u));
+        worst = worst.max(d);
+        // a held reference (p values) through the same split
+        let held = &rec.reference[..2];
+        let mut again = law.clone();
+        let got = again.step_owned(&rec.x, &rec.u_prev, held).unwrap();
+        let want = fresh.step_owned(&rec.x, &rec.u_prev, held).unwrap();
+        let d = max_abs_diff(&got.u, &want.u);
+        assert!(d <= 1e-10, "step {k}: split (held) differs by {d:e}");
+    });
+    assert!(changed > 40, "the gain should change often ({changed})");
+    assert_eq!(law.qp().split_steps(), changed);
+    assert_eq!(law.qp().rebuild_counts(), (0, 0));
+    // the split is at least as accurate as the rescaled Cholesky factor it replaces (whose
+    // normal-equation error κ(H)·ε reaches a few 1e-10 here)
+    assert!(worst <= worst_rescaled, "{worst:e} vs {worst_rescaled:e}");
+    println!(
+        "split: {changed} scheduled steps; worst vs re-condensed from scratch: split {worst:.1e}, \
+         rescaled Cholesky {worst_rescaled:.1e}"
+    );
+}
+
+/// Where the Hessian does not split (a plant whose first input also moves the second axis) or the
+/// form is the regulator's, the scheduled law rebuilds and refactorises as before.
+#[test]
+fn coupled_hessian_rebuilds_instead_of_splitting() {
+    let n_h = 20;
+    let model = quadrotor_model();
+    let mut b = model.b_nk().clone();
+    b[(2, 0)] = 0.05 * b[(5, 0)];
+    let coupled = model.with_input_matrix(b).unwrap();
+    let tracking = QpForm::Tracking(TrackingWeights::paper(2, 2, 1e-3).unwrap());
+    let (cm, _) = quadrotor_outputs();
+    let regulator = QpForm::Regulator(
+        RegulatorWeights::from_output(&cm, 2, 1e-2, Mat::identity(6, 6) * 10.0).unwrap(),
+    );
+    for (model, form) in [(coupled, tracking), (quadrotor_model(), regulator)] {
+        let qp = ConstrainedQp::new(model, form, n_h, InputBounds::unit(2))
+            .unwrap()
+            .with_schedule(quadrotor_schedule())
+            .unwrap();
+        let mut law = UnconstrainedLaw::new(qp, true);
+        let x = vec![0.1; law.qp().nstates()];
+        let r = if law.qp().is_tracking() {
+            preview(0, n_h)
+        } else {
+            vec![]
+        };
+        let got = law.step_owned(&x, &[0.4, -0.2], &r).unwrap();
+        assert!(got.info.rebuilt);
+        assert_eq!(law.qp().split_steps(), 0);
+        assert_eq!(law.qp().rebuild_counts().0, 1);
+    }
+}

@@ -53,8 +53,13 @@ impl Law for UnconstrainedLaw {
     ) -> Result<StepInfo, LawError> {
         let start = Instant::now();
         self.qp.check_step(x, u_prev, reference, u_out)?;
-        let rebuilt = self.qp.apply_schedule(u_prev)?;
-        self.qp.first_move_input_into(x, u_prev, reference, u_out)?;
+        // the scheduled B(u(k−1)) by the per-input split when the Hessian allows it; otherwise
+        // the data are rebuilt (rescaled and refactorised) for it
+        let mut rebuilt = false;
+        if !self.qp.scheduled_input_into(x, u_prev, reference, u_out)? {
+            rebuilt = self.qp.apply_schedule(u_prev)?;
+            self.qp.first_move_input_into(x, u_prev, reference, u_out)?;
+        }
         let limits = self.qp.step_limits();
         let bounds = &limits.input;
         // finite inputs can still overflow (a huge state): then clip whatever the setting

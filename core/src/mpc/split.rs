@@ -1,0 +1,210 @@
+//! The scheduled `B(u)` without a factorisation per step (docs/method.md §13.2): when the
+//! condensed tracking Hessian has no entry between two different inputs (each input drives its
+//! own outputs, as the quadrotor's pitch and roll do), `H(D) = D̄ G D̄ + 2 I⊗R` splits into one
+//! `N×N` block per input, `H_i(d_i) = d_i² G_i + 2 r_i I`, and with `G_i = V_i Λ_i V_iᵀ` computed
+//! once, `H_i(d_i)⁻¹ = V_i (d_i² Λ_i + 2 r_i)⁻¹ V_iᵀ` for every `d_i`: the first move of any
+//! scheduled step costs `O(N · (n + m + N·p))` per input and no factorisation.
+
+use super::check::check_vec;
+use super::condense::{check_weight, mul};
+use super::tracking::{free_outputs, step_responses};
+use super::{MpcError, PredictionModel, TrackingQp};
+use crate::lti::Mat;
+
+/// Largest `κ₂(H_i)·ε` accepted, as for the Cholesky factor of a rescaled Hessian.
+const MAX_KAPPA_EPS: f64 = 1e-8;
+
+/// The per-input eigendecomposition of a tracking problem whose Hessian splits by input.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct InputSplit {
+    m: usize,
+    horizon: usize,
+    /// `2 r_i`, the ridge of input `i` (R diagonal).
+    ridge: Vec<f64>,
+    /// Eigenvalues of `G_i` (input-major, `N` per input), clamped at 0.
+    lambda: Vec<f64>,
+    /// `V_i[0, k]`: the first row of each `V_i` (the `Δu_i(0)` entry of each eigenvector).
+    v0: Vec<f64>,
+    /// `W_i = V_iᵀ [F_x | F_u | F_r | F_r_held]_i`, the rows of input `i` (row-major,
+    /// `N` rows of `stride` per input).
+    w: Vec<f64>,
+    nx: usize,
+    nr: usize,
+    nh: usize,
+    stride: usize,
+    /// `min_k λ_k` and `max_k λ_k` per input, for the condition check.
+    lambda_range: Vec<(f64, f64)>,
+}
+
+impl InputSplit {
+    /// The split of `qp` (condensed from `model`) when its Hessian has no cross-input entry and
+    /// `R` is diagonal and positive; `None` otherwise (the caller rebuilds and refactorises as
+    /// before). Each block comes from the SVD of its weighted least-squares matrix
+    /// `A_i = U Σ Vᵀ` (`G_i = 2 A_iᵀA_i`), and the linear term from `Uᵀ b`, not from `F = 2Aᵀb`:
+    /// the small-σ directions then keep the least-squares accuracy (`√κ(H)·ε`, as the QR of the
+    /// nominal gains) instead of the normal equations' `κ(H)·ε`.
+    pub(crate) fn of(qp: &TrackingQp, model: &PredictionModel) -> Option<Self> {
+        let (m, horizon) = (qp.ninputs(), qp.horizon());
+        let h = qp.hessian();
+        let weights = qp.weights();
+        let r = &weights.r;
+        let dim = m * horizon;
+        if m == 0 || horizon == 0 || h.nrows() != dim || r.nrows() != m {
+            return None;
+        }
+        if (0..m).any(|i| (0..m).any(|j| i != j && r[(i, j)] != 0.0) || !(r[(i, i)] > 0.0)) {
+            return None;
+        }
+        let crossed = (0..dim).any(|j| (0..dim).any(|i| i % m != j % m && h[(i, j)] != 0.0));
+        if crossed || !h.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let p = model.n_controlled();
+        let qw = check_weight("Q_z", &weights.q_z, p).ok()?;
+        let pw = check_weight("P_z", &weights.p_z, p).ok()?;
+        let (nx, nr, nh) = (qp.f_x().ncols(), qp.f_r().ncols(), qp.f_r_held().ncols());
+        if nr != horizon * p || nh != p || qp.f_u().ncols() != m {
+            return None;
+        }
+        let stride = nx + m + nr + nh;
+        // the weighted residual of step t is S_t (z_free(t) x + Ψ_t D u_prev − r(t+1)) plus the
+        // effect of ΔU: one row block per step, S_t = W_t^{1/2}
+        let psi = step_responses(model, horizon);
+        let zfree = free_outputs(model, horizon);
+        let last = horizon - 1;
+        let sq = |t: usize| if t == last { &pw.s } else { &qw.s };
+        let offsets: Vec<usize> = (0..=horizon)
+            .scan(0, |acc, t| {
+                let o = *acc;
+                if t < horizon {
+                    *acc += sq(t).nrows();
+                }
+                Some(o)
+            })
+            .collect();
+        let rows = offsets[horizon];
+        let mut b = Mat::zeros(rows, stride);
+        for t in 0..horizon {
+            let (st, o, k) = (sq(t), offsets[t], sq(t).nrows());
+            b.view_mut((o, 0), (k, nx)).copy_from(&mul(st, &zfree[t]));
+            b.view_mut((o, nx), (k, m)).copy_from(&mul(st, &psi[t]));
+            b.view_mut((o, nx + m + t * p), (k, p)).copy_from(&(-st));
+            b.view_mut((o, nx + m + nr), (k, p)).copy_from(&(-st));
+        }
+        let mut split = Self {
+            m,
+            horizon,
+            ridge: (0..m).map(|i| 2.0 * r[(i, i)]).collect(),
+            lambda: Vec::with_capacity(dim),
+            v0: Vec::with_capacity(dim),
+            w: Vec::with_capacity(dim * stride),
+            nx,
+            nr,
+            nh,
+            stride,
+            lambda_range: Vec::with_capacity(m),
+        };
+        for i in 0..m {
+            let mut a = Mat::zeros(rows, horizon);
+            for j in 0..horizon {
+                for t in j..horizon {
+                    let blk = mul(sq(t), &psi[t - j].columns(i, 1).into_owned());
+                    a.view_mut((offsets[t], j), (blk.nrows(), 1))
+                        .copy_from(&blk);
+                }
+            }
+            let svd = nalgebra::SVD::try_new(a, true, true, f64::EPSILON, 10_000)?;
+            let (u, vt) = (svd.u?, svd.v_t?);
+            let sigma = svd.singular_values;
+            // G_i = 2 AᵀA = V (2Σ²) Vᵀ and F_i w = 2 Aᵀ b = V (2Σ Uᵀ b): store λ = 2σ² and
+            // W_i = 2Σ Uᵀ B, so the first move is −d Σ_k V[0,k] (W_i w')_k / (d²λ_k + 2r)
+            let mut w_i = u.tr_mul(&b);
+            for (k, mut row) in w_i.row_iter_mut().enumerate() {
+                row *= 2.0 * sigma[k];
+            }
+            let lambda: Vec<f64> = sigma.iter().map(|s| 2.0 * s * s).collect();
+            let lo = lambda.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = lambda.iter().copied().fold(0.0, f64::max);
+            split.lambda_range.push((lo, hi));
+            split.lambda.extend(&lambda);
+            split.v0.extend(vt.column(0).iter());
+            for k in 0..lambda.len() {
+                split.w.extend(w_i.row(k).iter());
+            }
+            // a thin SVD of a short A (fewer rows than N) has fewer than N directions: pad with
+            // zero modes (λ = 0, no effect on the first move)
+            for _ in lambda.len()..horizon {
+                split.lambda.push(0.0);
+                split.v0.push(0.0);
+                split.w.extend(std::iter::repeat_n(0.0, stride));
+            }
+        }
+        if !split.w.iter().chain(&split.v0).all(|v| v.is_finite()) {
+            return None;
+        }
+        Some(split)
+    }
+
+    /// Heap bytes (memory accounting).
+    pub(crate) fn heap_bytes(&self) -> usize {
+        8 * (self.ridge.len() + self.lambda.len() + self.v0.len() + self.w.len())
+            + 16 * self.lambda_range.len()
+    }
+
+    /// Whether every block `d_i² G_i + 2 r_i I` is conditioned well enough
+    /// (`κ₂·ε ≤ 1e-8`, as the rescaled Cholesky factor).
+    fn accurate_for(&self, d: &[f64]) -> bool {
+        d.iter()
+            .zip(&self.lambda_range)
+            .zip(&self.ridge)
+            .all(|((di, (lo, hi)), ridge)| {
+                let d2 = di * di;
+                let kappa = (d2 * hi + ridge) / (d2 * lo + ridge);
+                kappa.is_finite() && kappa * f64::EPSILON <= MAX_KAPPA_EPS
+            })
+    }
+
+    /// `Δu(0) = −[H(D)⁻¹ q(D)]_{u(0)}` for `B_nk·diag(d)` (the scheduled first move, eq. 16 with
+    /// `q(D) = D̄ (F_x x + F_u D u_prev + F_r r)`), into `out` (m) without allocation; `held`: `r`
+    /// is `p` values held over the horizon. `Ok(false)` when a block is too ill-conditioned for
+    /// this route (then nothing is written).
+    pub(crate) fn increment_into(
+        &self,
+        d: &[f64],
+        x: &[f64],
+        u_prev: &[f64],
+        r: &[f64],
+        held: bool,
+        out: &mut [f64],
+    ) -> Result<bool, MpcError> {
+        let m = self.m;
+        check_vec("gain factors", d, m)?;
+        check_vec("x", x, self.nx)?;
+        check_vec("u_prev", u_prev, m)?;
+        check_vec("reference", r, if held { self.nh } else { self.nr })?;
+        check_vec("out", out, m)?;
+        if !self.accurate_for(d) {
+            return Ok(false);
+        }
+        let dot = |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(p, q)| p * q).sum() };
+        let r_offset = self.nx + m + if held { self.nr } else { 0 };
+        let n = self.horizon;
+        for (i, o) in out.iter_mut().enumerate() {
+            let (di, ridge) = (d[i], self.ridge[i]);
+            let d2 = di * di;
+            let rows = &self.w[i * n * self.stride..(i + 1) * n * self.stride];
+            let mut acc = 0.0;
+            for (k, row) in rows.chunks_exact(self.stride).enumerate() {
+                let (row_x, rest) = row.split_at(self.nx);
+                let mut t = dot(row_x, x);
+                for ((wu, dc), uc) in rest[..m].iter().zip(d).zip(u_prev) {
+                    t += wu * dc * uc;
+                }
+                t += dot(&row[r_offset..r_offset + r.len()], r);
+                acc += self.v0[i * n + k] * t / (d2 * self.lambda[i * n + k] + ridge);
+            }
+            *o = -di * acc;
+        }
+        Ok(true)
+    }
+}
