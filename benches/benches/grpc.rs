@@ -1,6 +1,9 @@
 //! Per-step cost over loopback gRPC (quadrotor, unconstrained law): unary `Step` and the
 //! streaming `Control` (one request and its response per step, as a control loop does), for the
-//! quadrotor with fixed gains and with its scheduled input gain.
+//! quadrotor with fixed gains and with its scheduled input gain; the same over a Unix domain
+//! socket; and the bare tonic echo of the same message sizes (`echo_*` rows, the baseline the
+//! service's rows are read against; `target/release/grpc-latency --compare-echo` prints the
+//! ratios from interleaved rounds).
 //!
 //! The server runs on its own multi-threaded runtime with one worker per core (what
 //! `ltrmpc-server` uses); the client is a single-threaded runtime on the bench thread, as a
@@ -9,9 +12,10 @@
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use ltrmpc_client::Client;
+use ltrmpc_benches::echo::{serve_echo_tcp, EchoClient};
+use ltrmpc_client::{connect_channel, Client};
 use ltrmpc_proto::v1 as pb;
-use ltrmpc_server::service::ServerConfig;
+use ltrmpc_server::service::{bind_unix, serve_service_unix, LtrMpcService, ServerConfig};
 use ltrmpc_tests::{quadrotor_request, TestServer};
 
 fn request(sid: &str, k: u64, solver: pb::Solver) -> pb::StepRequest {
@@ -24,6 +28,15 @@ fn request(sid: &str, k: u64, solver: pb::Solver) -> pb::StepRequest {
         reference: vec![0.5, -0.5],
         solver: solver as i32,
     }
+}
+
+/// The quadrotor with fixed gains (no input-gain tables).
+fn fixed_request() -> pb::TuneRequest {
+    let mut fixed = quadrotor_request(pb::WeightPreset::Inverse);
+    if let Some(p) = fixed.plant.as_mut() {
+        p.input_gain.clear();
+    }
+    fixed
 }
 
 fn bench_grpc(c: &mut Criterion) {
@@ -45,11 +58,10 @@ fn bench_grpc(c: &mut Criterion) {
     // The quadrotor with fixed gains (no input-gain tables, so no B(u(k−1)) schedule): the law is
     // the precomputed first-move gain and the rows measure the service. The scheduled quadrotor
     // (`_scheduled` rows) adds the law's rebuild of H whenever u(k−1) changes.
-    let mut fixed = quadrotor_request(pb::WeightPreset::Inverse);
-    if let Some(p) = fixed.plant.as_mut() {
-        p.input_gain.clear();
-    }
-    let id = rt.block_on(client.tune(fixed)).expect("tune").controller_id;
+    let id = rt
+        .block_on(client.tune(fixed_request()))
+        .expect("tune")
+        .controller_id;
     let id_scheduled = rt
         .block_on(client.tune(quadrotor_request(pb::WeightPreset::Inverse)))
         .expect("tune")
@@ -111,6 +123,112 @@ fn bench_grpc(c: &mut Criterion) {
             })
         });
     }
+    // the same service over a Unix domain socket (co-located control loops)
+    let sock = dir.join("ltrmpc.sock");
+    let service = LtrMpcService::new(ServerConfig {
+        data_dir: dir.join("uds-data"),
+        ..ServerConfig::default()
+    })
+    .expect("service");
+    let listener = server_rt.block_on(bind_unix(&sock)).expect("bind");
+    server_rt.spawn(serve_service_unix(
+        service,
+        listener,
+        std::future::pending(),
+    ));
+    let mut uds = rt
+        .block_on(Client::connect(&format!("unix:{}", sock.display()), None))
+        .expect("connect over the socket");
+    let id_uds = rt
+        .block_on(uds.tune(fixed_request()))
+        .expect("tune")
+        .controller_id;
+    let sid = rt
+        .block_on(uds.open_session(&id_uds, pb::Solver::UnconstrainedLs, vec![], vec![]))
+        .expect("open");
+    let mut seq = 0u64;
+    let template = rt
+        .block_on(uds.step(request(&sid, 1, pb::Solver::Unspecified)))
+        .expect("step");
+    seq += 1;
+    group.bench_function("unary_step_uds", |b| {
+        b.iter_custom(|iters| {
+            rt.block_on(async {
+                let start = Instant::now();
+                for _ in 0..iters {
+                    seq += 1;
+                    uds.step(request(&sid, seq, pb::Solver::Unspecified))
+                        .await
+                        .expect("step");
+                }
+                start.elapsed()
+            })
+        })
+    });
+    let sid = rt
+        .block_on(uds.open_session(&id_uds, pb::Solver::UnconstrainedLs, vec![], vec![]))
+        .expect("open");
+    let (tx, mut rx) = rt.block_on(uds.control(4)).expect("stream");
+    let mut seq = 0u64;
+    group.bench_function("streaming_control_step_uds", |b| {
+        b.iter_custom(|iters| {
+            rt.block_on(async {
+                let start = Instant::now();
+                for _ in 0..iters {
+                    seq += 1;
+                    tx.send(request(&sid, seq, pb::Solver::Unspecified))
+                        .await
+                        .expect("send");
+                    rx.message().await.expect("ok").expect("response");
+                }
+                start.elapsed()
+            })
+        })
+    });
+    // the bare tonic echo: no session, no law, ltrmpc's messages at the sizes the server sends
+    let echo_url = server_rt
+        .block_on(serve_echo_tcp(template))
+        .expect("echo server");
+    let mut echo = EchoClient::new(
+        rt.block_on(connect_channel(&echo_url))
+            .expect("connect to the echo"),
+    );
+    let mut seq = 0u64;
+    group.bench_function("echo_unary_step", |b| {
+        b.iter_custom(|iters| {
+            rt.block_on(async {
+                let start = Instant::now();
+                for _ in 0..iters {
+                    seq += 1;
+                    echo.step(request("echo", seq, pb::Solver::Unspecified))
+                        .await
+                        .expect("echo");
+                }
+                start.elapsed()
+            })
+        })
+    });
+    let (tx, erx) = tokio::sync::mpsc::channel(4);
+    let mut rx = rt
+        .block_on(echo.control(tokio_stream::wrappers::ReceiverStream::new(erx)))
+        .expect("echo stream")
+        .into_inner();
+    let mut seq = 0u64;
+    group.bench_function("echo_streaming_step", |b| {
+        b.iter_custom(|iters| {
+            rt.block_on(async {
+                let start = Instant::now();
+                for _ in 0..iters {
+                    seq += 1;
+                    tx.send(request("echo", seq, pb::Solver::Unspecified))
+                        .await
+                        .expect("send");
+                    rx.message().await.expect("ok").expect("response");
+                }
+                start.elapsed()
+            })
+        })
+    });
     group.finish();
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -2,6 +2,8 @@
 //! the quadrotor controller and its recorded closed-loop runs (docs/quadrotor.md, illustrative
 //! stand-in numbers), seeded random plants for the scaling benchmarks, and replay helpers.
 
+pub mod echo;
+
 use std::sync::Arc;
 use std::time::Instant;
 

@@ -99,6 +99,25 @@ async fn connect_unix(path: &str) -> Result<Channel, tonic::transport::Error> {
         .await
 }
 
+/// A plain (no TLS) channel to `url`: `http://HOST:PORT` over TCP with `TCP_NODELAY`, or
+/// `unix:PATH` over a Unix domain socket: the transport of [`Client::connect`], for other services
+/// on the same kind of connection (the benchmarks' bare echo).
+pub async fn connect_channel(url: &str) -> Result<Channel, ClientError> {
+    let connect_err = |source| ClientError::Connect {
+        url: url.to_string(),
+        source,
+    };
+    if let Some(path) = url.strip_prefix("unix:") {
+        return connect_unix(path).await.map_err(connect_err);
+    }
+    Endpoint::from_shared(url.to_string())
+        .map_err(|_| ClientError::Url(url.to_string()))?
+        .tcp_nodelay(true)
+        .connect()
+        .await
+        .map_err(connect_err)
+}
+
 /// A connected ltrmpc client.
 #[derive(Clone)]
 pub struct Client {
@@ -119,41 +138,28 @@ impl Client {
         token: Option<&str>,
         tls: Option<&ClientTls>,
     ) -> Result<Self, ClientError> {
-        if let Some(path) = url.strip_prefix("unix:") {
-            if tls.is_some() {
-                return Err(ClientError::Tls(format!(
-                    "TLS settings need an https:// server URL, got {url}"
-                )));
-            }
-            let channel = connect_unix(path)
-                .await
-                .map_err(|source| ClientError::Connect {
-                    url: url.to_string(),
-                    source,
-                })?;
-            return Self::from_channel(channel, token);
-        }
-        let mut endpoint = Endpoint::from_shared(url.to_string())
-            .map_err(|_| ClientError::Url(url.to_string()))?;
         let https = url.starts_with("https://");
         if tls.is_some() && !https {
             return Err(ClientError::Tls(format!(
                 "TLS settings need an https:// server URL, got {url}"
             )));
         }
-        if https {
-            let mut cfg = tonic::transport::ClientTlsConfig::new();
-            match tls.and_then(|t| t.ca_pem.as_ref()) {
-                Some(pem) => cfg = cfg.ca_certificate(tonic::transport::Certificate::from_pem(pem)),
-                None => cfg = cfg.with_native_roots(),
-            }
-            if let Some(d) = tls.and_then(|t| t.domain.as_ref()) {
-                cfg = cfg.domain_name(d.clone());
-            }
-            endpoint = endpoint
-                .tls_config(cfg)
-                .map_err(|e| ClientError::Tls(e.to_string()))?;
+        if !https {
+            return Self::from_channel(connect_channel(url).await?, token);
         }
+        let mut endpoint = Endpoint::from_shared(url.to_string())
+            .map_err(|_| ClientError::Url(url.to_string()))?;
+        let mut cfg = tonic::transport::ClientTlsConfig::new();
+        match tls.and_then(|t| t.ca_pem.as_ref()) {
+            Some(pem) => cfg = cfg.ca_certificate(tonic::transport::Certificate::from_pem(pem)),
+            None => cfg = cfg.with_native_roots(),
+        }
+        if let Some(d) = tls.and_then(|t| t.domain.as_ref()) {
+            cfg = cfg.domain_name(d.clone());
+        }
+        endpoint = endpoint
+            .tls_config(cfg)
+            .map_err(|e| ClientError::Tls(e.to_string()))?;
         let channel = endpoint
             .tcp_nodelay(true)
             .connect()

@@ -241,6 +241,26 @@ pub struct QpSequence {
     pub hessians: Vec<UpperCsc>,
     /// The steps in order.
     pub steps: Vec<QpStep>,
+    /// Every ltrmpc law's step time on the solver steps, replayed in order after the run (written
+    /// by `export-qp`; empty when not measured).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub laws: Vec<LawTiming>,
+}
+
+/// One ltrmpc law's per-step wall time over the recorded solver steps, replayed in order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LawTiming {
+    /// The law (`unconstrained`, `clarabel_qp`, `daqp_qp`, `osqp_qp`).
+    pub name: String,
+    /// Steps timed (the solver steps, times the replay passes).
+    pub steps: usize,
+    /// Median of the per-step wall time, µs.
+    pub median_us: f64,
+    /// 99th percentile (nearest rank), µs.
+    pub p99_us: f64,
+    /// Largest `|u(k) − x_ours[0..m]|∞` over the steps: 0 up to round-off for a law that solves
+    /// the same QP, large for the unconstrained law where the bounds bind.
+    pub max_first_move_diff: f64,
 }
 
 /// Relative KKT residuals of `(w, λ)` for the box QP `min ½ wᵀ H w + qᵀ w`,
@@ -431,6 +451,7 @@ impl SequenceRecorder {
                 solver,
                 hessians: Vec::new(),
                 steps: Vec::new(),
+                laws: Vec::new(),
             },
             index: HashMap::new(),
         }

@@ -23,6 +23,7 @@ solver's setup (scaling, factorisation of H): H changes at every step, so that i
     piqp       piqp.DenseSolver   result.info.run_time                eps_abs = eps_rel = 1e-8, duality gap abs 1e-12, rel 0 (**)
     proxqp     proxsuite dense    results.info.run_time (µs)          eps_abs = 1e-10, eps_rel = 0, native box constraints
     daqp       daqp.solve         info setup_time + solve_time        primal_tol = 1e-9 (active set: exact up to round-off)
+    daqp_hot   daqp.solve         info solve_time (setup excluded)    as daqp, hot-started: the previous step's active set shifted
     quadprog   quadprog.solve_qp  none (wall only)                    none (dual active set, exact up to round-off)
     highs      highspy.Highs      getRunTime() of run()               qp_regularization_value = 0 (***), column bounds
 
@@ -167,10 +168,10 @@ def kkt(h, q, lo, hi, w):
 # ------------------------------------------------------------------------------------------------
 
 
-def solver_clarabel():
+def solver_clarabel(m=None):
     import clarabel
 
-    def solve(h, q, lo, hi):
+    def solve(h, q, lo, hi, k=None):
         n = len(q)
         a = sp.vstack([sp.identity(n, format="csc"), -sp.identity(n, format="csc")]).tocsc()
         b = np.concatenate([hi, -lo])
@@ -186,10 +187,10 @@ def solver_clarabel():
     return solve
 
 
-def solver_osqp():
+def solver_osqp(m=None):
     import osqp
 
-    def solve(h, q, lo, hi):
+    def solve(h, q, lo, hi, k=None):
         n = len(q)
         prob = osqp.OSQP()
         with quiet_c_stdout():
@@ -213,10 +214,10 @@ def solver_osqp():
     return solve
 
 
-def solver_piqp():
+def solver_piqp(m=None):
     import piqp
 
-    def solve(h, q, lo, hi):
+    def solve(h, q, lo, hi, k=None):
         s = piqp.DenseSolver()
         st = s.settings
         st.verbose = False
@@ -232,10 +233,10 @@ def solver_piqp():
     return solve
 
 
-def solver_proxqp():
+def solver_proxqp(m=None):
     import proxsuite
 
-    def solve(h, q, lo, hi):
+    def solve(h, q, lo, hi, k=None):
         n = len(q)
         qp = proxsuite.proxqp.dense.QP(n, 0, 0, True)
         qp.settings.eps_abs = 1e-10
@@ -250,10 +251,10 @@ def solver_proxqp():
     return solve
 
 
-def solver_daqp():
+def solver_daqp(m=None):
     import daqp
 
-    def solve(h, q, lo, hi):
+    def solve(h, q, lo, hi, k=None):
         n = len(q)
         x, _, flag, info = daqp.solve(
             h["dense"], q, np.zeros((0, n)), hi, lo, np.zeros(n, dtype=np.int32), primal_tol=1e-9
@@ -263,10 +264,43 @@ def solver_daqp():
     return solve
 
 
-def solver_quadprog():
+def solver_daqp_hot(m=None):
+    """DAQP hot-started as an MPC law would run it: each step starts from the previous compared
+    step's active set shifted by the steps between them (the horizon moves on; the last block
+    repeats), given as `sense` (1 = upper bound active, 3 = lower). The time is DAQP's solve time
+    alone: its setup (the factorisation of H) is excluded, as a solver kept between steps with a
+    fixed H would skip it — with the scheduled B(u(k-1)) H changes at every step, so this is DAQP
+    at its best, not a like-for-like cost."""
+    import daqp
+
+    state = {"k": None, "sense": None, "m": m}
+
+    def solve(h, q, lo, hi, k=None):
+        n = len(q)
+        sense = np.zeros(n, dtype=np.int32)
+        if state["sense"] is not None and k is not None and state["k"] is not None:
+            m = state["m"]
+            shift = max(k - state["k"], 0) * m
+            prev = state["sense"]
+            if shift < n:
+                sense[: n - shift] = prev[shift:]
+                for j in range(n - shift, n):
+                    sense[j] = prev[n - m + (j - (n - shift)) % m]
+        x, _, flag, info = daqp.solve(
+            h["dense"], q, np.zeros((0, n)), hi, lo, sense, primal_tol=1e-9
+        )
+        lam = np.asarray(info["lam"])
+        state["sense"] = np.where(lam > 0, 1, np.where(lam < 0, 3, 0)).astype(np.int32)
+        state["k"] = k
+        return np.array(x), info["solve_time"], flag == 1
+
+    return solve
+
+
+def solver_quadprog(m=None):
     import quadprog
 
-    def solve(h, q, lo, hi):
+    def solve(h, q, lo, hi, k=None):
         n = len(q)
         c = np.hstack([np.identity(n), -np.identity(n)])
         b = np.concatenate([lo, -hi])
@@ -276,10 +310,10 @@ def solver_quadprog():
     return solve
 
 
-def solver_highs():
+def solver_highs(m=None):
     import highspy
 
-    def solve(h, q, lo, hi):
+    def solve(h, q, lo, hi, k=None):
         n = len(q)
         lower = sp.tril(h["upper"].T, format="csc")  # HiGHS takes the lower triangle by columns
         model = highspy.HighsModel()
@@ -306,21 +340,23 @@ def solver_highs():
     return solve
 
 
+# (name, factory, warm-started, own time includes the per-step setup for this step's H)
 FACTORIES = [
-    ("clarabel", solver_clarabel),
-    ("osqp", solver_osqp),
-    ("piqp", solver_piqp),
-    ("proxqp", solver_proxqp),
-    ("daqp", solver_daqp),
-    ("quadprog", solver_quadprog),
-    ("highs", solver_highs),
+    ("clarabel", solver_clarabel, False, True),
+    ("osqp", solver_osqp, False, True),
+    ("piqp", solver_piqp, False, True),
+    ("proxqp", solver_proxqp, False, True),
+    ("daqp", solver_daqp, False, True),
+    ("daqp_hot", solver_daqp_hot, True, False),
+    ("quadprog", solver_quadprog, False, True),
+    ("highs", solver_highs, False, True),
 ]
 
 
 def version_of(name):
     import importlib.metadata as md
 
-    pkg = {"proxqp": "proxsuite", "highs": "highspy"}.get(name, name)
+    pkg = {"proxqp": "proxsuite", "highs": "highspy", "daqp_hot": "daqp"}.get(name, name)
     try:
         return md.version(pkg)
     except md.PackageNotFoundError:
@@ -328,7 +364,8 @@ def version_of(name):
 
 
 def compare_file(path, args, solvers):
-    """Compare one sequence file: (failed, {solver: verdict}); failed when the comparison fails."""
+    """Compare one sequence file: (failed, {solver: verdict}, json rows); failed when the
+    comparison fails."""
     seq, hess = load(path)
     usable = [s for s in seq["steps"] if s["method"] != "fallback"]
     solver_steps = [s for s in usable if s["method"] == "solver"]
@@ -342,7 +379,7 @@ def compare_file(path, args, solvers):
     )
     if not steps:
         print("  nothing to compare")
-        return False, {}
+        return False, {}, []
     data = []
     for s in steps:
         h = hess[s["H"]]
@@ -362,10 +399,10 @@ def compare_file(path, args, solvers):
         f"{len(steps)} steps)"
     )
     m = seq["n_inputs"]
-    rows, kkt_rows, missing, failed, verdicts = [], [], [], False, {}
-    for name, factory in solvers:
+    rows, kkt_rows, missing, failed, verdicts, json_rows = [], [], [], False, {}, []
+    for name, factory, warm, setup_included in solvers:
         try:
-            solve = factory()
+            solve = factory(m)
         except ImportError as e:
             missing.append(f"{name} ({e})")
             continue
@@ -374,10 +411,10 @@ def compare_file(path, args, solvers):
         st = {"res": 0.0, "stat": 0.0, "comp": 0.0, "viol": 0.0, "bound": 0.0}
         gap_hi, gap_lo = -math.inf, math.inf
         errors, disagree, blamed, unexplained, disagree_res = 0, 0, 0, 0, 0.0
-        for h, q, lo, hi, x_ours, ko in data:
+        for (h, q, lo, hi, x_ours, ko), step in zip(data, steps):
             t0 = time.perf_counter()
             try:
-                w, t_own, ok = solve(h, q, lo, hi)
+                w, t_own, ok = solve(h, q, lo, hi, step.get("k"))
             except Exception as e:  # a solver error fails the run
                 w, t_own, ok = np.full(len(q), np.nan), None, False
                 print(f"  {name}: {type(e).__name__}: {e}", file=sys.stderr)
@@ -435,6 +472,15 @@ def compare_file(path, args, solvers):
         kkt_rows.append(
             (label, st["res"], st["stat"], st["comp"], st["viol"], st["bound"])
         )
+        json_rows.append({
+            "name": label,
+            "ours": False,
+            "warm": warm,
+            "setup_included": setup_included,
+            "median_us": t_med,
+            "p99_us": percentile(own_t, 0.99) if own_t else percentile(wall_t, 0.99),
+            "agrees": verdict == "yes",
+        })
     ok_res = max(k["res"] for k in ours_k)
     ours_rows = []
     if own:
@@ -446,6 +492,24 @@ def compare_file(path, args, solvers):
         ("ltrmpc law step (in loop)", "–", "–", f"{percentile(wall, 0.5):.1f}",
          f"{percentile(wall, 0.5) / ours_med:.2f}", "–", "–", f"{ok_res:.1e}", "0", "-")
     )
+    # every ltrmpc law the export timed on these steps (replayed in order; the whole law step)
+    for law in seq.get("laws", []):
+        agrees = law["max_first_move_diff"] <= args.tol
+        ours_rows.append(
+            (f"ltrmpc {law['name']} (replay)", "–", "–", f"{law['median_us']:.1f}",
+             f"{law['median_us'] / ours_med:.2f}", "–", f"{law['max_first_move_diff']:.1e}",
+             "–", "–", "yes" if agrees else "no (unconstrained)" if law["name"] == "unconstrained"
+             else "no")
+        )
+        json_rows.append({
+            "name": f"ltrmpc {law['name']}",
+            "ours": True,
+            "warm": law["name"] != "unconstrained",
+            "setup_included": True,
+            "median_us": law["median_us"],
+            "p99_us": law["p99_us"],
+            "agrees": agrees,
+        })
     header = (
         "solver", "own med µs", "own p99 µs", "wall med µs", "ratio", "max|Δw|∞", "max|Δu(k)|∞",
         "max KKT res", "f(w) − f(ours)", f"agrees ≤ {args.tol:g}",
@@ -465,7 +529,7 @@ def compare_file(path, args, solvers):
         print("not installed (skipped): " + "; ".join(missing))
     if missing and args.require_all:
         failed = True
-    return failed, verdicts
+    return failed, verdicts, json_rows
 
 
 def main():
@@ -475,17 +539,28 @@ def main():
     ap.add_argument("--tol", type=float, default=1e-4, help="agreement tolerance on |w - x_ours|_inf")
     ap.add_argument("--solvers", default="", help="comma-separated subset of solvers")
     ap.add_argument("--require-all", action="store_true", help="fail if a solver is missing")
+    ap.add_argument(
+        "--json",
+        metavar="OUT",
+        help="write {stem: {rows: [{name, ours, warm, setup_included, median_us, p99_us, "
+        "agrees}]}} per input file to OUT",
+    )
     args = ap.parse_args()
     wanted = set(filter(None, args.solvers.split(",")))
-    unknown = wanted - {n for n, _ in FACTORIES}
+    unknown = wanted - {f[0] for f in FACTORIES}
     if unknown:
         ap.error(f"unknown solvers: {', '.join(sorted(unknown))}")
-    solvers = [(n, f) for n, f in FACTORIES if not wanted or n in wanted]
-    failed = False
+    solvers = [f for f in FACTORIES if not wanted or f[0] in wanted]
+    failed, out = False, {}
     for i, path in enumerate(args.sequence):
         if i:
             print()
-        failed |= compare_file(path, args, solvers)[0]
+        bad, _, json_rows = compare_file(path, args, solvers)
+        failed |= bad
+        out[os.path.splitext(os.path.basename(path))[0]] = {"rows": json_rows}
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(out, f, indent=1)
     return 1 if failed else 0
 
 

@@ -2,13 +2,78 @@
 //! stand-in numbers; true plant, Clarabel in the loop, N = 50 unless `--horizon`) as
 //! `ltrmpc-qp-sequence/1` files (`docs/qp-sequence.md`): `normal.json` and `aggressive.json`.
 //!
+//! Each file also records every law's step time on its solver steps, replayed in order after the
+//! run (`laws`: unconstrained, Clarabel, DAQP, and OSQP with the `osqp` feature).
+//!
 //! `cargo run --release -p ltrmpc-benches --bin export-qp -- --out target/qp/`
 
 use std::path::PathBuf;
 
 use clap::Parser;
-use ltrmpc::qp_sequence::StepMethod;
-use ltrmpc_benches::{percentile, quadrotor_controller, quadrotor_params, record};
+use ltrmpc::mpc::{
+    ClarabelLaw, ClarabelSettings, ConstrainedQp, DaqpLaw, DaqpSettings, Law, UnconstrainedLaw,
+};
+use ltrmpc::qp_sequence::{LawTiming, LoopStep, StepMethod};
+use ltrmpc::session::Prepared;
+use ltrmpc_benches::{percentile, quadrotor_controller, quadrotor_params, record, solver_steps};
+
+/// Replay passes per law.
+const PASSES: usize = 2;
+
+/// `law`'s per-step wall time over `steps` (replayed in order, `PASSES` times) and its largest
+/// first-move difference from the recorded answers.
+fn timing<L: Law>(name: &str, law: &mut L, steps: &[LoopStep]) -> LawTiming {
+    let mut u = vec![0.0; law.qp().ninputs()];
+    let (mut t, mut diff) = (Vec::with_capacity(PASSES * steps.len()), 0f64);
+    for _ in 0..PASSES {
+        for s in steps {
+            let start = std::time::Instant::now();
+            law.step(&s.x, &s.u_prev, &s.reference, &mut u)
+                .expect("replayed step");
+            t.push(start.elapsed().as_secs_f64() * 1e6);
+            for (a, b) in u.iter().zip(&s.u) {
+                diff = diff.max((a - b).abs());
+            }
+        }
+    }
+    LawTiming {
+        name: name.into(),
+        steps: t.len(),
+        median_us: percentile(&t, 0.5),
+        p99_us: percentile(&t, 0.99),
+        max_first_move_diff: diff,
+    }
+}
+
+/// Every law of the build on the solver steps of a recording (QP data as the session has them).
+fn law_timings(qp: &ConstrainedQp, steps: &[LoopStep]) -> Vec<LawTiming> {
+    #[cfg_attr(not(feature = "osqp"), allow(unused_mut))]
+    let mut out = vec![
+        timing(
+            "unconstrained",
+            &mut UnconstrainedLaw::new(qp.clone(), false),
+            steps,
+        ),
+        timing(
+            "clarabel_qp",
+            &mut ClarabelLaw::new(qp.clone(), ClarabelSettings::default()).expect("law"),
+            steps,
+        ),
+        timing(
+            "daqp_qp",
+            &mut DaqpLaw::new(qp.clone(), DaqpSettings::default()).expect("law"),
+            steps,
+        ),
+    ];
+    #[cfg(feature = "osqp")]
+    out.push(timing(
+        "osqp_qp",
+        &mut ltrmpc::mpc::OsqpLaw::new(qp.clone(), ltrmpc::mpc::OsqpSettings::default())
+            .expect("law"),
+        steps,
+    ));
+    out
+}
 
 /// Export the quadrotor's QP sequences (normal and aggressive waypoint references).
 #[derive(Parser, Debug)]
@@ -44,7 +109,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         );
         let rec = record(&ctrl, &quadrotor_params(aggressive), &what);
-        let seq = &rec.sequence;
+        let mut seq = rec.sequence.clone();
+        let qp = Prepared::new(ctrl.clone()).expect("prepared").qp().clone();
+        seq.laws = law_timings(&qp, &solver_steps(&rec));
+        let seq = &seq;
         let path = args.out.join(format!("{name}.json"));
         seq.write_json(&path)?;
         let solved: Vec<_> = seq
@@ -65,6 +133,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             percentile(&own, 0.5),
             percentile(&wall, 0.5)
         );
+        for l in &seq.laws {
+            println!(
+                "  {:<14} median {:8.1} µs  p99 {:8.1} µs  max |u - recorded| {:.1e}",
+                l.name, l.median_us, l.p99_us, l.max_first_move_diff
+            );
+        }
     }
     Ok(())
 }
