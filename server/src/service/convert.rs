@@ -8,7 +8,7 @@ use tonic::Status;
 use super::limits::Limits;
 use ltrmpc::error::FieldError;
 use ltrmpc::lti::{Mat, StateSpace};
-use ltrmpc::mpc::{InputBounds, LimitsOverride, OutputBounds, RateBounds};
+use ltrmpc::mpc::{FirstMoveGains, InputBounds, LimitsOverride, MoveKind, OutputBounds, RateBounds};
 use ltrmpc::tuning::{
     self, Discretization, DisturbanceModel, EstimateForm, Formulation, GainTable, ObserverSpec,
     Plant, TunedController, TuningSpec, WeightPreset,
@@ -530,6 +530,23 @@ pub fn tune_request(req: &pb::TuneRequest, limits: &Limits) -> Result<(Plant, Tu
     Ok((plant, spec))
 }
 
+/// The unconstrained first move with the nominal B as `u(k) = state·x̂(k|k) + previous_input·u(k−1)
+/// + reference·[r(k+1); …; r(k+N)]`: tracking `u(k) = u(k−1) + Δu(0)` (previous_input = I + G_u),
+/// regulator `u(k) = u(0)` (previous_input = 0, reference m×0).
+fn first_move(g: &FirstMoveGains) -> pb::FirstMoveGains {
+    let m = g.ninputs();
+    let previous_input = match g.kind() {
+        MoveKind::Increment => Mat::identity(m, m) + g.g_u(),
+        MoveKind::Input => Mat::zeros(m, m),
+    };
+    pb::FirstMoveGains {
+        state: Some(to_matrix(g.g_x())),
+        previous_input: Some(to_matrix(&previous_input)),
+        // m×0 in the regulator form
+        reference: Some(to_matrix(g.g_r())),
+    }
+}
+
 /// The `TuneResponse` of a tuned controller.
 pub fn tune_response(id: &str, ctrl: &TunedController) -> pb::TuneResponse {
     let obs = &ctrl.observer;
@@ -551,7 +568,12 @@ pub fn tune_response(id: &str, ctrl: &TunedController) -> pb::TuneResponse {
             q: Some(to_matrix(&ctrl.q)),
             r: Some(to_matrix(&ctrl.r)),
             p: Some(to_matrix(&ctrl.p)),
-            first_move: None,
+            first_move: Some(first_move(ctrl.law.gains())),
+            estimate: match ctrl.spec.estimate {
+                EstimateForm::Filtered => pb::EstimateForm::Filtered,
+                EstimateForm::Predicted => pb::EstimateForm::Predicted,
+            } as i32,
+            c_dk: Some(to_matrix(&obs.c_dk)),
         }),
         diagnostics: Some(pb::Diagnostics {
             gamma_min: d.gamma_min,

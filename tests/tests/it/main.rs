@@ -8,6 +8,7 @@ mod budgets;
 mod concurrency;
 mod control_stream;
 mod example_file;
+mod first_move;
 mod fuzz_requests;
 mod hardening;
 mod limits_api;
