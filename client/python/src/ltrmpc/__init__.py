@@ -8,7 +8,7 @@
 """
 
 from .client import Client, Control, Session, Study
-from .convert import Kalman, LoopShaping, Plant, Spec
+from .convert import Kalman, LoopShaping, Plant, Spec, TransferMatrix
 from .errors import LtrMpcError
 from .runner import NumpyController
 from .types import (
@@ -25,5 +25,5 @@ from .v1 import ltrmpc_pb2 as pb
 __all__ = [
     "Client", "Control", "Controller", "Diagnostics", "FirstMove", "Kalman", "LoopShaping",
     "LtrMpcError", "NumpyController", "Plant", "Session", "SolveInfo", "Spec", "StepResult",
-    "Study", "StudyProgress", "StudyReport", "pb",
+    "Study", "StudyProgress", "StudyReport", "TransferMatrix", "pb",
 ]

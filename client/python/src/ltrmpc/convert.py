@@ -48,8 +48,8 @@ class Plant:
     """A plant with its output maps and optional scheduled input gains.
 
     `model`: a `control.StateSpace` (continuous, or discrete with dt > 0), a
-    `control.TransferFunction` (continuous; sent as `Plant.transfer_matrix`, realised by the
-    server), or numpy `(A, B, C)` / `(A, B, C, D)`. `input_gain`: one `(abs_input, relative_gain)`
+    `control.TransferFunction` or an `ltrmpc.TransferMatrix` (continuous; sent as
+    `Plant.transfer_matrix`, realised by the server), or numpy `(A, B, C)` / `(A, B, C, D)`. `input_gain`: one `(abs_input, relative_gain)`
     table per input (the scheduled B(u))."""
 
     model: Any
@@ -57,6 +57,25 @@ class Plant:
     controlled_output: Optional[Any] = None
     input_gain: Sequence[tuple] = field(default_factory=list)
     sample_time: Optional[float] = None  # for a numpy model: > 0 makes it discrete-time
+
+
+@dataclass
+class TransferMatrix:
+    """G(s) without python-control: `numerators[i][j]`, `denominators[i][j]` the coefficient lists
+    (highest power first) of entry (i, j); a SISO G may give two flat lists."""
+
+    numerators: Sequence
+    denominators: Sequence
+
+    def entries(self):
+        """(rows, cols, [(num, den)] row-major)."""
+        num, den = self.numerators, self.denominators
+        if num and not isinstance(num[0], (list, tuple, np.ndarray)):
+            num, den = [[num]], [[den]]
+        elif num and not isinstance(num[0][0], (list, tuple, np.ndarray)):
+            num, den = [num], [den]
+        rows, cols = len(num), len(num[0]) if num else 0
+        return rows, cols, [(num[i][j], den[i][j]) for i in range(rows) for j in range(cols)]
 
 
 def _is_control(obj, name: str) -> bool:
@@ -75,7 +94,14 @@ def plant_to_proto(plant: Any) -> pb.Plant:
         plant = Plant(plant)
     out = pb.Plant()
     model = plant.model
-    if _is_control(model, "TransferFunction"):
+    if isinstance(model, TransferMatrix):
+        rows, cols, entries = model.entries()
+        tm = pb.TransferMatrix(rows=rows, cols=cols)
+        for n_ij, d_ij in entries:
+            tm.numerators.append(_polynomial(n_ij))
+            tm.denominators.append(_polynomial(d_ij))
+        out.transfer_matrix.CopyFrom(tm)
+    elif _is_control(model, "TransferFunction"):
         if model.dt not in (0, None):
             raise invalid("plant.transfer_matrix", "a discrete-time transfer function is not supported")
         rows, cols = model.noutputs, model.ninputs

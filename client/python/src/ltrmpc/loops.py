@@ -96,8 +96,10 @@ def plot_loops(ctrl, path=None, bandwidth: Optional[float] = None, omega=None):
     fig, ax = plt.subplots(2, 2, figsize=(11, 8))
     a0 = ax[0, 0]
     a0.semilogx(r.omega, db(r.dfl), color="C0")
-    a0.semilogx(r.omega, db(r.afl), color="C1", linestyle="--")
-    a0.semilogx(r.omega, db(r.plant), color="0.6", linestyle=":")
+    # G and G K have rank <= m: their other singular values are rounding noise, not drawn
+    m = ctrl.b_nk.shape[1]
+    a0.semilogx(r.omega, db(r.afl[:, :m]), color="C1", linestyle="--")
+    a0.semilogx(r.omega, db(r.plant[:, :m]), color="0.6", linestyle=":")
     if wb:
         a0.semilogx(r.omega, db(wb / r.omega), color="k", linewidth=1)
     a0.plot([], [], color="C0", label="σ(Ψ_k J_k) observer loop")
@@ -106,6 +108,7 @@ def plot_loops(ctrl, path=None, bandwidth: Optional[float] = None, omega=None):
     if wb:
         a0.plot([], [], color="k", label=f"target ω_B/ω, ω_B = {wb:g} rad/s")
     a0.set(xlabel="ω [rad/s]", ylabel="dB", title="loops at the measured outputs")
+    a0.set_ylim(bottom=max(db(r.dfl.min()) - 20, db(r.dfl.max()) - 200))
     a0.legend(fontsize=7)
     a1 = ax[0, 1]
     a1.semilogx(r.omega, db(r.s_dfl[:, 0]), color="C2", label="σ̄(S) designed")
