@@ -68,3 +68,18 @@ def test_doc_controller_matches_step_regulator_predicted(client):
 def test_the_packaged_runner_is_the_doc_one(client):
     worst, _ = compare(client, quadrotor_spec(), steps=200, cls=ltrmpc.NumpyController)
     assert worst <= 1e-10
+
+
+def test_scheduled_b_is_not_the_exported_law(client):
+    """docs/controller.md: with gain tables the service re-solves for B(u(k−1)) every step; the
+    exported first_move is the nominal-B law, equal to Step only while u(k−1) = 0."""
+    ctrl = client.tune(quadrotor_plant(scheduled=True), quadrotor_spec())
+    ours = doc_controller()(ctrl.response)
+    diffs = []
+    with client.session(ctrl, solver="unconstrained_ls") as s:
+        for k in range(1, 51):
+            y, sent, preview = data(k, 4, 2, ctrl.horizon, False)
+            diffs.append(float(np.abs(s.step(y, reference=sent).u - ours.step(y, preview)).max()))
+    print(f"scheduled B: step 1 differs by {diffs[0]:.1e}, the largest of 50 steps by {max(diffs):.3g}")
+    assert diffs[0] <= 1e-10, "u(k-1) = 0 at the first step: the nominal B is the scheduled one"
+    assert max(diffs) > 1e-3, "afterwards the scheduled law departs from the nominal gains"

@@ -8,7 +8,9 @@ use tonic::Status;
 use super::limits::Limits;
 use ltrmpc::error::FieldError;
 use ltrmpc::lti::{Mat, StateSpace};
-use ltrmpc::mpc::{FirstMoveGains, InputBounds, LimitsOverride, MoveKind, OutputBounds, RateBounds};
+use ltrmpc::mpc::{
+    FirstMoveGains, InputBounds, LimitsOverride, MoveKind, OutputBounds, RateBounds,
+};
 use ltrmpc::tuning::{
     self, Discretization, DisturbanceModel, EstimateForm, Formulation, GainTable, ObserverSpec,
     Plant, TunedController, TuningSpec, WeightPreset,

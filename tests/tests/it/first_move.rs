@@ -93,7 +93,11 @@ async fn compare(mut req: pb::TuneRequest, steps: u64, tag: &str) -> (f64, f64) 
         ..ServerConfig::default()
     })
     .expect("service");
-    let tuned = svc.tune(Request::new(req)).await.expect("tunes").into_inner();
+    let tuned = svc
+        .tune(Request::new(req))
+        .await
+        .expect("tunes")
+        .into_inner();
     let ctrl = tuned.controller.expect("controller");
     let mut ours = Exported::new(&ctrl);
     let horizon = ctrl.horizon as usize;
@@ -118,9 +122,7 @@ async fn compare(mut req: pb::TuneRequest, steps: u64, tag: &str) -> (f64, f64) 
             .collect();
         let preview: Vec<f64> = if tracking {
             (1..=horizon)
-                .flat_map(|i| {
-                    (0..np).map(move |j| (0.05 * (t + i as f64 * 0.06) + j as f64).cos())
-                })
+                .flat_map(|i| (0..np).map(move |j| (0.05 * (t + i as f64 * 0.06) + j as f64).cos()))
                 .collect()
         } else {
             vec![]
@@ -143,6 +145,9 @@ async fn compare(mut req: pb::TuneRequest, steps: u64, tag: &str) -> (f64, f64) 
             largest = largest.max(a.abs());
         }
     }
+    println!(
+        "{tag}: max |u_step - u_gains| = {worst:.3e} over {steps} steps, max |u| = {largest:.3}"
+    );
     (worst, largest)
 }
 
