@@ -4,8 +4,8 @@
 //! domain socket, in one process and one sitting.
 //!
 //! Each variant is a server (its own multi-threaded runtime, one worker per core unless
-//! `--workers`, or one with `srv1` in its name) and a client (one current-thread runtime shared by
-//! all clients, on this thread). Round r runs `--block` steps of every variant in turn, so load
+//! `--workers`, or one with `srv1` in its name; with `--compare-echo` all servers share one such
+//! runtime) and a client (one current-thread runtime shared by all clients, on this thread). Round r runs `--block` steps of every variant in turn, so load
 //! from other processes hits all of them alike. Printed: per variant the median per-step time over
 //! rounds and its ratio to the first variant of its mode.
 //!
@@ -227,17 +227,22 @@ fn main() {
     };
     let template_rt = server_runtime(args.workers);
     let tpl = template(&rt, &template_rt);
+    drop(template_rt);
     let mut variants = Vec::new();
     let mut runtimes = Vec::new();
     let mut servers = Vec::new();
+    // --compare-echo: every server on one runtime (the same worker threads serve the echo and
+    // ltrmpc, and no other runtime's idle workers change the wake-ups of one variant only)
+    let shared = args.compare_echo.then(|| server_runtime(args.workers));
     for name in &names {
         let workers = if name.contains("srv1") {
             1
         } else {
             args.workers
         };
-        let server_rt = server_runtime(workers);
-        let (url, server) = start_server(&server_rt, name, &tpl);
+        let own = shared.is_none().then(|| server_runtime(workers));
+        let server_rt = own.as_ref().or(shared.as_ref()).expect("a server runtime");
+        let (url, server) = start_server(server_rt, name, &tpl);
         for &stream_mode in &modes {
             let (stub, sid, stream) =
                 rt.block_on(open(&url, name.starts_with("echo"), stream_mode));
@@ -254,7 +259,7 @@ fn main() {
                 quiet: Vec::new(),
             });
         }
-        runtimes.push(server_rt);
+        runtimes.extend(own);
         servers.push(server);
     }
     // round 0 is the warm-up
@@ -333,6 +338,7 @@ fn main() {
     drop(variants);
     drop(servers);
     drop(runtimes);
+    drop(shared);
 }
 
 async fn run_block(v: &mut Variant, n: usize) -> Duration {
