@@ -4,9 +4,11 @@
 mod analysis;
 mod c2d;
 mod connect;
+mod d2c;
 mod freq;
 mod hinf;
 mod linalg;
+mod logm;
 mod minreal;
 mod ss;
 mod tf;
@@ -18,12 +20,14 @@ pub use analysis::{
 };
 pub(crate) use analysis::{pbh_modes, real_schur};
 pub use c2d::{c2d, expm, integral_expm, zoh, C2dMethod};
+pub use d2c::{d2c_zoh, D2C_RESIDUAL_TOL};
 pub use connect::{append, feedback, hstack, negate, parallel, series, vstack};
 pub(crate) use freq::singular_values as complex_singular_values;
 pub use freq::{evalfr, freqresp, logspace, sigma, CMat};
 pub use hinf::{hinfnorm, linfnorm, NormResult, BOUNDARY_TOL};
 pub(crate) use linalg::svd;
 pub(crate) use linalg::{balance_scaling, inverse_with_cond, norm1};
+pub use logm::{logm, principal_log_obstacle, LOG_EIG_TOL};
 pub use minreal::{
     controllable_staircase, kalman_decomposition, minreal, KalmanDecomposition, Staircase,
 };
