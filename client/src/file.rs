@@ -37,17 +37,29 @@ pub struct TuneFile {
     pub spec: SpecFile,
 }
 
-/// `[plant]`.
+/// `[plant]`: the model as continuous state space (`a`, `b`, `c`, `d`), or as
+/// `[plant.transfer_matrix]`, or as `[plant.discrete]` — exactly one of the three.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantFile {
-    /// An.
-    pub a: Rows,
+    /// An (continuous state space).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a: Option<Rows>,
     /// Bn.
-    pub b: Rows,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b: Option<Rows>,
     /// Cn (optional when measured_output is given).
     #[serde(default)]
     pub c: Option<Rows>,
+    /// Dn (absent = 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub d: Option<Rows>,
+    /// G(s) instead of `a`, `b`, `c`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub transfer_matrix: Option<TransferFile>,
+    /// A discrete-time model instead of `a`, `b`, `c`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub discrete: Option<DiscreteFile>,
     /// C_meas.
     #[serde(default)]
     pub measured_output: Option<Rows>,
@@ -57,6 +69,69 @@ pub struct PlantFile {
     /// Scheduled input gains.
     #[serde(default)]
     pub input_gain: Vec<GainFile>,
+}
+
+/// `[plant.transfer_matrix]`: `numerators[i][j]` and `denominators[i][j]` are the coefficients
+/// of entry (i, j), highest power of s first.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransferFile {
+    /// Numerator polynomials, one row of entries per output.
+    pub numerators: Vec<Vec<Vec<f64>>>,
+    /// Denominator polynomials, in the same layout.
+    pub denominators: Vec<Vec<Vec<f64>>>,
+}
+
+/// `[plant.discrete]`: `x(k+1) = A x(k) + B u(k)`, `y = C x (+ D u)`, sampled every
+/// `sample_time` seconds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiscreteFile {
+    /// A.
+    pub a: Rows,
+    /// B.
+    pub b: Rows,
+    /// C (optional when measured_output is given).
+    #[serde(default)]
+    pub c: Option<Rows>,
+    /// D (absent = 0).
+    #[serde(default)]
+    pub d: Option<Rows>,
+    /// Sample time of the model, s.
+    pub sample_time: f64,
+}
+
+impl TransferFile {
+    /// The proto message (entries row-major); ragged layouts are an error naming the field.
+    pub fn to_proto(&self) -> Result<pb::TransferMatrix, String> {
+        let rows = self.numerators.len();
+        let cols = self.numerators.first().map_or(0, |r| r.len());
+        for (name, list) in [
+            ("numerators", &self.numerators),
+            ("denominators", &self.denominators),
+        ] {
+            if list.len() != rows || list.iter().any(|r| r.len() != cols) {
+                return Err(format!(
+                    "plant.transfer_matrix.{name}: must be {rows} rows of {cols} entries \
+                     (the layout of numerators)"
+                ));
+            }
+        }
+        let polys = |l: &Vec<Vec<Vec<f64>>>| {
+            l.iter()
+                .flatten()
+                .map(|c| pb::Polynomial {
+                    coefficients: c.clone(),
+                })
+                .collect()
+        };
+        Ok(pb::TransferMatrix {
+            rows: rows as u32,
+            cols: cols as u32,
+            numerators: polys(&self.numerators),
+            denominators: polys(&self.denominators),
+        })
+    }
 }
 
 /// `[[plant.input_gain]]`.
@@ -287,14 +362,31 @@ impl TuneFile {
     /// The `TuneRequest` this file describes.
     pub fn to_request(&self) -> Result<pb::TuneRequest, String> {
         let p = &self.plant;
-        let model = pb::StateSpace {
-            a: Some(matrix("plant.a", &p.a)?),
-            b: Some(matrix("plant.b", &p.b)?),
-            c: opt_matrix("plant.c", &p.c)?,
-            d: None,
+        // The service checks that exactly one form is given.
+        let model = if p.a.is_some() || p.b.is_some() || p.d.is_some() {
+            Some(pb::StateSpace {
+                a: opt_matrix("plant.a", &p.a)?,
+                b: opt_matrix("plant.b", &p.b)?,
+                c: opt_matrix("plant.c", &p.c)?,
+                d: opt_matrix("plant.d", &p.d)?,
+            })
+        } else {
+            None
+        };
+        let discrete = match &p.discrete {
+            Some(d) => Some(pb::DiscreteStateSpace {
+                model: Some(pb::StateSpace {
+                    a: Some(matrix("plant.discrete.a", &d.a)?),
+                    b: Some(matrix("plant.discrete.b", &d.b)?),
+                    c: opt_matrix("plant.discrete.c", &d.c)?,
+                    d: opt_matrix("plant.discrete.d", &d.d)?,
+                }),
+                sample_time: d.sample_time,
+            }),
+            None => None,
         };
         let plant = pb::Plant {
-            model: Some(model),
+            model,
             measured_output: opt_matrix("plant.measured_output", &p.measured_output)?,
             controlled_output: opt_matrix("plant.controlled_output", &p.controlled_output)?,
             input_gain: p
@@ -305,8 +397,12 @@ impl TuneFile {
                     relative_gain: g.relative_gain.clone(),
                 })
                 .collect(),
-            transfer_matrix: None,
-            discrete: None,
+            transfer_matrix: p
+                .transfer_matrix
+                .as_ref()
+                .map(TransferFile::to_proto)
+                .transpose()?,
+            discrete,
         };
         let s = &self.spec;
         let design = match (&s.observer.loop_shaping, &s.observer.kalman) {

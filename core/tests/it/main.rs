@@ -19,6 +19,7 @@ mod mpc_alloc;
 mod mpc_fixtures;
 mod mpc_properties;
 mod offset_free;
+mod plant_forms;
 mod qp_alloc;
 mod qp_closed_loop;
 mod qp_data;

@@ -6,6 +6,8 @@ use num_complex::Complex64;
 use tonic::Status;
 
 use super::limits::Limits;
+
+mod plant;
 use ltrmpc::error::FieldError;
 use ltrmpc::lti::{Mat, StateSpace};
 use ltrmpc::mpc::{InputBounds, LimitsOverride, OutputBounds, RateBounds};
@@ -230,72 +232,32 @@ pub fn tune_request(req: &pb::TuneRequest, limits: &Limits) -> Result<(Plant, Tu
         .plant
         .as_ref()
         .ok_or_else(|| invalid("plant", "required"))?;
-    let model = plant_pb
-        .model
-        .as_ref()
-        .ok_or_else(|| invalid("plant.model", "required"))?;
-    let a = required("plant.model.a", model.a.as_ref(), limits)?;
-    let b = required("plant.model.b", model.b.as_ref(), limits)?;
-    let c = matrix("plant.model.c", model.c.as_ref(), limits)?;
+    let model = plant::model(plant_pb, limits)?;
+    let (a, b, c, f) = (model.a, model.b, model.c, model.field);
     let n = a.nrows();
-    if a.ncols() != n {
-        return Err(invalid(
-            "plant.model.a",
-            format!("must be square, got {}x{}", n, a.ncols()),
-        ));
-    }
-    if n > limits.max_states {
-        return Err(invalid(
-            "plant.model.a",
-            format!("{n} states exceed the limit of {}", limits.max_states),
-        ));
-    }
-    if b.nrows() != n {
-        return Err(invalid(
-            "plant.model.b",
-            format!("must have {n} rows (one per state), got {}", b.nrows()),
-        ));
-    }
     let m = b.ncols();
-    if m > limits.max_inputs {
-        return Err(invalid(
-            "plant.model.b",
-            format!("{m} inputs exceed the limit of {}", limits.max_inputs),
-        ));
-    }
-    if let Some(d) = matrix("plant.model.d", model.d.as_ref(), limits)? {
-        if d.iter().any(|&v| v != 0.0) {
-            return Err(invalid(
-                "plant.model.d",
-                "the plant must be strictly proper (D = 0)",
-            ));
-        }
-    }
     let c_meas = match matrix(
         "plant.measured_output",
         plant_pb.measured_output.as_ref(),
         limits,
     )? {
         Some(cm) => cm,
-        None => c.clone().ok_or_else(|| {
-            invalid(
-                "plant.model.c",
-                "required when plant.measured_output is absent",
-            )
-        })?,
+        None => c
+            .clone()
+            .ok_or_else(|| invalid(&format!("{f}.c"), "required when plant.measured_output is absent"))?,
     };
     let field_cm = if plant_pb
         .measured_output
         .as_ref()
         .is_some_and(|m| m.rows > 0)
     {
-        "plant.measured_output"
+        "plant.measured_output".to_string()
     } else {
-        "plant.model.c"
+        format!("{f}.c")
     };
     if c_meas.ncols() != n {
         return Err(invalid(
-            field_cm,
+            &field_cm,
             format!(
                 "must have {n} columns (one per state), got {}",
                 c_meas.ncols()
@@ -304,21 +266,13 @@ pub fn tune_request(req: &pb::TuneRequest, limits: &Limits) -> Result<(Plant, Tu
     }
     if c_meas.nrows() > limits.max_outputs {
         return Err(invalid(
-            field_cm,
+            &field_cm,
             format!(
                 "{} outputs exceed the limit of {}",
                 c_meas.nrows(),
                 limits.max_outputs
             ),
         ));
-    }
-    if let Some(c) = &c {
-        if c.ncols() != n {
-            return Err(invalid(
-                "plant.model.c",
-                format!("must have {n} columns, got {}", c.ncols()),
-            ));
-        }
     }
     let c_control = matrix(
         "plant.controlled_output",
