@@ -1,4 +1,11 @@
 //! The plant/spec files of `ltrmpc tune` (TOML or JSON): readable names for the `TuneRequest`.
+//!
+//! The plant is one of: `[plant]` with `a`, `b`, `c` (and `d`) — continuous state space;
+//! `[plant.transfer_matrix]` with `numerators[i][j]` and `denominators[i][j]`, the coefficients of
+//! entry (i, j) of G(s), highest power first; `[plant.discrete]` with `a`, `b`, `c` (`d`) and
+//! `sample_time`. `measured_output`, `controlled_output` and `input_gain` stay in `[plant]`.
+//! Examples: `examples/quadrotor.toml`, `examples/transfer_function.toml`; the rules:
+//! docs/method.md §1.1.
 
 use ltrmpc_proto::v1 as pb;
 use serde::{Deserialize, Serialize};

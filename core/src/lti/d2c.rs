@@ -85,7 +85,10 @@ mod tests {
         let mut bad = d.clone();
         bad.a = Mat::from_row_slice(2, 2, &[-0.5, 0.0, 0.0, 0.9]);
         let e = d2c_zoh(&bad).unwrap_err().to_string();
-        assert!(e.contains("z = -0.5") && e.contains("negative real axis"), "{e}");
+        assert!(
+            e.contains("z = -0.5") && e.contains("negative real axis"),
+            "{e}"
+        );
         bad.a = Mat::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.9]);
         let e = d2c_zoh(&bad).unwrap_err().to_string();
         assert!(e.contains("z = 0"), "{e}");

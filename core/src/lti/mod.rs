@@ -20,8 +20,8 @@ pub use analysis::{
 };
 pub(crate) use analysis::{pbh_modes, real_schur};
 pub use c2d::{c2d, expm, integral_expm, zoh, C2dMethod};
-pub use d2c::{d2c_zoh, D2C_RESIDUAL_TOL};
 pub use connect::{append, feedback, hstack, negate, parallel, series, vstack};
+pub use d2c::{d2c_zoh, D2C_RESIDUAL_TOL};
 pub(crate) use freq::singular_values as complex_singular_values;
 pub use freq::{evalfr, freqresp, logspace, sigma, CMat};
 pub use hinf::{hinfnorm, linfnorm, NormResult, BOUNDARY_TOL};

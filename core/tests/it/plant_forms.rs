@@ -127,7 +127,11 @@ fn transfer_matrices_realise_minimally_as_python_control() {
             for (idx, o) in ours.iter().enumerate() {
                 let r = Complex64::new(v.re[idx], v.im[idx]);
                 let err = (o - r).norm() / r.norm().max(1e-12);
-                assert!(err < 1e-11, "{} at s = {s}: entry {idx} off by {err:e}", t.name);
+                assert!(
+                    err < 1e-11,
+                    "{} at s = {s}: entry {idx} off by {err:e}",
+                    t.name
+                );
             }
         }
     }
@@ -137,17 +141,31 @@ fn transfer_matrices_realise_minimally_as_python_control() {
 fn d2c_recovers_the_continuous_model_scipy_sampled() {
     for d in fixture().discrete {
         let (p, m) = (d.c.rows, d.b.cols);
-        let sys = StateSpace::dss(d.ad.mat(), d.bd.mat(), d.c.mat(), Mat::zeros(p, m), d.sample_time)
-            .expect("discrete model");
+        let sys = StateSpace::dss(
+            d.ad.mat(),
+            d.bd.mat(),
+            d.c.mat(),
+            Mat::zeros(p, m),
+            d.sample_time,
+        )
+        .expect("discrete model");
         let cont = d2c_zoh(&sys).expect("has a principal logarithm");
         assert!(cont.is_continuous());
         let ea = (&cont.a - d.a.mat()).amax();
         let eb = (&cont.b - d.b.mat()).amax();
-        assert!(ea < 1e-11 && eb < 1e-11, "{}: A off by {ea:e}, B by {eb:e}", d.name);
+        assert!(
+            ea < 1e-11 && eb < 1e-11,
+            "{}: A off by {ea:e}, B by {eb:e}",
+            d.name
+        );
         // and scipy's own logm agrees with ours
         let la = (&cont.a - d.a_logm.mat()).amax();
         let lb = (&cont.b - d.b_logm.mat()).amax();
-        assert!(la < 1e-11 && lb < 1e-11, "{}: vs scipy logm {la:e}, {lb:e}", d.name);
+        assert!(
+            la < 1e-11 && lb < 1e-11,
+            "{}: vs scipy logm {la:e}, {lb:e}",
+            d.name
+        );
     }
 }
 
@@ -211,7 +229,8 @@ fn invariant_difference(x: &TunedController, y: &TunedController) -> f64 {
 /// Inputs and outputs of 300 steps of `ctrl` (unconstrained law) in closed loop with the plant
 /// `(ad, bd, c)` sampled at the controller's Ts, tracking a unit step on every output from k = 1.
 fn closed_loop(ctrl: &TunedController, ad: &Mat, bd: &Mat, c: &Mat) -> Vec<f64> {
-    let prep = std::sync::Arc::new(Prepared::new(std::sync::Arc::new(ctrl.clone())).expect("prepares"));
+    let prep =
+        std::sync::Arc::new(Prepared::new(std::sync::Arc::new(ctrl.clone())).expect("prepares"));
     let mut session = Session::open(prep, SolverKind::UnconstrainedLs, &[], &[]).expect("opens");
     let p = c.nrows();
     let mut x = nalgebra::DVector::<f64>::zeros(ad.nrows());
@@ -232,7 +251,11 @@ fn closed_loop(ctrl: &TunedController, ad: &Mat, bd: &Mat, c: &Mat) -> Vec<f64> 
 /// largest entry.
 fn trace_difference(x: &[f64], y: &[f64]) -> f64 {
     let big = y.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-    x.iter().zip(y).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) / big
+    x.iter()
+        .zip(y)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+        / big
 }
 
 #[test]
@@ -242,8 +265,14 @@ fn a_zoh_plant_tunes_to_the_controller_of_its_continuous_model() {
         let s = spec(d.spec_sample_time, m);
         let reference = tune(&plant(d.a.mat(), d.b.mat(), d.c.mat()), &s)
             .unwrap_or_else(|e| panic!("{}: {e}", d.name));
-        let sys = StateSpace::dss(d.ad.mat(), d.bd.mat(), d.c.mat(), Mat::zeros(p, m), d.sample_time)
-            .expect("discrete model");
+        let sys = StateSpace::dss(
+            d.ad.mat(),
+            d.bd.mat(),
+            d.c.mat(),
+            Mat::zeros(p, m),
+            d.sample_time,
+        )
+        .expect("discrete model");
         let cont = d2c_zoh(&sys).expect("d2c");
         let from_discrete = tune(&plant(cont.a, cont.b, d.c.mat()), &s).expect("tunes");
         let diff = invariant_difference(&from_discrete, &reference);
@@ -257,7 +286,8 @@ fn a_zoh_plant_tunes_to_the_controller_of_its_continuous_model() {
             C2dMethod::Zoh,
         )
         .expect("c2d");
-        let run = |ctrl: &TunedController| closed_loop(ctrl, &true_plant.a, &true_plant.b, &true_plant.c);
+        let run =
+            |ctrl: &TunedController| closed_loop(ctrl, &true_plant.a, &true_plant.b, &true_plant.c);
         let (reference_run, discrete_run) = (run(&reference), run(&from_discrete));
         let trace = trace_difference(&discrete_run, &reference_run);
         eprintln!("{}: matrices {diff:.2e}, closed loop {trace:.2e}", d.name);
@@ -266,7 +296,11 @@ fn a_zoh_plant_tunes_to_the_controller_of_its_continuous_model() {
         let mut other = d.a.mat();
         other[(0, 0)] -= 0.05;
         let moved = tune(&plant(other, d.b.mat(), d.c.mat()), &s).expect("tunes");
-        assert!(trace_difference(&run(&moved), &reference_run) > 1e-4, "{}", d.name);
+        assert!(
+            trace_difference(&run(&moved), &reference_run) > 1e-4,
+            "{}",
+            d.name
+        );
     }
 }
 
@@ -278,7 +312,10 @@ fn d2c_refuses_poles_without_a_real_principal_logarithm() {
     let a = Mat::from_row_slice(2, 2, &[-0.5, 1.0, 0.0, 0.9]);
     let sys = StateSpace::dss(a, b.clone(), c.clone(), Mat::zeros(1, 1), 0.1).expect("model");
     let e = d2c_zoh(&sys).expect_err("refused").to_string();
-    assert!(e.contains("z = -0.5") && e.contains("negative real axis"), "{e}");
+    assert!(
+        e.contains("z = -0.5") && e.contains("negative real axis"),
+        "{e}"
+    );
     // z = 0: a one-sample delay
     let a = Mat::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]);
     let sys = StateSpace::dss(a, b.clone(), c.clone(), Mat::zeros(1, 1), 0.1).expect("model");
@@ -301,4 +338,3 @@ fn d2c_refuses_poles_without_a_real_principal_logarithm() {
     let direct = c2d(&sys, 0.05, C2dMethod::Zoh).expect("c2d");
     assert!((&slow.a - &direct.a).amax() < 1e-12 && (&slow.b - &direct.b).amax() < 1e-12);
 }
-

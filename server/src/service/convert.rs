@@ -87,10 +87,6 @@ pub fn matrix(field: &str, m: Option<&pb::Matrix>, limits: &Limits) -> Result<Op
     Ok(Some(Mat::from_row_slice(rows, cols, &m.data)))
 }
 
-fn required(field: &str, m: Option<&pb::Matrix>, limits: &Limits) -> Result<Mat, Status> {
-    matrix(field, m, limits)?.ok_or_else(|| invalid(field, "required"))
-}
-
 /// A domain matrix as a proto matrix (row-major).
 pub fn to_matrix(m: &Mat) -> pb::Matrix {
     let mut data = Vec::with_capacity(m.len());
@@ -242,9 +238,12 @@ pub fn tune_request(req: &pb::TuneRequest, limits: &Limits) -> Result<(Plant, Tu
         limits,
     )? {
         Some(cm) => cm,
-        None => c
-            .clone()
-            .ok_or_else(|| invalid(&format!("{f}.c"), "required when plant.measured_output is absent"))?,
+        None => c.clone().ok_or_else(|| {
+            invalid(
+                &format!("{f}.c"),
+                "required when plant.measured_output is absent",
+            )
+        })?,
     };
     let field_cm = if plant_pb
         .measured_output

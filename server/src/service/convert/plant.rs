@@ -26,7 +26,8 @@ pub(super) struct Model {
 }
 
 /// Why a feedthrough `D ≠ 0` is refused where the model's `C` is used (docs/method.md §1).
-pub(super) const STRICTLY_PROPER: &str = "the plant must be strictly proper (D = 0) on the outputs \
+pub(super) const STRICTLY_PROPER: &str =
+    "the plant must be strictly proper (D = 0) on the outputs \
      the controller uses: the filtered estimate x̂(k|k) takes y(k) before u(k) is computed, so \
      y(k) = C x(k) + D u(k) would close an algebraic loop through the law, and the predictions \
      and the cost use z = C x; D ≠ 0 is accepted only with both plant.measured_output and \
@@ -205,8 +206,8 @@ fn discrete(
     let (n, m) = (a.nrows(), b.ncols());
     let c_any = c.clone().unwrap_or_else(|| Mat::zeros(0, n));
     let d_any = Mat::zeros(c_any.nrows(), m);
-    let sys = StateSpace::new(a, b, c_any, d_any, Domain::Discrete { ts })
-        .map_err(|e| invalid(F, e))?;
+    let sys =
+        StateSpace::new(a, b, c_any, d_any, Domain::Discrete { ts }).map_err(|e| invalid(F, e))?;
     let cont = d2c_zoh(&sys).map_err(|e| invalid(&format!("{F}.a"), e))?;
     Ok(Model {
         a: cont.a,
@@ -263,7 +264,11 @@ fn transfer(tm: &pb::TransferMatrix, limits: &Limits) -> Result<Model, Status> {
         let mut row = Vec::with_capacity(cols);
         for j in 0..cols {
             let k = i * cols + j;
-            let den = polynomial(&format!("{F}.denominators[{k}]"), &tm.denominators[k], limits)?;
+            let den = polynomial(
+                &format!("{F}.denominators[{k}]"),
+                &tm.denominators[k],
+                limits,
+            )?;
             let num = polynomial(&format!("{F}.numerators[{k}]"), &tm.numerators[k], limits)?;
             if den[0] == 0.0 {
                 return Err(invalid(
@@ -271,7 +276,10 @@ fn transfer(tm: &pb::TransferMatrix, limits: &Limits) -> Result<Model, Status> {
                     "leading coefficient is zero",
                 ));
             }
-            let num_deg = num.iter().position(|&c| c != 0.0).map(|p| num.len() - 1 - p);
+            let num_deg = num
+                .iter()
+                .position(|&c| c != 0.0)
+                .map(|p| num.len() - 1 - p);
             let den_deg = den.len() - 1;
             if let Some(nd) = num_deg {
                 if nd > den_deg {
