@@ -48,7 +48,7 @@ pub fn d2c_zoh(sys: &StateSpace) -> Result<StateSpace, LtiError> {
     big.view_mut((n, n), (m, m)).fill_with_identity();
     let log = logm(&big)?;
     let residual = norm1(&(expm(&log)? - &big)) / norm1(&big).max(1.0);
-    if !(residual <= D2C_RESIDUAL_TOL) {
+    if residual.is_nan() || residual > D2C_RESIDUAL_TOL {
         return Err(LtiError::Numerical(format!(
             "d2c: the logarithm of [[A, B], [0, I]] reproduces it only to a relative {residual:.2e} \
              (a pole of A near the negative real axis or near z = 0)"
@@ -60,7 +60,7 @@ pub fn d2c_zoh(sys: &StateSpace) -> Result<StateSpace, LtiError> {
     // Mathematically exact; a check that the round trip holds to roundoff.
     let (ad, bd) = zoh(&out.a, &out.b, ts)?;
     let err = norm1(&(&ad - &sys.a)).max(norm1(&(&bd - &sys.b)));
-    if !(err <= 1e3 * D2C_RESIDUAL_TOL * norm1(&big).max(1.0)) {
+    if err.is_nan() || err > 1e3 * D2C_RESIDUAL_TOL * norm1(&big).max(1.0) {
         return Err(LtiError::Numerical(format!(
             "d2c: the zero-order hold of the result differs from the model by {err:.2e}"
         )));
