@@ -84,9 +84,12 @@ def test_invalid_study_field(client):
 
 
 def test_deadline_exceeded(client):
+    # a study of 50000 samples cannot finish within 50 ms (an RPC that answers at once, like an
+    # empty Tune, can beat a microsecond deadline: grpc rounds the deadline it sends)
+    ctrl = client.tune(quadrotor_plant(), quadrotor_spec(horizon=10))
     with pytest.raises(ltrmpc.LtrMpcError) as e:
-        client._call("Tune", ltrmpc.pb.TuneRequest(), timeout=1e-6)
-    assert e.value.code == grpc.StatusCode.DEADLINE_EXCEEDED
+        client.study(ctrl, tracking={"duration": 3000.0}, timeout=0.05).result()
+    assert e.value.code == grpc.StatusCode.DEADLINE_EXCEEDED, e.value.message
 
 
 def test_unauthenticated_and_resource_exhausted(tmp_path):
