@@ -20,6 +20,9 @@ pub enum ServeError {
     /// The store could not be opened.
     #[error("{0}")]
     Store(#[from] StoreError),
+    /// The metrics registry could not be built.
+    #[error("metrics: {0}")]
+    Metrics(#[from] prometheus::Error),
     /// A TLS file could not be read or used.
     #[error("TLS {what} {path}: {reason}")]
     Tls {

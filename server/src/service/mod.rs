@@ -12,6 +12,7 @@ mod control;
 pub mod convert;
 mod error;
 pub mod limits;
+mod metrics;
 mod serve;
 pub mod sessions;
 mod status;
@@ -31,6 +32,7 @@ pub use auth::{Auth, TokenError};
 pub use config::{ServerConfig, TlsConfig};
 pub use error::ServeError;
 pub use limits::Limits;
+pub use metrics::{serve_metrics, Metrics};
 pub use serve::{
     bind, bind_unix, serve_service, serve_service_unix, serve_with_shutdown, ListenAddr,
 };
@@ -38,6 +40,7 @@ pub use serve::{
 use crate::store::{controller_id, Store};
 use cache::ControllerCache;
 use control::ControlSteps;
+use metrics::{MetricsHandle, StoreOp};
 use ltrmpc::deadline::Deadline;
 use ltrmpc::session::{Prepared, Session, SolverKind};
 use ltrmpc::tuning;
@@ -61,6 +64,8 @@ pub struct LtrMpcService {
     tunings: Arc<std::sync::atomic::AtomicU64>,
     /// The store's health (a failed write: `NOT_SERVING` until the store is reopened).
     store_health: Arc<StoreHealth>,
+    /// The Prometheus metrics, when enabled ([`Self::enable_metrics`]).
+    metrics: MetricsHandle,
 }
 
 /// The shared result of one tuning in flight.
@@ -84,7 +89,16 @@ impl LtrMpcService {
             tune_permits: Arc::new(tokio::sync::Semaphore::new(permits)),
             inflight: std::sync::Mutex::new(HashMap::new()),
             tunings: Arc::default(),
+            metrics: MetricsHandle::default(),
         })
+    }
+
+    /// Turn on the Prometheus metrics of this service and return them (serve them with
+    /// [`serve_metrics`]); without this call the service keeps none.
+    pub fn enable_metrics(&mut self) -> Result<Arc<Metrics>, ServeError> {
+        let m = Arc::new(Metrics::new(Arc::clone(&self.sessions))?);
+        self.metrics = MetricsHandle(Some(Arc::clone(&m)));
+        Ok(m)
     }
 
     /// Studies holding a slot now: running, or their report not yet delivered.
@@ -139,6 +153,7 @@ impl LtrMpcService {
         let deadline = Deadline::after(timeout);
         let permits = Arc::clone(&self.tune_permits);
         let started = Arc::clone(&self.tunings);
+        let metrics = self.metrics.clone();
         let work = async move {
             let permit = permits
                 .acquire_owned()
@@ -146,7 +161,7 @@ impl LtrMpcService {
                 .map_err(|_| Status::unavailable("the server is shutting down"))?;
             blocking(move || {
                 started.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let r = f(deadline);
+                let r = metrics.tuning(|| f(deadline));
                 drop(permit);
                 r
             })
@@ -166,6 +181,7 @@ impl LtrMpcService {
         StepContext {
             sessions: Arc::clone(&self.sessions),
             limits: self.config.limits.clone(),
+            metrics: self.metrics.clone(),
         }
     }
 
@@ -212,7 +228,9 @@ impl LtrMpcService {
         }
         let store = Arc::clone(&self.store);
         let id_owned = id.to_string();
-        let record = match blocking(move || Ok(store.get(&id_owned))).await? {
+        let metrics = self.metrics.clone();
+        let get = move || Ok(metrics.store(StoreOp::Get, || store.get(&id_owned)));
+        let record = match blocking(get).await? {
             Ok(r) => r,
             Err(e) => return Err(self.store_health.status(e).await),
         };
@@ -253,11 +271,12 @@ impl LtrMpc for LtrMpcService {
         // A failed write, kept for the health below (the work runs on the blocking pool).
         let failed = Arc::new(std::sync::Mutex::new(None));
         let failed2 = Arc::clone(&failed);
+        let metrics = self.metrics.clone();
         let result = self
             .coalesced(&id, move |deadline| {
                 let ctrl = tuning::tune_by(&plant, &spec, deadline).map_err(tuning_status)?;
                 let prep = Prepared::new(Arc::new(ctrl)).map_err(session_status)?;
-                if let Err(e) = store.put(&id2, &plant, &spec) {
+                if let Err(e) = metrics.store(StoreOp::Put, || store.put(&id2, &plant, &spec)) {
                     let status = Status::unavailable(format!("the controller was not stored: {e}"));
                     *failed2.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
                     return Err(status);
@@ -381,6 +400,7 @@ impl LtrMpc for LtrMpcService {
         let limits = &self.config.limits;
         let job = study::study_request(&req, &prep.controller, limits)?;
         let slot = self.studies.try_start()?;
+        let kind = job.kind();
         let updates = study::spawn(
             job,
             slot,
@@ -390,6 +410,7 @@ impl LtrMpc for LtrMpcService {
         );
         // The delivery holds the slot until the report is delivered (serve's `DeliveryService`).
         let delivery = updates.delivery();
+        let updates = self.metrics.study(kind, updates);
         let mut resp = Response::new(Box::pin(updates) as Self::StudyStream);
         resp.extensions_mut().insert(delivery);
         Ok(resp)

@@ -158,6 +158,7 @@ where
     <Conn<T> as Connected>::ConnectInfo: Clone + Send + Sync + 'static,
 {
     let config = service.config.clone();
+    let error_count = super::metrics::ErrorCountLayer(service.metrics.clone());
     let (health_reporter, health_service) = tonic_health::server::health_reporter();
     service.attach_health(health_reporter.clone());
     health_reporter
@@ -202,7 +203,8 @@ where
         builder = builder.max_connection_age(age);
     }
     // tonic's codec errors with their conventional codes (RESOURCE_EXHAUSTED, INVALID_ARGUMENT).
-    let mut builder = builder.layer(CodecStatusLayer);
+    // Errors counted by code (outermost: the codes after `CodecStatusLayer`'s remapping).
+    let mut builder = builder.layer(error_count).layer(CodecStatusLayer);
     if let Some(tls) = &config.tls {
         let err = |reason: String| ServeError::Tls {
             what: "certificate and key",

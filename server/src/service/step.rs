@@ -8,6 +8,7 @@ use tonic::Status;
 
 use super::convert;
 use super::limits::{self, Limits};
+use super::metrics::MetricsHandle;
 use super::sessions::{self, Sessions};
 use super::status::{guarded, session_status};
 use ltrmpc::mpc::StepStatus;
@@ -131,6 +132,7 @@ pub(super) fn memory_exhausted(bytes: u64, limits: &Limits) -> Status {
 pub(super) struct StepContext {
     pub(super) sessions: Arc<Sessions>,
     pub(super) limits: Limits,
+    pub(super) metrics: MetricsHandle,
 }
 
 /// How one step runs: an unconstrained law in place (microseconds), a QP solver on the blocking
@@ -196,11 +198,11 @@ impl StepContext {
                 .solver(),
         };
         if !is_qp(kind) {
-            return StepRun::Done(self.step_entry(&entry, &req));
+            return StepRun::Done(self.metrics.step(kind, || self.step_entry(&entry, &req)));
         }
         let ctx = self.clone();
         StepRun::Blocking(tokio::task::spawn_blocking(move || {
-            ctx.step_entry(&entry, &req)
+            ctx.metrics.step(kind, || ctx.step_entry(&entry, &req))
         }))
     }
 

@@ -14,6 +14,7 @@ mod limits_api;
 mod load;
 mod malformed;
 mod measure;
+mod metrics;
 mod reflection;
 mod server_smoke;
 mod service;
