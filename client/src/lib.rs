@@ -7,6 +7,7 @@ pub mod plot;
 pub mod plot_cmd;
 pub mod report;
 pub mod study;
+pub mod sweep;
 
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_proto::v1::ltr_mpc_client::LtrMpcClient;

@@ -17,9 +17,10 @@ const DEFAULT_SERVER: &str = "http://127.0.0.1:50051";
     about = "Tune and run output-feedback MPC by the frequency-domain method"
 )]
 struct Cli {
-    /// Server URL (default http://127.0.0.1:50051; `demo` starts its own server without it).
-    #[arg(long, global = true)]
-    server: Option<String>,
+    /// Server URL (default http://127.0.0.1:50051; `demo` starts its own server without it);
+    /// `sweep` takes it repeatedly (one URL per server, or one proxy URL).
+    #[arg(long, global = true, action = clap::ArgAction::Append)]
+    server: Vec<String>,
     /// Bearer token (default: $LTRMPC_TOKEN).
     #[arg(long, global = true, env = "LTRMPC_TOKEN", hide_env_values = true)]
     token: Option<String>,
@@ -89,6 +90,9 @@ enum Command {
     },
     /// Load test: K concurrent Control streams × S steps; reports throughput, latency, losses.
     Load(ltrmpc_client::load::LoadArgs),
+    /// A grid of tracking studies (reference scale × solver × seed × ρ × N) spread over the
+    /// --server URLs, merged into sweep.json, report.md and the RMSE-difference plot.
+    Sweep(ltrmpc_client::sweep::SweepArgs),
 }
 
 #[derive(Subcommand)]
@@ -158,9 +162,13 @@ async fn run(cli: Cli) -> Result<(), String> {
         }
         None => None,
     };
+    if cli.server.len() > 1 && !matches!(cli.command, Command::Sweep(_)) {
+        return Err("--server: one URL (only `sweep` takes several)".into());
+    }
+    let server = cli.server.first().cloned();
     let connect = || async {
         Client::connect_with(
-            cli.server.as_deref().unwrap_or(DEFAULT_SERVER),
+            server.as_deref().unwrap_or(DEFAULT_SERVER),
             cli.token.as_deref(),
             tls.as_ref(),
         )
@@ -176,7 +184,7 @@ async fn run(cli: Cli) -> Result<(), String> {
             quiet,
         } => {
             let opts = ltrmpc_client::demo::DemoOptions {
-                server: cli.server.clone(),
+                server: server.clone(),
                 token: cli.token.clone(),
                 out: out.clone(),
                 format: *format,
@@ -193,6 +201,32 @@ async fn run(cli: Cli) -> Result<(), String> {
                 outcome.files.len(),
                 outcome.elapsed.as_secs_f64()
             );
+        }
+        Command::Sweep(args) => {
+            let servers = if cli.server.is_empty() {
+                vec![DEFAULT_SERVER.to_string()]
+            } else {
+                cli.server.clone()
+            };
+            let opts = ltrmpc_client::sweep::SweepOptions {
+                servers,
+                token: cli.token.clone(),
+                tls: tls.clone(),
+                args: args.clone(),
+            };
+            let outcome = ltrmpc_client::sweep::run(&opts)
+                .await
+                .map_err(|e| e.to_string())?;
+            for p in &outcome.report.points {
+                let d = &p.rmse_difference;
+                println!(
+                    "scale {} ρ {:e} N {} {}: RMSE difference {:.4e} [{:.4e}, {:.4e}]",
+                    p.scale, p.rho, p.horizon, p.solver, d.mean, d.low, d.high
+                );
+            }
+            for f in &outcome.files {
+                println!("wrote {}", f.display());
+            }
         }
         Command::Plot(args) => {
             let (path, table) = ltrmpc_client::plot_cmd::run(args).map_err(|e| e.to_string())?;

@@ -7,12 +7,13 @@
 //!
 //! This module holds the output format, the errors and the rendering of a figure; `style` the
 //! colours, fonts, ranges and legends the figures share, `tracking`, `prediction` and `ltr` the
-//! figures of each study, and `limits` those of a tracking study with rate or output limits.
+//! figures of each study, `sweep` that of `ltrmpc sweep`, and `limits` those of a tracking study with rate or output limits.
 
 mod limits;
 mod ltr;
 mod prediction;
 mod style;
+mod sweep;
 mod tracking;
 
 use std::fmt;
@@ -30,6 +31,7 @@ pub use prediction::{
     trace_designs,
 };
 pub use style::time_label;
+pub use sweep::sweep_difference;
 pub use tracking::{solve_time_histogram, tracking_inputs, tracking_outputs, tracking_xy};
 
 /// The pixel size of every figure (width, height).

@@ -7,8 +7,8 @@ use clap::Parser;
 use std::time::Duration;
 
 use ltrmpc_server::service::{
-    bind, bind_unix, serve_service, serve_service_unix, Auth, Limits, ListenAddr, LtrMpcService,
-    ServerConfig, TlsConfig,
+    bind, bind_unix, serve_metrics, serve_service, serve_service_unix, Auth, Limits, ListenAddr,
+    LtrMpcService, ServerConfig, TlsConfig,
 };
 
 /// Tune output-feedback MPC by the frequency-domain method and run it step by step, over gRPC.
@@ -99,6 +99,10 @@ struct Args {
     /// reconnect); default: no limit.
     #[arg(long)]
     max_connection_age_secs: Option<u64>,
+    /// Serve Prometheus metrics (text format) on http://HOST:PORT/metrics (port 0 picks a free
+    /// one, printed as `metrics on HOST:PORT`); default: no metrics.
+    #[arg(long)]
+    metrics_addr: Option<std::net::SocketAddr>,
 }
 
 /// The bearer-token setting of `LTRMPC_TOKEN`: `None` when unset; refused (the message says why)
@@ -212,13 +216,33 @@ async fn run() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let service = match LtrMpcService::new(config) {
+    let mut service = match LtrMpcService::new(config) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::FAILURE;
         }
     };
+    if let Some(addr) = args.metrics_addr {
+        let metrics = match service.enable_metrics() {
+            Ok(m) => m,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
+        };
+        let listener = match bind(addr).await {
+            Ok((l, local)) => {
+                println!("metrics on {local}");
+                l
+            }
+            Err(e) => {
+                eprintln!("error: cannot listen on {addr} (--metrics-addr): {e}");
+                return ExitCode::FAILURE;
+            }
+        };
+        tokio::spawn(serve_metrics(listener, metrics));
+    }
     let served = match &args.addr {
         ListenAddr::Tcp(addr) => {
             let (listener, local) = match bind(*addr).await {

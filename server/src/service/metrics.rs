@@ -122,7 +122,10 @@ impl Metrics {
     pub(super) fn new(sessions: Arc<Sessions>) -> prometheus::Result<Self> {
         let registry = Registry::new();
         let steps_vec = IntCounterVec::new(
-            Opts::new("ltrmpc_steps_total", "Control steps answered, by solver and status"),
+            Opts::new(
+                "ltrmpc_steps_total",
+                "Control steps answered, by solver and status",
+            ),
             &["solver", "status"],
         )?;
         let step_vec = HistogramVec::new(
@@ -132,7 +135,10 @@ impl Metrics {
         )?;
         let sessions_open = IntGauge::new("ltrmpc_sessions_open", "Sessions open now")?;
         let tunings_vec = IntCounterVec::new(
-            Opts::new("ltrmpc_tunings_total", "Tunings run (not served from the cache), by outcome"),
+            Opts::new(
+                "ltrmpc_tunings_total",
+                "Tunings run (not served from the cache), by outcome",
+            ),
             &["outcome"],
         )?;
         let tuning_seconds = Histogram::with_opts(
@@ -140,16 +146,25 @@ impl Metrics {
                 .buckets(TUNING_BUCKETS.to_vec()),
         )?;
         let studies = IntCounterVec::new(
-            Opts::new("ltrmpc_studies_total", "Studies finished, by kind and outcome"),
+            Opts::new(
+                "ltrmpc_studies_total",
+                "Studies finished, by kind and outcome",
+            ),
             &["kind", "outcome"],
         )?;
         let errors_vec = IntCounterVec::new(
-            Opts::new("ltrmpc_errors_total", "Calls answered with an error, by gRPC status code"),
+            Opts::new(
+                "ltrmpc_errors_total",
+                "Calls answered with an error, by gRPC status code",
+            ),
             &["code"],
         )?;
         let store_vec = HistogramVec::new(
-            HistogramOpts::new("ltrmpc_store_seconds", "Controller-store latency, by operation")
-                .buckets(prometheus::exponential_buckets(1e-5, 4.0, 10)?),
+            HistogramOpts::new(
+                "ltrmpc_store_seconds",
+                "Controller-store latency, by operation",
+            )
+            .buckets(prometheus::exponential_buckets(1e-5, 4.0, 10)?),
             &["operation"],
         )?;
         registry.register(Box::new(steps_vec.clone()))?;
@@ -413,21 +428,22 @@ pub async fn serve_metrics(listener: TcpListener, metrics: Arc<Metrics>) {
         };
         let metrics = Arc::clone(&metrics);
         tokio::spawn(async move {
-            let svc = hyper::service::service_fn(move |req: http::Request<hyper::body::Incoming>| {
-                let metrics = Arc::clone(&metrics);
-                async move {
-                    let resp = if req.uri().path() == "/metrics" {
-                        http::Response::builder()
-                            .header("content-type", "text/plain; version=0.0.4; charset=utf-8")
-                            .body(Full::new(Bytes::from(metrics.render())))
-                    } else {
-                        http::Response::builder()
-                            .status(http::StatusCode::NOT_FOUND)
-                            .body(Full::new(Bytes::from_static(b"not found: try /metrics\n")))
-                    };
-                    resp.map_err(|e| e.to_string())
-                }
-            });
+            let svc =
+                hyper::service::service_fn(move |req: http::Request<hyper::body::Incoming>| {
+                    let metrics = Arc::clone(&metrics);
+                    async move {
+                        let resp = if req.uri().path() == "/metrics" {
+                            http::Response::builder()
+                                .header("content-type", "text/plain; version=0.0.4; charset=utf-8")
+                                .body(Full::new(Bytes::from(metrics.render())))
+                        } else {
+                            http::Response::builder()
+                                .status(http::StatusCode::NOT_FOUND)
+                                .body(Full::new(Bytes::from_static(b"not found: try /metrics\n")))
+                        };
+                        resp.map_err(|e| e.to_string())
+                    }
+                });
             let io = hyper_util::rt::TokioIo::new(stream);
             if let Err(e) = hyper::server::conn::http1::Builder::new()
                 .serve_connection(io, svc)

@@ -40,10 +40,10 @@ pub use serve::{
 use crate::store::{controller_id, Store};
 use cache::ControllerCache;
 use control::ControlSteps;
-use metrics::{MetricsHandle, StoreOp};
 use ltrmpc::deadline::Deadline;
 use ltrmpc::session::{Prepared, Session, SolverKind};
 use ltrmpc::tuning;
+use metrics::{MetricsHandle, StoreOp};
 use sessions::{Full, Sessions};
 use status::{blocking, session_status, tuning_status, StoreHealth};
 use step::{check_qp_size, memory_exhausted, solver_bytes, solver_from, StepContext};

@@ -21,6 +21,7 @@ mod service;
 mod status_codes;
 mod study;
 mod study_seeds;
+mod sweep;
 mod transport;
 mod unix_socket;
 mod weights_api;

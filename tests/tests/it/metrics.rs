@@ -47,7 +47,10 @@ async fn http_get(addr: SocketAddr, path: &str) -> (String, String) {
     let mut buf = String::new();
     s.read_to_string(&mut buf).await.expect("read");
     let (head, body) = buf.split_once("\r\n\r\n").expect("a header block");
-    (head.lines().next().unwrap_or("").to_string(), body.to_string())
+    (
+        head.lines().next().unwrap_or("").to_string(),
+        body.to_string(),
+    )
 }
 
 /// The samples of a scrape: `name{labels}` (labels as written) → value.
@@ -191,7 +194,10 @@ async fn the_scraped_counters_equal_the_steps_sent_and_errors_count_by_code() {
         2.0
     );
     assert_eq!(get(&m, "ltrmpc_errors_total{code=\"NOT_FOUND\"}"), 1.0);
-    assert_eq!(get(&m, "ltrmpc_errors_total{code=\"INVALID_ARGUMENT\"}"), 1.0);
+    assert_eq!(
+        get(&m, "ltrmpc_errors_total{code=\"INVALID_ARGUMENT\"}"),
+        1.0
+    );
     assert_eq!(get(&m, "ltrmpc_errors_total{code=\"INTERNAL\"}"), 0.0);
     // One tuning, stored once; the refused stream kept its session open.
     assert_eq!(get(&m, "ltrmpc_tunings_total{outcome=\"ok\"}"), 1.0);
@@ -252,6 +258,9 @@ async fn a_study_is_counted_by_kind_and_outcome() {
     );
     // The refused request never started a study: it is an error by code, not a study.
     assert!(!m.contains_key("ltrmpc_studies_total{kind=\"tracking\",outcome=\"error\"}"));
-    assert_eq!(get(&m, "ltrmpc_errors_total{code=\"INVALID_ARGUMENT\"}"), 1.0);
+    assert_eq!(
+        get(&m, "ltrmpc_errors_total{code=\"INVALID_ARGUMENT\"}"),
+        1.0
+    );
     let _ = stop.send(());
 }
