@@ -20,7 +20,7 @@ use ltrmpc_proto::v1 as pb;
 use serde::{Deserialize, Serialize};
 
 use crate::file::TuneFile;
-use crate::plot::Format;
+use crate::plot::{DifferenceCurve, DifferencePoint, Format};
 use crate::study::SolverArg;
 use crate::{Client, ClientError, ClientTls};
 
@@ -683,8 +683,13 @@ pub async fn run(opts: &SweepOptions) -> Result<SweepOutcome, SweepError> {
     std::fs::write(&json, text).map_err(|e| write_err(&json, e.to_string()))?;
     let plot_name = format!("sweep_rmse_difference.{}", opts.args.format.extension());
     let plot = out.join(&plot_name);
-    crate::plot::sweep_difference(&report, &plot, opts.args.format)
-        .map_err(|e| write_err(&plot, e.to_string()))?;
+    crate::plot::sweep_difference(
+        &curves(&report),
+        &report.grid.baseline,
+        &plot,
+        opts.args.format,
+    )
+    .map_err(|e| write_err(&plot, e.to_string()))?;
     let md = out.join("report.md");
     std::fs::write(&md, markdown(&report, &plot_name))
         .map_err(|e| write_err(&md, e.to_string()))?;
@@ -692,6 +697,29 @@ pub async fn run(opts: &SweepOptions) -> Result<SweepOutcome, SweepError> {
         report,
         files: vec![json, md, plot],
     })
+}
+
+/// The curves of the plot: one per solver, ρ and N, in the order of the points.
+pub fn curves(r: &SweepReport) -> Vec<DifferenceCurve> {
+    let mut curves: Vec<DifferenceCurve> = Vec::new();
+    for p in &r.points {
+        let label = format!("{}, ρ = {:e}, N = {}", p.solver, p.rho, p.horizon);
+        let d = &p.rmse_difference;
+        let point = DifferencePoint {
+            scale: p.scale,
+            mean: d.mean,
+            low: d.low,
+            high: d.high,
+        };
+        match curves.iter_mut().find(|c| c.label == label) {
+            Some(c) => c.points.push(point),
+            None => curves.push(DifferenceCurve {
+                label,
+                points: vec![point],
+            }),
+        }
+    }
+    curves
 }
 
 /// `x.xxxe±y`, or `–` for NaN.

@@ -31,7 +31,7 @@ pub use prediction::{
     trace_designs,
 };
 pub use style::time_label;
-pub use sweep::sweep_difference;
+pub use sweep::{sweep_difference, DifferenceCurve, DifferencePoint};
 pub use tracking::{solve_time_histogram, tracking_inputs, tracking_outputs, tracking_xy};
 
 /// The pixel size of every figure (width, height).

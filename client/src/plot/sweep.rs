@@ -8,11 +8,32 @@ use plotters::prelude::*;
 
 use super::style::{color, extent, legend, line_key, linear_mesh, merge, padded, stroke, titled};
 use super::{de, invalid, render, Drawn, Figure, Format, PlotError};
-use crate::sweep::{SweepPoint, SweepReport};
+
+/// One merged point of a sweep curve: the reference scale and the RMSE difference's mean and
+/// 95 % interval over the seeds (the ends `NaN` with one seed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DifferencePoint {
+    /// Reference scale.
+    pub scale: f64,
+    /// Mean difference.
+    pub mean: f64,
+    /// Lower end of the interval.
+    pub low: f64,
+    /// Upper end of the interval.
+    pub high: f64,
+}
+
+/// One curve of the sweep figure: a solver and tuning, its points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DifferenceCurve {
+    /// The legend entry.
+    pub label: String,
+    /// The points (any order; drawn in scale order).
+    pub points: Vec<DifferencePoint>,
+}
 
 struct Difference<'a> {
-    /// The curves: label and points in scale order.
-    curves: Vec<(String, Vec<&'a SweepPoint>)>,
+    curves: Vec<DifferenceCurve>,
     baseline: &'a str,
 }
 
@@ -25,13 +46,10 @@ impl Figure for Difference<'_> {
                 self.baseline
             ),
         )?;
-        let all = || self.curves.iter().flat_map(|(_, c)| c.iter());
+        let all = || self.curves.iter().flat_map(|c| c.points.iter());
         let xs: Vec<f64> = all().map(|p| p.scale).collect();
         let ys: Vec<f64> = all()
-            .flat_map(|p| {
-                let d = &p.rmse_difference;
-                [d.mean, d.low, d.high]
-            })
+            .flat_map(|d| [d.mean, d.low, d.high])
             .filter(|v| v.is_finite())
             .chain([0.0])
             .collect();
@@ -56,12 +74,13 @@ impl Figure for Difference<'_> {
                 stroke(RGBColor(150, 150, 150), 1),
             ))
             .map_err(de)?;
-        for (k, (label, pts)) in self.curves.iter().enumerate() {
+        for (k, curve) in self.curves.iter().enumerate() {
+            let (label, pts) = (&curve.label, &curve.points);
             let st = stroke(color(k), 2);
             let line: Vec<(f64, f64)> = pts
                 .iter()
-                .filter(|p| p.rmse_difference.mean.is_finite())
-                .map(|p| (p.scale, p.rmse_difference.mean))
+                .filter(|p| p.mean.is_finite())
+                .map(|p| (p.scale, p.mean))
                 .collect();
             chart
                 .draw_series(LineSeries::new(line.clone(), st))
@@ -75,10 +94,9 @@ impl Figure for Difference<'_> {
                 )
                 .map_err(de)?;
             // The interval as a vertical bar through each mean.
-            let bars = pts.iter().filter_map(|p| {
-                let d = &p.rmse_difference;
+            let bars = pts.iter().filter_map(|d| {
                 (d.low.is_finite() && d.high.is_finite())
-                    .then(|| PathElement::new(vec![(p.scale, d.low), (p.scale, d.high)], st))
+                    .then(|| PathElement::new(vec![(d.scale, d.low), (d.scale, d.high)], st))
             });
             chart.draw_series(bars).map_err(de)?;
         }
@@ -86,28 +104,19 @@ impl Figure for Difference<'_> {
     }
 }
 
-/// Draw the sweep's RMSE-difference figure to `path`.
-pub fn sweep_difference(r: &SweepReport, path: &Path, format: Format) -> Result<(), PlotError> {
-    if r.points.is_empty() {
+/// Draw the sweep's RMSE-difference figure (solvers minus `baseline`) to `path`.
+pub fn sweep_difference(
+    curves: &[DifferenceCurve],
+    baseline: &str,
+    path: &Path,
+    format: Format,
+) -> Result<(), PlotError> {
+    if curves.iter().all(|c| c.points.is_empty()) {
         return Err(invalid("points", "no merged figures to plot"));
     }
-    let mut curves: Vec<(String, Vec<&SweepPoint>)> = Vec::new();
-    for p in &r.points {
-        let label = format!("{}, ρ = {:e}, N = {}", p.solver, p.rho, p.horizon);
-        match curves.iter_mut().find(|(l, _)| *l == label) {
-            Some((_, c)) => c.push(p),
-            None => curves.push((label, vec![p])),
-        }
+    let mut curves = curves.to_vec();
+    for c in &mut curves {
+        c.points.sort_by(|a, b| a.scale.total_cmp(&b.scale));
     }
-    for (_, c) in &mut curves {
-        c.sort_by(|a, b| a.scale.total_cmp(&b.scale));
-    }
-    render(
-        &Difference {
-            curves,
-            baseline: &r.grid.baseline,
-        },
-        path,
-        format,
-    )
+    render(&Difference { curves, baseline }, path, format)
 }

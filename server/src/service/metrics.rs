@@ -334,8 +334,6 @@ pub(super) struct ErrorCount<S> {
     metrics: Option<Arc<Metrics>>,
 }
 
-type BoxFuture<T> = Pin<Box<dyn Future<Output = T> + Send>>;
-
 /// The gRPC code in `headers`, if any.
 fn grpc_code(headers: &http::HeaderMap) -> Option<i32> {
     headers
@@ -347,31 +345,48 @@ fn grpc_code(headers: &http::HeaderMap) -> Option<i32> {
 impl<S, ReqBody, ResBody> tonic::codegen::Service<http::Request<ReqBody>> for ErrorCount<S>
 where
     S: tonic::codegen::Service<http::Request<ReqBody>, Response = http::Response<ResBody>>,
-    S::Future: Send + 'static,
+    S::Future: Unpin,
 {
     type Response = http::Response<CountTrailers<ResBody>>;
     type Error = S::Error;
-    type Future = BoxFuture<Result<Self::Response, S::Error>>;
+    type Future = CountFuture<S::Future>;
 
     fn poll_ready(&mut self, cx: &mut Context<'_>) -> Poll<Result<(), S::Error>> {
         self.inner.poll_ready(cx)
     }
 
     fn call(&mut self, req: http::Request<ReqBody>) -> Self::Future {
-        let fut = self.inner.call(req);
-        let metrics = self.metrics.clone();
-        Box::pin(async move {
-            let resp = fut.await?;
-            let metrics = match (metrics, grpc_code(resp.headers())) {
-                // Trailers-only: the status is in the headers, the body has none.
-                (Some(m), Some(code)) => {
-                    m.error(code);
-                    None
-                }
-                (m, _) => m,
-            };
-            Ok(resp.map(|inner| CountTrailers { inner, metrics }))
-        })
+        CountFuture {
+            inner: self.inner.call(req),
+            metrics: self.metrics.clone(),
+        }
+    }
+}
+
+/// The response future of [`ErrorCount`] (no allocation: the inner future, `CodecStatus`'s, is
+/// already boxed and so `Unpin`).
+pub(super) struct CountFuture<F> {
+    inner: F,
+    metrics: Option<Arc<Metrics>>,
+}
+
+impl<F, B, E> Future for CountFuture<F>
+where
+    F: Future<Output = Result<http::Response<B>, E>> + Unpin,
+{
+    type Output = Result<http::Response<CountTrailers<B>>, E>;
+
+    fn poll(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Self::Output> {
+        let resp = std::task::ready!(Pin::new(&mut self.inner).poll(cx))?;
+        let metrics = match (self.metrics.take(), grpc_code(resp.headers())) {
+            // Trailers-only: the status is in the headers, the body has none.
+            (Some(m), Some(code)) => {
+                m.error(code);
+                None
+            }
+            (m, _) => m,
+        };
+        Poll::Ready(Ok(resp.map(|inner| CountTrailers { inner, metrics })))
     }
 }
 

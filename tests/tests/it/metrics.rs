@@ -15,16 +15,28 @@ use tonic::Code;
 
 /// A server with metrics on: (gRPC URL, metrics address, stop sender).
 async fn start() -> (String, SocketAddr, tokio::sync::oneshot::Sender<()>) {
+    let (url, addr, stop) = start_with(true).await;
+    (url, addr.expect("metrics on"), stop)
+}
+
+/// A server, with metrics or without: (gRPC URL, metrics address, stop sender).
+async fn start_with(
+    metrics: bool,
+) -> (String, Option<SocketAddr>, tokio::sync::oneshot::Sender<()>) {
     let mut service = LtrMpcService::new(ServerConfig {
         data_dir: temp_dir("metrics"),
         ..ServerConfig::default()
     })
     .expect("service");
-    let metrics = service.enable_metrics().expect("metrics");
-    let (mlistener, maddr) = bind("127.0.0.1:0".parse().expect("address"))
-        .await
-        .expect("bind metrics");
-    tokio::spawn(serve_metrics(mlistener, metrics));
+    let mut maddr = None;
+    if metrics {
+        let m = service.enable_metrics().expect("metrics");
+        let (mlistener, a) = bind("127.0.0.1:0".parse().expect("address"))
+            .await
+            .expect("bind metrics");
+        tokio::spawn(serve_metrics(mlistener, m));
+        maddr = Some(a);
+    }
     let (listener, addr) = bind("127.0.0.1:0".parse().expect("address"))
         .await
         .expect("bind");
@@ -263,4 +275,52 @@ async fn a_study_is_counted_by_kind_and_outcome() {
         1.0
     );
     let _ = stop.send(());
+}
+
+/// The per-step cost of the metrics (ignored: a measurement, run with `cargo test -p
+/// ltrmpc-tests --test it measure_the_step_cost -- --ignored --nocapture`): the load generator's
+/// 64 lock-step `Control` streams of unscheduled quadrotor steps against a server without metrics
+/// and one with, alternated, each run's throughput and p50 printed.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore]
+async fn measure_the_step_cost_with_and_without_metrics() {
+    use ltrmpc_client::load::{self, LoadConfig};
+    let steps: u64 = std::env::var("MEASURE_STEPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3000);
+    let mut servers = Vec::new();
+    for on in [false, true] {
+        let (url, _, stop) = start_with(on).await;
+        let client = Client::connect(&url, None).await.expect("connect");
+        let mut req = quadrotor_request(pb::WeightPreset::Inverse);
+        if let Some(p) = req.plant.as_mut() {
+            p.input_gain.clear();
+        }
+        let id = client.clone().tune(req).await.expect("tune").controller_id;
+        servers.push((on, client, id, stop));
+    }
+    for round in 0..2 {
+        for (on, client, id, _) in &servers {
+            let cfg = LoadConfig {
+                timeout: std::time::Duration::from_secs(300),
+                ..LoadConfig::new(id.clone(), 64, steps)
+            };
+            let r = load::run(client, &cfg).await.expect("load runs");
+            assert!(r.is_clean(), "{r}");
+            println!(
+                "round {round}, metrics {}: {} steps in {:.2} s = {:.0} steps/s, p50 {:.3} ms, \
+                 p99 {:.3} ms",
+                if *on { "on " } else { "off" },
+                r.answered,
+                r.elapsed.as_secs_f64(),
+                r.answered as f64 / r.elapsed.as_secs_f64(),
+                r.p50.as_secs_f64() * 1e3,
+                r.p99.as_secs_f64() * 1e3
+            );
+        }
+    }
+    for (_, _, _, stop) in servers {
+        let _ = stop.send(());
+    }
 }
