@@ -94,10 +94,10 @@ impl Figure for Difference<'_> {
                 )
                 .map_err(de)?;
             // The interval as a vertical bar through each mean.
-            let bars = pts.iter().filter_map(|d| {
-                (d.low.is_finite() && d.high.is_finite())
-                    .then(|| PathElement::new(vec![(d.scale, d.low), (d.scale, d.high)], st))
-            });
+            let bars = pts
+                .iter()
+                .filter(|d| d.low.is_finite() && d.high.is_finite())
+                .map(|d| PathElement::new(vec![(d.scale, d.low), (d.scale, d.high)], st));
             chart.draw_series(bars).map_err(de)?;
         }
         legend(&mut chart, SeriesLabelPosition::UpperLeft)

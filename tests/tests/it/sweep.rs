@@ -90,6 +90,17 @@ async fn a_sweep_over_two_servers_merges_and_equals_the_same_grid_on_one() {
         svg.starts_with("<svg") && svg.contains("reference scale"),
         "an SVG plot"
     );
+    // The same figure as PNG (the embedded font, no system font).
+    let png = out2.join("sweep.png");
+    ltrmpc_client::plot::sweep_difference(
+        &ltrmpc_client::sweep::curves(r),
+        &r.grid.baseline,
+        &png,
+        Format::Png,
+    )
+    .expect("png");
+    let bytes = std::fs::read(&png).expect("png file");
+    assert_eq!(&bytes[1..4], b"PNG");
 
     let one = run(&SweepOptions {
         servers: vec![a.url()],
