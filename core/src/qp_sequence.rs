@@ -241,7 +241,8 @@ pub struct QpSequence {
     pub hessians: Vec<UpperCsc>,
     /// The steps in order.
     pub steps: Vec<QpStep>,
-    /// Every ltrmpc law's step time on the solver steps, replayed in order after the run (written
+    /// Every ltrmpc law's step time on the compared steps (the solver steps, or all when there are
+    /// none), replayed in order after the run (written
     /// by `export-qp`; empty when not measured).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub laws: Vec<LawTiming>,

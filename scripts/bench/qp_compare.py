@@ -494,6 +494,8 @@ def compare_file(path, args, solvers):
     )
     # every ltrmpc law the export timed on these steps (replayed in order; the whole law step)
     for law in seq.get("laws", []):
+        # (JSON null: a law with no steps timed)
+        law = {k: (math.nan if v is None else v) for k, v in law.items()}
         agrees = law["max_first_move_diff"] <= args.tol
         ours_rows.append(
             (f"ltrmpc {law['name']} (replay)", "–", "–", f"{law['median_us']:.1f}",

@@ -111,7 +111,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let rec = record(&ctrl, &quadrotor_params(aggressive), &what);
         let mut seq = rec.sequence.clone();
         let qp = Prepared::new(ctrl.clone()).expect("prepared").qp().clone();
-        seq.laws = law_timings(&qp, &solver_steps(&rec));
+        // the steps qp_compare.py compares: the solver steps, or all when there are none
+        let mut steps = solver_steps(&rec);
+        if steps.is_empty() {
+            steps = rec.steps.clone();
+        }
+        seq.laws = law_timings(&qp, &steps);
         let seq = &seq;
         let path = args.out.join(format!("{name}.json"));
         seq.write_json(&path)?;
