@@ -5,6 +5,8 @@
 //! once, `H_i(d_i)⁻¹ = V_i (d_i² Λ_i + 2 r_i)⁻¹ V_iᵀ` for every `d_i`: the first move of any
 //! scheduled step costs `O(N · (n + m + N·p))` per input and no factorisation.
 
+use std::cmp::Ordering;
+
 use super::check::check_vec;
 use super::condense::{check_weight, mul};
 use super::tracking::{free_outputs, step_responses};
@@ -52,7 +54,9 @@ impl InputSplit {
         if m == 0 || horizon == 0 || h.nrows() != dim || r.nrows() != m {
             return None;
         }
-        if (0..m).any(|i| (0..m).any(|j| i != j && r[(i, j)] != 0.0) || !(r[(i, i)] > 0.0)) {
+        // a diagonal R with a positive (and not NaN) ridge on every input
+        let diagonal = (0..m).all(|i| (0..m).all(|j| i == j || r[(i, j)] == 0.0));
+        if !diagonal || (0..m).any(|i| r[(i, i)].partial_cmp(&0.0) != Some(Ordering::Greater)) {
             return None;
         }
         let crossed = (0..dim).any(|j| (0..dim).any(|i| i % m != j % m && h[(i, j)] != 0.0));
