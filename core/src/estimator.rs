@@ -57,6 +57,22 @@ struct Model {
 }
 
 /// One discrete observer: its matrices (shared by clones), `x̂(k|k−1)`, `u(k−1)` and the work
+/// What [`Estimator::snapshot`] keeps: the state a resumed estimator needs to continue
+/// bit-for-bit (the work buffers are rebuilt by the next step).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EstimatorState {
+    /// `x̂(k|k−1)`.
+    pub xi: Vec<f64>,
+    /// `u(k−1)`.
+    pub u_prev: Vec<f64>,
+    /// `x̂`, `u(k−1)` and `e` at the start of the last prediction (absent before the first).
+    pub xi_before: Option<Vec<f64>>,
+    /// See `xi_before`.
+    pub u_before: Option<Vec<f64>>,
+    /// See `xi_before`.
+    pub e_before: Option<Vec<f64>>,
+}
+
 /// buffers.
 #[derive(Debug, Clone)]
 pub struct Estimator {
@@ -177,6 +193,44 @@ impl Estimator {
         self.xi.copy_from_slice(x);
         self.u_prev.copy_from_slice(u_prev);
         self.replayable = false;
+        Ok(())
+    }
+
+    /// The state that decides every later step: `x̂(k|k−1)`, `u(k−1)` and the start of the last
+    /// prediction (which an applied input replays); restored by [`Estimator::restore`].
+    pub fn snapshot(&self) -> EstimatorState {
+        EstimatorState {
+            xi: self.xi.clone(),
+            u_prev: self.u_prev.clone(),
+            xi_before: self.replayable.then(|| self.xi_before.clone()),
+            u_before: self.replayable.then(|| self.u_before.clone()),
+            e_before: self.replayable.then(|| self.e_before.clone()),
+        }
+    }
+
+    /// Continue from a [`Estimator::snapshot`] of an estimator of the same model: the next steps
+    /// are bit-for-bit those the snapshotted one would have taken. Lengths are checked; on an error
+    /// nothing changes.
+    pub fn restore(&mut self, s: &EstimatorState) -> Result<(), EstimatorError> {
+        check_len("state", &s.xi, self.xi.len())?;
+        check_len("previous input", &s.u_prev, self.u_prev.len())?;
+        let before = match (&s.xi_before, &s.u_before, &s.e_before) {
+            (Some(x), Some(u), Some(e)) => {
+                check_len("state before", x, self.xi.len())?;
+                check_len("input before", u, self.u_prev.len())?;
+                check_len("innovation before", e, self.e.len())?;
+                Some((x, u, e))
+            }
+            _ => None,
+        };
+        self.xi.copy_from_slice(&s.xi);
+        self.u_prev.copy_from_slice(&s.u_prev);
+        self.replayable = before.is_some();
+        if let Some((x, u, e)) = before {
+            self.xi_before.copy_from_slice(x);
+            self.u_before.copy_from_slice(u);
+            self.e_before.copy_from_slice(e);
+        }
         Ok(())
     }
 

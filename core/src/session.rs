@@ -97,6 +97,17 @@ pub struct StepOutput {
     pub state_estimate: Vec<f64>,
 }
 
+/// A session's state at a step boundary ([`Session::snapshot`], [`Session::resume`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionState {
+    /// The session's default solver.
+    pub solver: SolverKind,
+    /// The next expected sequence number.
+    pub next_sequence: u64,
+    /// The estimator.
+    pub estimator: crate::estimator::EstimatorState,
+}
+
 /// Matrices a step needs, prepared once per controller.
 #[derive(Debug)]
 pub struct Prepared {
@@ -312,6 +323,35 @@ impl Session {
             answered: vec![0.0; nu],
             pending_limits: None,
         })
+    }
+
+    /// What a resumed session needs to continue this one bit-for-bit (see [`Session::resume`]);
+    /// the solver's warm start is not kept (a QP law restarts cold).
+    pub fn snapshot(&self) -> SessionState {
+        SessionState {
+            solver: self.solver,
+            next_sequence: self.next_sequence,
+            estimator: self.estimator.snapshot(),
+        }
+    }
+
+    /// A session continuing a [`Session::snapshot`] of a session of the same controller: the next
+    /// sequence and the estimator as they were. With an unconstrained law the answers are
+    /// bit-for-bit those the snapshotted session would have given.
+    pub fn resume(prep: Arc<Prepared>, state: &SessionState) -> Result<Self, SessionError> {
+        let mut s = Self::open(prep, state.solver, &[], &[])?;
+        s.restore(state)?;
+        Ok(s)
+    }
+
+    /// Go back to a [`Session::snapshot`] of this session (its next sequence and estimator; the
+    /// default solver and the laws stay). On an error nothing changes.
+    pub fn restore(&mut self, state: &SessionState) -> Result<(), SessionError> {
+        self.estimator
+            .restore(&state.estimator)
+            .map_err(|e| SessionError::Invalid(FieldError::new("resume_from", e.to_string())))?;
+        self.next_sequence = state.next_sequence.max(1);
+        Ok(())
     }
 
     /// The session's default solver.

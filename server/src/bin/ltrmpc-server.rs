@@ -10,6 +10,7 @@ use ltrmpc_server::service::{
     bind, bind_unix, serve_service, serve_service_unix, Auth, Limits, ListenAddr, LtrMpcService,
     ServerConfig, TlsConfig,
 };
+use ltrmpc_server::store::StoreLocation;
 
 /// Tune output-feedback MPC by the frequency-domain method and run it step by step, over gRPC.
 #[derive(Parser, Debug)]
@@ -23,6 +24,22 @@ struct Args {
     /// Directory of the embedded controller store.
     #[arg(long, default_value = "./ltrmpc-data")]
     data_dir: PathBuf,
+    /// Where controllers (and persisted sessions) are kept: `redb` (the embedded file under
+    /// --data-dir) or a PostgreSQL URL shared by the replicas, e.g.
+    /// `postgres://ltrmpc@127.0.0.1:5432/ltrmpc` (also from LTRMPC_STORE, which keeps a password
+    /// out of the process list).
+    #[arg(
+        long,
+        env = "LTRMPC_STORE",
+        default_value = "redb",
+        hide_env_values = true
+    )]
+    store: StoreLocation,
+    /// Persist each session's state to the store every this many steps and when it closes, so
+    /// `OpenSessionRequest.resume_from` continues it on any replica sharing the store (1: every
+    /// step, nothing lost). Default: sessions live in memory only.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    persist_sessions_every: Option<u64>,
     /// Close sessions idle for longer than this many seconds.
     #[arg(long, default_value_t = 300)]
     session_idle_secs: u64,
@@ -184,6 +201,8 @@ async fn run() -> ExitCode {
     let defaults = ServerConfig::default();
     let config = ServerConfig {
         data_dir: args.data_dir,
+        store: args.store,
+        persist_sessions_every: args.persist_sessions_every,
         token,
         limits,
         session_idle: Duration::from_secs(args.session_idle_secs.max(1)),

@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use super::error::ServeError;
 use super::limits::Limits;
+use crate::store::StoreLocation;
 
 /// TLS of the server: a PEM certificate chain and its PEM private key.
 #[derive(Clone)]
@@ -83,6 +84,13 @@ impl TlsConfig {
 pub struct ServerConfig {
     /// Directory of the embedded controller store.
     pub data_dir: PathBuf,
+    /// Where controllers (and persisted sessions) are kept: the embedded redb file under
+    /// `data_dir` (the default) or a PostgreSQL database the replicas share.
+    pub store: StoreLocation,
+    /// Persist each session's state to the store every this many steps and when it closes, so
+    /// `OpenSessionRequest.resume_from` continues it on any replica sharing the store; `None`:
+    /// sessions live in memory only.
+    pub persist_sessions_every: Option<u64>,
     /// Bearer token every RPC but health must carry, if set. Several tokens may be given separated
     /// by commas: each is its own tenant (a session belongs to the token that opened it).
     pub token: Option<String>,
@@ -128,6 +136,8 @@ impl Default for ServerConfig {
     fn default() -> Self {
         Self {
             data_dir: PathBuf::from("./ltrmpc-data"),
+            store: StoreLocation::Embedded,
+            persist_sessions_every: None,
             token: None,
             limits: Limits::default(),
             session_idle: Duration::from_secs(300),

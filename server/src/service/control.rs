@@ -152,7 +152,10 @@ impl Drop for ControlSteps {
             return;
         }
         if let Some(id) = &self.bound {
-            self.ctx.sessions.remove(id, self.owner.as_deref());
+            let removed = self.ctx.sessions.remove(id, self.owner.as_deref());
+            if let (Some(p), Some(entry)) = (&self.ctx.persist, removed) {
+                p.save_on_close(id.clone(), entry);
+            }
         }
     }
 }

@@ -12,6 +12,7 @@ mod control;
 pub mod convert;
 mod error;
 pub mod limits;
+mod persist;
 mod serve;
 pub mod sessions;
 mod status;
@@ -35,13 +36,14 @@ pub use serve::{
     bind, bind_unix, serve_service, serve_service_unix, serve_with_shutdown, ListenAddr,
 };
 
-use crate::store::{controller_id, Store};
+use crate::store::{controller_id, ControllerStore, PostgresStore, Store, StoreLocation};
 use cache::ControllerCache;
 use control::ControlSteps;
 use ltrmpc::deadline::Deadline;
 use ltrmpc::session::{Prepared, Session, SolverKind};
 use ltrmpc::tuning;
-use sessions::{Full, Sessions};
+use persist::Persistence;
+use sessions::{Full, NewSession, Sessions};
 use status::{blocking, session_status, tuning_status, StoreHealth};
 use step::{check_qp_size, memory_exhausted, solver_bytes, solver_from, StepContext};
 
@@ -49,7 +51,7 @@ use step::{check_qp_size, memory_exhausted, solver_bytes, solver_from, StepConte
 #[derive(Debug)]
 pub struct LtrMpcService {
     config: ServerConfig,
-    store: Arc<Store>,
+    store: Arc<dyn ControllerStore>,
     cache: Arc<ControllerCache>,
     sessions: Arc<Sessions>,
     studies: Arc<study::Studies>,
@@ -61,20 +63,30 @@ pub struct LtrMpcService {
     tunings: Arc<std::sync::atomic::AtomicU64>,
     /// The store's health (a failed write: `NOT_SERVING` until the store is reopened).
     store_health: Arc<StoreHealth>,
+    /// Session persistence (`--persist-sessions-every`), if on.
+    persist: Option<Persistence>,
 }
 
 /// The shared result of one tuning in flight.
 type Inflight = tokio::sync::OnceCell<Result<Arc<Prepared>, Status>>;
 
 impl LtrMpcService {
-    /// A service with the given configuration, opening the store under `data_dir` and checking
-    /// it (corrupt records are logged and never served); refused when `config.token` is set but
-    /// yields no usable token.
+    /// A service with the given configuration, opening the store (`config.store`: the redb file
+    /// under `data_dir`, checked — corrupt records are logged and never served — or PostgreSQL,
+    /// migrated); refused when `config.token` is set but yields no usable token.
     pub fn new(config: ServerConfig) -> Result<Self, ServeError> {
         Auth::new(config.token.as_deref())?;
-        let store = Arc::new(Store::open_checked(&config.data_dir)?);
+        let store: Arc<dyn ControllerStore> = match &config.store {
+            StoreLocation::Embedded => Arc::new(Store::open_checked(&config.data_dir)?),
+            StoreLocation::Postgres(url) => Arc::new(PostgresStore::connect(url)?),
+        };
         let permits = config.tune_concurrency.max(1);
+        let persist = config.persist_sessions_every.map(|every| Persistence {
+            store: Arc::clone(&store),
+            every: every.max(1),
+        });
         Ok(Self {
+            persist,
             store_health: StoreHealth::new(Arc::clone(&store)),
             store,
             cache: Arc::new(ControllerCache::new(config.max_cache_bytes)),
@@ -166,6 +178,7 @@ impl LtrMpcService {
         StepContext {
             sessions: Arc::clone(&self.sessions),
             limits: self.config.limits.clone(),
+            persist: self.persist.clone(),
         }
     }
 
@@ -292,21 +305,48 @@ impl LtrMpc for LtrMpcService {
     ) -> Result<Response<pb::OpenSessionResponse>, Status> {
         let owner = self.owner(&request);
         let req = request.into_inner();
-        if req.controller_id.is_empty() {
+        let resumed = if req.resume_from.is_empty() {
+            None
+        } else {
+            let store = Arc::clone(&self.store);
+            let id = req.resume_from.clone();
+            let record = match blocking(move || Ok(store.get_session(&id))).await? {
+                Ok(r) => r,
+                Err(e) => return Err(self.store_health.status(e).await),
+            };
+            Some(persist::resumed(&req, record, owner.as_deref())?)
+        };
+        let controller_id = resumed
+            .as_ref()
+            .map_or(&req.controller_id, |r| &r.controller_id)
+            .clone();
+        if controller_id.is_empty() {
             return Err(convert::invalid("controller_id", "required"));
         }
-        let solver = solver_from(req.solver, "solver")?.unwrap_or(SolverKind::UnconstrainedLs);
-        let prep = self.prepared(&req.controller_id).await?;
+        let solver = match &resumed {
+            Some(r) => r.state.solver,
+            None => solver_from(req.solver, "solver")?.unwrap_or(SolverKind::UnconstrainedLs),
+        };
+        let prep = self.prepared(&controller_id).await?;
         let limits = &self.config.limits;
         check_qp_size(&prep.controller, solver, limits)?;
         let bytes = solver_bytes(&prep.controller, solver);
-        let session = Session::open(prep, solver, &req.initial_state, &req.previous_input)
-            .map_err(session_status)?;
+        let session = match &resumed {
+            Some(r) => Session::resume(prep, &r.state),
+            None => Session::open(prep, solver, &req.initial_state, &req.previous_input),
+        }
+        .map_err(session_status)?;
+        let next_sequence = session.next_sequence();
+        let new = NewSession {
+            session,
+            owner: owner.clone(),
+            controller_id,
+            id: resumed.as_ref().map(|_| req.resume_from.clone()),
+        };
         let id = self
             .sessions
             .insert(
-                session,
-                owner,
+                new,
                 self.config.max_sessions,
                 bytes,
                 limits.max_session_bytes,
@@ -318,7 +358,33 @@ impl LtrMpc for LtrMpcService {
                 )),
                 Full::Memory => memory_exhausted(bytes, limits),
             })?;
-        Ok(Response::new(pb::OpenSessionResponse { session_id: id }))
+        if let (Some(p), Some(entry)) = (&self.persist, self.sessions.get(&id, owner.as_deref())) {
+            if let Some(r) = &resumed {
+                entry
+                    .persisted
+                    .store(next_sequence, std::sync::atomic::Ordering::Release);
+                if let Some(last) = &r.last_step {
+                    persist::keep_answer(&entry, last);
+                }
+            } else {
+                // A new session is stored at once: resumable from its first step.
+                let (p, id2, entry2) = (p.clone(), id.clone(), Arc::clone(&entry));
+                let saved = blocking(move || {
+                    let s = entry2.session.lock().unwrap_or_else(|e| e.into_inner());
+                    Ok(p.save(&id2, &entry2, &s))
+                })
+                .await?;
+                if let Err(e) = saved {
+                    self.sessions.remove(&id, owner.as_deref());
+                    return Err(self.store_health.status(e).await);
+                }
+            }
+        }
+        Ok(Response::new(pb::OpenSessionResponse {
+            session_id: id,
+            next_sequence,
+            last_step: resumed.and_then(|r| r.last_step),
+        }))
     }
 
     async fn step(
@@ -357,7 +423,10 @@ impl LtrMpc for LtrMpcService {
     ) -> Result<Response<pb::CloseSessionResponse>, Status> {
         let owner = self.owner(&request);
         let id = request.into_inner().session_id;
-        if self.sessions.remove(&id, owner.as_deref()) {
+        if let Some(entry) = self.sessions.remove(&id, owner.as_deref()) {
+            if let Some(p) = &self.persist {
+                p.save_on_close(id, entry);
+            }
             Ok(Response::new(pb::CloseSessionResponse {}))
         } else {
             Err(Status::not_found(format!(

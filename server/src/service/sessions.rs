@@ -3,7 +3,7 @@
 //! across a step.
 
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -22,6 +22,26 @@ pub struct Entry {
     closed: AtomicBool,
     /// Solvers whose memory is charged to the budget (bit per [`SolverKind`]), and the bytes.
     charged: Mutex<(u8, u64)>,
+    /// The id of the controller the session runs (for its persisted state).
+    pub controller_id: String,
+    /// The last answer (a `StepResponse`, protobuf bytes), kept while sessions are persisted.
+    pub last_step: Mutex<Option<Vec<u8>>>,
+    /// The `next_sequence` of the last state persisted (0: none yet).
+    pub persisted: AtomicU64,
+}
+
+/// A session to insert into the table.
+#[derive(Debug)]
+pub struct NewSession {
+    /// The session.
+    pub session: Session,
+    /// The tenant opening it.
+    pub owner: Option<String>,
+    /// The controller it runs.
+    pub controller_id: String,
+    /// Its id when it resumes a persisted one (replacing a session of that id and tenant still
+    /// open here); `None`: a fresh random id.
+    pub id: Option<String>,
 }
 
 fn solver_bit(kind: SolverKind) -> u8 {
@@ -108,16 +128,29 @@ impl Sessions {
     }
 
     /// Insert a session charged `bytes` (the memory of its default solver); refused when `max`
-    /// sessions are open or the charged total would exceed `max_bytes`.
+    /// sessions are open or the charged total would exceed `max_bytes`. A resumed session
+    /// replaces the session of its id still open here, if any (the resume checked the tenant).
     pub fn insert(
         &self,
-        session: Session,
-        owner: Option<String>,
+        new: NewSession,
         max: usize,
         bytes: u64,
         max_bytes: u64,
     ) -> Result<String, Full> {
         let mut table = self.lock();
+        let NewSession {
+            session,
+            owner,
+            controller_id,
+            id,
+        } = new;
+        if let Some(id) = &id {
+            if let Some(old) = table.map.remove(id) {
+                old.close();
+                let freed = old.charged.lock().unwrap_or_else(|p| p.into_inner()).1;
+                table.bytes = table.bytes.saturating_sub(freed);
+            }
+        }
         if table.map.len() >= max {
             return Err(Full::Sessions);
         }
@@ -126,7 +159,7 @@ impl Sessions {
             return Err(Full::Memory);
         }
         let bit = solver_bit(session.solver());
-        let id = random_id();
+        let id = id.unwrap_or_else(random_id);
         table.map.insert(
             id.clone(),
             Arc::new(Entry {
@@ -135,6 +168,9 @@ impl Sessions {
                 touched: Mutex::new(Instant::now()),
                 closed: AtomicBool::new(false),
                 charged: Mutex::new((bit, bytes)),
+                controller_id,
+                last_step: Mutex::new(None),
+                persisted: AtomicU64::new(0),
             }),
         );
         table.bytes = total;
@@ -175,19 +211,18 @@ impl Sessions {
         Some(Arc::clone(entry))
     }
 
-    /// Remove the session `id` if it belongs to `token`; true when removed.
-    pub fn remove(&self, id: &str, token: Option<&str>) -> bool {
+    /// Remove the session `id` if it belongs to `token`; the removed entry, if any.
+    pub fn remove(&self, id: &str, token: Option<&str>) -> Option<Arc<Entry>> {
         let mut table = self.lock();
         match table.map.get(id) {
             Some(e) if e.owner.as_deref() == token => {
-                if let Some(e) = table.map.remove(id) {
-                    e.close();
-                    let bytes = e.charged.lock().unwrap_or_else(|p| p.into_inner()).1;
-                    table.bytes = table.bytes.saturating_sub(bytes);
-                }
-                true
+                let e = table.map.remove(id)?;
+                e.close();
+                let bytes = e.charged.lock().unwrap_or_else(|p| p.into_inner()).1;
+                table.bytes = table.bytes.saturating_sub(bytes);
+                Some(e)
             }
-            _ => false,
+            _ => None,
         }
     }
 
@@ -224,16 +259,35 @@ mod tests {
         Session::open(prep, SolverKind::UnconstrainedLs, &[], &[]).expect("open")
     }
 
+    fn new(owner: Option<&str>) -> NewSession {
+        NewSession {
+            session: session(),
+            owner: owner.map(String::from),
+            controller_id: "c".into(),
+            id: None,
+        }
+    }
+
+    #[test]
+    fn a_resumed_session_replaces_the_open_one_of_its_id() {
+        let t = Sessions::default();
+        let a = t.insert(new(None), 10, 100, 1000).expect("a");
+        let old = t.get(&a, None).expect("a");
+        let mut again = new(None);
+        again.id = Some(a.clone());
+        assert_eq!(t.insert(again, 10, 200, 1000), Ok(a.clone()));
+        assert!(old.is_closed(), "the replaced entry is closed");
+        assert_eq!((t.len(), t.bytes()), (1, 200));
+    }
+
     #[test]
     fn charges_follow_inserts_charges_removes_and_expiry() {
         let t = Sessions::default();
-        let a = t.insert(session(), None, 10, 100, 1000).expect("a");
-        let b = t
-            .insert(session(), Some("tok".into()), 10, 300, 1000)
-            .expect("b");
+        let a = t.insert(new(None), 10, 100, 1000).expect("a");
+        let b = t.insert(new(Some("tok")), 10, 300, 1000).expect("b");
         assert_eq!(t.bytes(), 400);
-        assert_eq!(t.insert(session(), None, 10, 601, 1000), Err(Full::Memory));
-        assert_eq!(t.insert(session(), None, 2, 1, 1000), Err(Full::Sessions));
+        assert_eq!(t.insert(new(None), 10, 601, 1000), Err(Full::Memory));
+        assert_eq!(t.insert(new(None), 2, 1, 1000), Err(Full::Sessions));
         // another solver on `a`: charged once, refused over the budget
         let ea = t.get(&a, None).expect("a");
         assert!(ea.is_charged(SolverKind::UnconstrainedLs));
@@ -245,8 +299,8 @@ mod tests {
         );
         assert_eq!(t.bytes(), 900);
         // removal needs the owner, and frees what the session was charged
-        assert!(!t.remove(&b, None));
-        assert!(t.remove(&b, Some("tok")));
+        assert!(t.remove(&b, None).is_none());
+        assert!(t.remove(&b, Some("tok")).is_some());
         assert_eq!(t.bytes(), 600);
         std::thread::sleep(Duration::from_millis(5));
         assert_eq!(t.expire(Duration::from_millis(1)), 1);

@@ -15,7 +15,7 @@ use tonic_health::server::HealthReporter;
 use tonic_health::ServingStatus;
 
 use super::convert::echo;
-use crate::store::{Store, StoreError};
+use crate::store::{ControllerStore, StoreError};
 use ltrmpc::session::SessionError;
 use ltrmpc::tuning;
 
@@ -115,13 +115,13 @@ struct Recovery {
 /// back-off until the reopened file takes a write; then the service is `SERVING` again.
 #[derive(Debug)]
 pub(super) struct StoreHealth {
-    store: Arc<Store>,
+    store: Arc<dyn ControllerStore>,
     state: Mutex<Recovery>,
 }
 
 impl StoreHealth {
     /// The health of `store` (healthy, no reporter yet).
-    pub(super) fn new(store: Arc<Store>) -> Arc<Self> {
+    pub(super) fn new(store: Arc<dyn ControllerStore>) -> Arc<Self> {
         Arc::new(Self {
             store,
             state: Mutex::default(),

@@ -8,6 +8,7 @@ use tonic::Status;
 
 use super::convert;
 use super::limits::{self, Limits};
+use super::persist::{keep_answer, save_failed, Persistence};
 use super::sessions::{self, Sessions};
 use super::status::{guarded, session_status};
 use ltrmpc::mpc::StepStatus;
@@ -131,6 +132,8 @@ pub(super) fn memory_exhausted(bytes: u64, limits: &Limits) -> Status {
 pub(super) struct StepContext {
     pub(super) sessions: Arc<Sessions>,
     pub(super) limits: Limits,
+    /// Session persistence (`--persist-sessions-every`), if on.
+    pub(super) persist: Option<Persistence>,
 }
 
 /// How one step runs: an unconstrained law in place (microseconds), a QP solver on the blocking
@@ -187,15 +190,14 @@ impl StepContext {
             Ok(s) => s,
             Err(e) => return StepRun::Done(Err(e)),
         };
-        let kind = match solver {
-            Some(kind) => kind,
-            None => entry
-                .session
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .solver(),
+        let (default, next) = {
+            let s = entry.session.lock().unwrap_or_else(|p| p.into_inner());
+            (s.solver(), s.next_sequence())
         };
-        if !is_qp(kind) {
+        let kind = solver.unwrap_or(default);
+        // A step persisted before its answer waits for the store: on the blocking pool.
+        let persisted = req.sequence == next && self.persist.as_ref().is_some_and(|p| p.due(next));
+        if !is_qp(kind) && !persisted {
             return StepRun::Done(self.step_entry(&entry, &req));
         }
         let ctx = self.clone();
@@ -239,11 +241,29 @@ impl StepContext {
                 applied_input: applied,
                 limits: limits.as_ref(),
             };
+            let before = self.persist.as_ref().map(|_| s.snapshot());
             let out = s
                 .step_with(req.sequence, &req.y_measured, &req.reference, options)
                 .map_err(session_status)?;
             *entry.touched.lock().unwrap_or_else(|p| p.into_inner()) = s.last_used();
-            Ok(step_response(out))
+            let resp = step_response(out);
+            if let (Some(p), Some(before)) = (&self.persist, before) {
+                let last = entry
+                    .last_step
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .take();
+                keep_answer(entry, &resp);
+                if p.due(req.sequence) {
+                    if let Err(e) = p.save(&req.session_id, entry, &s) {
+                        // Not stored, not taken: back to the state before the step.
+                        *entry.last_step.lock().unwrap_or_else(|p| p.into_inner()) = last;
+                        s.restore(&before).map_err(session_status)?;
+                        return Err(save_failed(req.sequence, e));
+                    }
+                }
+            }
+            Ok(resp)
         })
     }
 }

@@ -1,6 +1,5 @@
-//! The embedded controller store (redb): tuning requests under their content-addressed id, so ids
-//! survive restarts. A stored request is re-tuned on demand; the method is deterministic, so the
-//! same id always gives the same controller.
+//! The embedded backend (redb), the default: controllers and persisted sessions in one file,
+//! `controllers.redb` under the data directory.
 //!
 //! Every read re-hashes the stored bytes: a record whose content does not hash to its id (an
 //! altered byte on disk) is reported as corrupt and never decoded into a controller. After a
@@ -11,98 +10,21 @@ use std::path::{Path, PathBuf};
 use std::sync::{PoisonError, RwLock};
 
 use redb::{Database, ReadableDatabase, TableDefinition};
-use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use ltrmpc::tuning::{Plant, TuningSpec};
 
+use super::{
+    checked_record_bytes, db_err, decode_record, decode_session, session_bytes, ControllerStore,
+    SessionRecord, StoreError, StoredRequest,
+};
+
 const CONTROLLERS: TableDefinition<&str, &[u8]> = TableDefinition::new("controllers");
+
+/// Persisted sessions by id (JSON [`SessionRecord`]s).
+const SESSIONS: TableDefinition<&str, &[u8]> = TableDefinition::new("sessions");
 
 /// One key rewritten by [`Store::reopen`] to prove that the reopened file takes writes.
 const PROBE: TableDefinition<&str, u64> = TableDefinition::new("write_probe");
-
-/// Version of the stored record format (part of the id, so a format change never aliases).
-const RECORD_VERSION: u32 = 1;
-
-/// Store errors.
-#[derive(Debug, thiserror::Error)]
-pub enum StoreError {
-    /// File system trouble.
-    #[error("controller store i/o: {0}")]
-    Io(#[from] std::io::Error),
-    /// The database refused.
-    #[error("controller store: {0}")]
-    Db(String),
-    /// A stored record does not hash to its id or does not decode.
-    #[error("controller store: record {id} is corrupt: {reason}")]
-    Corrupt {
-        /// The id.
-        id: String,
-        /// Why.
-        reason: String,
-    },
-    /// A record could not be encoded, or was to be stored under an id that is not its hash.
-    #[error("controller store: cannot store {id}: {reason}")]
-    Encode {
-        /// The id.
-        id: String,
-        /// Why.
-        reason: String,
-    },
-}
-
-fn db_err(e: impl std::fmt::Display) -> StoreError {
-    StoreError::Db(e.to_string())
-}
-
-/// What is stored per controller: the normalised request.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StoredRequest {
-    /// Format version.
-    pub version: u32,
-    /// The plant.
-    pub plant: Plant,
-    /// The spec.
-    pub spec: TuningSpec,
-}
-
-/// The id of a record's bytes: the first 128 bits of their SHA-256, in hex.
-fn id_of_bytes(bytes: &[u8]) -> String {
-    let digest = Sha256::digest(bytes);
-    digest[..16].iter().map(|b| format!("{b:02x}")).collect()
-}
-
-/// The canonical bytes of a record (its JSON), the content its id is the hash of.
-fn record_bytes(plant: &Plant, spec: &TuningSpec) -> Result<Vec<u8>, serde_json::Error> {
-    serde_json::to_vec(&StoredRequest {
-        version: RECORD_VERSION,
-        plant: plant.clone(),
-        spec: spec.clone(),
-    })
-}
-
-/// The content-addressed id of a (normalised) plant and spec: the first 128 bits of the SHA-256 of
-/// their canonical JSON, in hex. The same plant and spec always give the same id.
-pub fn controller_id(plant: &Plant, spec: &TuningSpec) -> String {
-    // Serialising plain data (matrices of finite f64, enums, vectors) cannot fail.
-    id_of_bytes(&record_bytes(plant, spec).unwrap_or_default())
-}
-
-/// The record stored as `bytes` under `id`: refused as corrupt unless the bytes hash to the id and
-/// decode.
-fn decode_record(id: &str, bytes: &[u8]) -> Result<StoredRequest, StoreError> {
-    let corrupt = |reason: String| StoreError::Corrupt {
-        id: id.to_string(),
-        reason,
-    };
-    let actual = id_of_bytes(bytes);
-    if actual != id {
-        return Err(corrupt(format!(
-            "its content does not hash to its id (it hashes to {actual})"
-        )));
-    }
-    serde_json::from_slice(bytes).map_err(|e| corrupt(format!("it does not decode: {e}")))
-}
 
 /// A stored record that failed the integrity check.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -154,6 +76,7 @@ impl Store {
         let db = Database::create(&path).map_err(db_err)?;
         let txn = db.begin_write().map_err(db_err)?;
         txn.open_table(CONTROLLERS).map_err(db_err)?;
+        txn.open_table(SESSIONS).map_err(db_err)?;
         txn.commit().map_err(db_err)?;
         Ok(Self {
             path,
@@ -198,17 +121,7 @@ impl Store {
     /// Store a request under its id (durable when this returns). `id` must be
     /// [`controller_id`]`(plant, spec)`.
     pub fn put(&self, id: &str, plant: &Plant, spec: &TuningSpec) -> Result<(), StoreError> {
-        let bytes = record_bytes(plant, spec).map_err(|e| StoreError::Encode {
-            id: id.to_string(),
-            reason: e.to_string(),
-        })?;
-        let actual = id_of_bytes(&bytes);
-        if actual != id {
-            return Err(StoreError::Encode {
-                id: id.to_string(),
-                reason: format!("the record hashes to {actual}"),
-            });
-        }
+        let bytes = checked_record_bytes(id, plant, spec)?;
         self.with_db(|db| {
             let txn = db.begin_write().map_err(db_err)?;
             {
@@ -330,6 +243,60 @@ impl Store {
     }
 }
 
+impl ControllerStore for Store {
+    fn put(&self, id: &str, plant: &Plant, spec: &TuningSpec) -> Result<(), StoreError> {
+        Store::put(self, id, plant, spec)
+    }
+
+    fn get(&self, id: &str) -> Result<Option<StoredRequest>, StoreError> {
+        Store::get(self, id)
+    }
+
+    fn len(&self) -> Result<u64, StoreError> {
+        Store::len(self)
+    }
+
+    fn reopen(&self) -> Result<(), StoreError> {
+        Store::reopen(self)
+    }
+
+    fn put_session(&self, id: &str, record: &SessionRecord) -> Result<(), StoreError> {
+        use redb::ReadableTable;
+        let bytes = session_bytes(id, record)?;
+        self.with_db(|db| {
+            let txn = db.begin_write().map_err(db_err)?;
+            {
+                let mut table = txn.open_table(SESSIONS).map_err(db_err)?;
+                let newer = match table.get(id).map_err(db_err)? {
+                    Some(old) => decode_session(id, old.value())
+                        .map_or(true, |o| record.next_sequence > o.next_sequence),
+                    None => true,
+                };
+                if newer {
+                    table.insert(id, bytes.as_slice()).map_err(db_err)?;
+                }
+            }
+            txn.commit().map_err(db_err)
+        })
+    }
+
+    fn get_session(&self, id: &str) -> Result<Option<SessionRecord>, StoreError> {
+        use redb::ReadableTable;
+        self.with_db(|db| {
+            let txn = db.begin_read().map_err(db_err)?;
+            let table = txn.open_table(SESSIONS).map_err(db_err)?;
+            let Some(guard) = table.get(id).map_err(db_err)? else {
+                return Ok(None);
+            };
+            decode_session(id, guard.value()).map(Some)
+        })
+    }
+
+    fn backend(&self) -> &'static str {
+        "redb"
+    }
+}
+
 /// Fault injection for the tests: the database file behind a redb backend whose writes can be
 /// made to fail, as a full or failing disk would.
 #[cfg(test)]
@@ -342,7 +309,7 @@ mod fault {
     use redb::backends::FileBackend;
     use redb::{BackendError, Database, StorageBackend};
 
-    use super::{db_err, StoreError};
+    use super::super::{db_err, StoreError};
 
     /// Shared by the store and every backend it opens.
     #[derive(Debug, Clone, Default)]
@@ -436,6 +403,7 @@ mod fault {
 
 #[cfg(test)]
 mod tests {
+    use super::super::controller_id;
     use super::*;
 
     fn plant_and_spec(rho: f64) -> (Plant, TuningSpec) {
