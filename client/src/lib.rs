@@ -6,6 +6,7 @@ pub mod load;
 pub mod plot;
 pub mod plot_cmd;
 pub mod report;
+pub mod resume;
 pub mod study;
 
 use ltrmpc_proto::v1 as pb;

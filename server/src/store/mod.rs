@@ -206,6 +206,11 @@ pub trait ControllerStore: Send + Sync + std::fmt::Debug {
 
     /// The backend's name for logs and health (`redb` or `postgres`).
     fn backend(&self) -> &'static str;
+
+    /// Make every write fail (`true`) or work again (`false`), where the backend can inject
+    /// that: tests of the failure handling only.
+    #[cfg(test)]
+    fn fail_writes(&self, _fail: bool) {}
 }
 
 /// Where the controllers are kept: the `--store` flag.

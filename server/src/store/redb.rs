@@ -295,6 +295,11 @@ impl ControllerStore for Store {
     fn backend(&self) -> &'static str {
         "redb"
     }
+
+    #[cfg(test)]
+    fn fail_writes(&self, fail: bool) {
+        Store::fail_writes(self, fail);
+    }
 }
 
 /// Fault injection for the tests: the database file behind a redb backend whose writes can be
