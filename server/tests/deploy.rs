@@ -337,7 +337,7 @@ async fn three_replicas_behind_nginx_survive_a_sigkill_with_every_session_resume
     let dir = tmp.path();
     let pg_dir = dir.join("pg");
     std::fs::create_dir_all(&pg_dir).expect("pg dir");
-    let (_pg, store) = start_postgres(&pg, &pg_dir);
+    let (pg_proc, store) = start_postgres(&pg, &pg_dir);
     let mut replicas: Vec<Option<Proc>> = Vec::new();
     let mut addrs = Vec::new();
     for i in 0..3 {
@@ -420,5 +420,26 @@ async fn three_replicas_behind_nginx_survive_a_sigkill_with_every_session_resume
          bit-for-bit equal to the uninterrupted run",
         SESSIONS as u64 * STEPS,
         killed.resumes.iter().map(Vec::len).sum::<usize>()
+    );
+
+    // The store goes away: a replica answers UNAVAILABLE with a retry hint, and stays up.
+    drop(pg_proc);
+    let mut live = Client::connect(&format!("http://{}", addrs[0]), None)
+        .await
+        .expect("connect replica 0");
+    let e = live
+        .raw()
+        .open_session(pb::OpenSessionRequest {
+            resume_from: "0".repeat(32),
+            ..Default::default()
+        })
+        .await
+        .expect_err("no store");
+    assert_eq!(e.code(), tonic::Code::Unavailable, "{e}");
+    assert!(e.message().contains("retry later"), "{e}");
+    let still = replicas[0].as_mut().expect("replica 0").0.try_wait();
+    assert!(
+        matches!(still, Ok(None)),
+        "replica 0 is still running: {still:?}"
     );
 }

@@ -151,8 +151,9 @@ impl Drop for ControlSteps {
         if self.keep_session {
             return;
         }
-        if let Some(id) = &self.bound {
-            let removed = self.ctx.sessions.remove(id, self.owner.as_deref());
+        // Only the entry this stream ran: a resume may have replaced it under the same id.
+        if let (Some(id), Some(entry)) = (&self.bound, &self.entry) {
+            let removed = self.ctx.sessions.remove_entry(id, entry);
             if let (Some(p), Some(entry)) = (&self.ctx.persist, removed) {
                 p.save_on_close(id.clone(), entry);
             }

@@ -424,8 +424,16 @@ impl LtrMpc for LtrMpcService {
         let owner = self.owner(&request);
         let id = request.into_inner().session_id;
         if let Some(entry) = self.sessions.remove(&id, owner.as_deref()) {
-            if let Some(p) = &self.persist {
-                p.save_on_close(id, entry);
+            if let Some(p) = self.persist.clone() {
+                // The session's last state is stored before the close is answered.
+                let saved = blocking(move || {
+                    let s = entry.session.lock().unwrap_or_else(|e| e.into_inner());
+                    Ok(p.save(&id, &entry, &s))
+                })
+                .await?;
+                if let Err(e) = saved {
+                    return Err(self.store_health.status(e).await);
+                }
             }
             Ok(Response::new(pb::CloseSessionResponse {}))
         } else {

@@ -226,6 +226,20 @@ impl Sessions {
         }
     }
 
+    /// Remove the session `id` if it is still `entry` (not replaced by a resume since); the
+    /// removed entry, if any.
+    pub fn remove_entry(&self, id: &str, entry: &Arc<Entry>) -> Option<Arc<Entry>> {
+        let mut table = self.lock();
+        if !table.map.get(id).is_some_and(|e| Arc::ptr_eq(e, entry)) {
+            return None;
+        }
+        let e = table.map.remove(id)?;
+        e.close();
+        let bytes = e.charged.lock().unwrap_or_else(|p| p.into_inner()).1;
+        table.bytes = table.bytes.saturating_sub(bytes);
+        Some(e)
+    }
+
     /// Drop sessions idle for longer than `idle`; returns how many.
     pub fn expire(&self, idle: Duration) -> usize {
         let now = Instant::now();

@@ -15,6 +15,7 @@ mod load;
 mod malformed;
 mod measure;
 mod reflection;
+mod resume;
 mod server_smoke;
 mod service;
 mod status_codes;
