@@ -322,12 +322,16 @@ impl ResumableSession {
         let n = opened.next_sequence;
         let r = self.answered;
         if n == r + 2 {
-            return opened.last_step.map(Some).ok_or_else(|| ResumeError::Gap {
-                session: self.session_id.clone(),
-                resumed: n,
-                answered: r,
-                kept: self.kept.len(),
-            });
+            // The step in flight was taken: its answer is the persisted one.
+            return match opened.last_step {
+                Some(last) if last.sequence == r + 1 => Ok(Some(last)),
+                _ => Err(ResumeError::Gap {
+                    session: self.session_id.clone(),
+                    resumed: n,
+                    answered: r,
+                    kept: self.kept.len(),
+                }),
+            };
         }
         let oldest = self.kept.front().map_or(r + 1, |(q, _)| q.sequence);
         if n > r + 2 || n < oldest {

@@ -241,20 +241,22 @@ impl StepContext {
                 applied_input: applied,
                 limits: limits.as_ref(),
             };
-            let before = self.persist.as_ref().map(|_| s.snapshot());
+            // The state before a step that is persisted, to go back to if the write fails.
+            let due = self.persist.as_ref().filter(|p| p.due(req.sequence));
+            let before = due.map(|_| s.snapshot());
             let out = s
                 .step_with(req.sequence, &req.y_measured, &req.reference, options)
                 .map_err(session_status)?;
             *entry.touched.lock().unwrap_or_else(|p| p.into_inner()) = s.last_used();
             let resp = step_response(out);
-            if let (Some(p), Some(before)) = (&self.persist, before) {
+            if self.persist.is_some() {
                 let last = entry
                     .last_step
                     .lock()
                     .unwrap_or_else(|p| p.into_inner())
                     .take();
                 keep_answer(entry, &resp);
-                if p.due(req.sequence) {
+                if let (Some(p), Some(before)) = (due, before) {
                     if let Err(e) = p.save(&req.session_id, entry, &s) {
                         // Not stored, not taken: back to the state before the step.
                         *entry.last_step.lock().unwrap_or_else(|p| p.into_inner()) = last;
