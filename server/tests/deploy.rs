@@ -230,7 +230,7 @@ fn inputs(s: usize, k: u64) -> pb::StepRequest {
 }
 
 fn solver(s: usize) -> pb::Solver {
-    if s % 2 == 0 {
+    if s.is_multiple_of(2) {
         pb::Solver::UnconstrainedLs
     } else {
         pb::Solver::UnconstrainedClipped

@@ -68,7 +68,7 @@ fn solver_named(name: &str) -> Option<SolverKind> {
 impl Persistence {
     /// Whether the step `sequence` is persisted before its answer is sent.
     pub(super) fn due(&self, sequence: u64) -> bool {
-        sequence % self.every.max(1) == 0
+        sequence.is_multiple_of(self.every.max(1))
     }
 
     /// Write the state of `session` (entry `id`) to the store; nothing when that state is already
