@@ -87,8 +87,31 @@ impl Drop for Proc {
     }
 }
 
+/// PostgreSQL: the process started (`runuser` when root, which stays its parent) and its data
+/// directory; dropping it shuts the postmaster down at once (SIGQUIT to the pid in
+/// `postmaster.pid`: immediate shutdown, its backends with it).
+struct Postgres {
+    _child: Proc,
+    data: PathBuf,
+}
+
+impl Drop for Postgres {
+    fn drop(&mut self) {
+        let pid = std::fs::read_to_string(self.data.join("postmaster.pid"))
+            .ok()
+            .and_then(|s| s.lines().next().map(|l| l.trim().to_string()));
+        if let Some(pid) = pid {
+            let _ = Command::new("kill").args(["-QUIT", &pid]).status();
+            let deadline = Instant::now() + Duration::from_secs(10);
+            while Path::new(&format!("/proc/{pid}")).exists() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+    }
+}
+
 /// PostgreSQL in `dir` on a free port: the URL of its `postgres` database.
-fn start_postgres(bin: &Path, dir: &Path) -> (Proc, String) {
+fn start_postgres(bin: &Path, dir: &Path) -> (Postgres, String) {
     let root = is_root();
     let data = dir.join("pgdata");
     let sock = dir.join("pgsock");
@@ -130,7 +153,10 @@ fn start_postgres(bin: &Path, dir: &Path) -> (Proc, String) {
         ))
         .spawn()
         .expect("spawn postgres");
-    let pg = Proc(child);
+    let pg = Postgres {
+        _child: Proc(child),
+        data: data.clone(),
+    };
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         let ready = Command::new(bin.join("pg_isready"))
