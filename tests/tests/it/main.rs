@@ -18,6 +18,7 @@ mod measure;
 mod metrics;
 mod plant_forms;
 mod reflection;
+mod resume;
 mod server_smoke;
 mod service;
 mod status_codes;
