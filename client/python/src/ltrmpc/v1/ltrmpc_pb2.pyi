@@ -369,10 +369,14 @@ class OpenSessionRequest(_message.Message):
     def __init__(self, controller_id: _Optional[str] = ..., solver: _Optional[_Union[Solver, str]] = ..., initial_state: _Optional[_Iterable[float]] = ..., previous_input: _Optional[_Iterable[float]] = ..., resume_from: _Optional[str] = ...) -> None: ...
 
 class OpenSessionResponse(_message.Message):
-    __slots__ = ("session_id",)
+    __slots__ = ("session_id", "next_sequence", "last_step")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
+    NEXT_SEQUENCE_FIELD_NUMBER: _ClassVar[int]
+    LAST_STEP_FIELD_NUMBER: _ClassVar[int]
     session_id: str
-    def __init__(self, session_id: _Optional[str] = ...) -> None: ...
+    next_sequence: int
+    last_step: StepResponse
+    def __init__(self, session_id: _Optional[str] = ..., next_sequence: _Optional[int] = ..., last_step: _Optional[_Union[StepResponse, _Mapping]] = ...) -> None: ...
 
 class StepRequest(_message.Message):
     __slots__ = ("session_id", "sequence", "y_measured", "reference", "solver", "bounds", "applied_input")
