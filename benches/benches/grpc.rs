@@ -30,6 +30,59 @@ fn request(sid: &str, k: u64, solver: pb::Solver) -> pb::StepRequest {
     }
 }
 
+type Group<'a> = criterion::BenchmarkGroup<'a, criterion::measurement::WallTime>;
+
+/// A streaming row: one request in flight at a time on `(tx, rx)` (a control loop's pattern).
+fn bench_stream(
+    group: &mut Group<'_>,
+    name: &str,
+    rt: &tokio::runtime::Runtime,
+    sid: &str,
+    (tx, mut rx): (
+        tokio::sync::mpsc::Sender<pb::StepRequest>,
+        tonic::Streaming<pb::StepResponse>,
+    ),
+) {
+    let mut seq = 0u64;
+    group.bench_function(name, |b| {
+        b.iter_custom(|iters| {
+            rt.block_on(async {
+                let start = Instant::now();
+                for _ in 0..iters {
+                    seq += 1;
+                    tx.send(request(sid, seq, pb::Solver::Unspecified))
+                        .await
+                        .expect("send");
+                    rx.message().await.expect("ok").expect("response");
+                }
+                start.elapsed()
+            })
+        })
+    });
+}
+
+/// A unary row: `$client.step(request($sid, k))` per iteration (the ltrmpc client or the echo's).
+macro_rules! bench_unary {
+    ($group:expr, $name:expr, $rt:expr, $client:expr, $sid:expr) => {{
+        let mut seq = 0u64;
+        $group.bench_function($name, |b| {
+            b.iter_custom(|iters| {
+                $rt.block_on(async {
+                    let start = Instant::now();
+                    for _ in 0..iters {
+                        seq += 1;
+                        $client
+                            .step(request($sid, seq, pb::Solver::Unspecified))
+                            .await
+                            .expect("step");
+                    }
+                    start.elapsed()
+                })
+            })
+        });
+    }};
+}
+
 /// The quadrotor with fixed gains (no input-gain tables).
 fn fixed_request() -> pb::TuneRequest {
     let mut fixed = quadrotor_request(pb::WeightPreset::Inverse);
@@ -72,22 +125,7 @@ fn bench_grpc(c: &mut Criterion) {
     let sid = rt
         .block_on(client.open_session(&id, pb::Solver::UnconstrainedLs, vec![], vec![]))
         .expect("open");
-    let mut seq = 0u64;
-    group.bench_function("unary_step", |b| {
-        b.iter_custom(|iters| {
-            rt.block_on(async {
-                let start = Instant::now();
-                for _ in 0..iters {
-                    seq += 1;
-                    client
-                        .step(request(&sid, seq, pb::Solver::Unspecified))
-                        .await
-                        .expect("step");
-                }
-                start.elapsed()
-            })
-        })
-    });
+    bench_unary!(group, "unary_step", rt, client, &sid);
     // streaming Control: one request in flight at a time (a control loop's pattern)
     for (name, controller, solver) in [
         ("streaming_control_step", &id, pb::Solver::UnconstrainedLs),
@@ -105,23 +143,8 @@ fn bench_grpc(c: &mut Criterion) {
         let sid = rt
             .block_on(client.open_session(controller, solver, vec![], vec![]))
             .expect("open");
-        let (tx, mut rx) = rt.block_on(client.control(4)).expect("stream");
-        let mut seq = 0u64;
-        group.bench_function(name, |b| {
-            b.iter_custom(|iters| {
-                rt.block_on(async {
-                    let start = Instant::now();
-                    for _ in 0..iters {
-                        seq += 1;
-                        tx.send(request(&sid, seq, pb::Solver::Unspecified))
-                            .await
-                            .expect("send");
-                        rx.message().await.expect("ok").expect("response");
-                    }
-                    start.elapsed()
-                })
-            })
-        });
+        let stream = rt.block_on(client.control(4)).expect("stream");
+        bench_stream(&mut group, name, &rt, &sid, stream);
     }
     // the same service over a Unix domain socket (co-located control loops)
     let sock = dir.join("ltrmpc.sock");
@@ -143,48 +166,20 @@ fn bench_grpc(c: &mut Criterion) {
         .block_on(uds.tune(fixed_request()))
         .expect("tune")
         .controller_id;
-    let sid = rt
-        .block_on(uds.open_session(&id_uds, pb::Solver::UnconstrainedLs, vec![], vec![]))
-        .expect("open");
-    let mut seq = 0u64;
+    let open = |uds: &mut Client| {
+        rt.block_on(uds.open_session(&id_uds, pb::Solver::UnconstrainedLs, vec![], vec![]))
+            .expect("open")
+    };
+    // one real answer, in its own session: the echo's template
+    let sid = open(&mut uds);
     let template = rt
         .block_on(uds.step(request(&sid, 1, pb::Solver::Unspecified)))
         .expect("step");
-    seq += 1;
-    group.bench_function("unary_step_uds", |b| {
-        b.iter_custom(|iters| {
-            rt.block_on(async {
-                let start = Instant::now();
-                for _ in 0..iters {
-                    seq += 1;
-                    uds.step(request(&sid, seq, pb::Solver::Unspecified))
-                        .await
-                        .expect("step");
-                }
-                start.elapsed()
-            })
-        })
-    });
-    let sid = rt
-        .block_on(uds.open_session(&id_uds, pb::Solver::UnconstrainedLs, vec![], vec![]))
-        .expect("open");
-    let (tx, mut rx) = rt.block_on(uds.control(4)).expect("stream");
-    let mut seq = 0u64;
-    group.bench_function("streaming_control_step_uds", |b| {
-        b.iter_custom(|iters| {
-            rt.block_on(async {
-                let start = Instant::now();
-                for _ in 0..iters {
-                    seq += 1;
-                    tx.send(request(&sid, seq, pb::Solver::Unspecified))
-                        .await
-                        .expect("send");
-                    rx.message().await.expect("ok").expect("response");
-                }
-                start.elapsed()
-            })
-        })
-    });
+    let sid = open(&mut uds);
+    bench_unary!(group, "unary_step_uds", rt, uds, &sid);
+    let sid = open(&mut uds);
+    let stream = rt.block_on(uds.control(4)).expect("stream");
+    bench_stream(&mut group, "streaming_control_step_uds", &rt, &sid, stream);
     // the bare tonic echo: no session, no law, ltrmpc's messages at the sizes the server sends
     let echo_url = server_rt
         .block_on(serve_echo_tcp(template))
@@ -193,42 +188,13 @@ fn bench_grpc(c: &mut Criterion) {
         rt.block_on(connect_channel(&echo_url))
             .expect("connect to the echo"),
     );
-    let mut seq = 0u64;
-    group.bench_function("echo_unary_step", |b| {
-        b.iter_custom(|iters| {
-            rt.block_on(async {
-                let start = Instant::now();
-                for _ in 0..iters {
-                    seq += 1;
-                    echo.step(request("echo", seq, pb::Solver::Unspecified))
-                        .await
-                        .expect("echo");
-                }
-                start.elapsed()
-            })
-        })
-    });
+    bench_unary!(group, "echo_unary_step", rt, echo, "echo");
     let (tx, erx) = tokio::sync::mpsc::channel(4);
-    let mut rx = rt
+    let rx = rt
         .block_on(echo.control(tokio_stream::wrappers::ReceiverStream::new(erx)))
         .expect("echo stream")
         .into_inner();
-    let mut seq = 0u64;
-    group.bench_function("echo_streaming_step", |b| {
-        b.iter_custom(|iters| {
-            rt.block_on(async {
-                let start = Instant::now();
-                for _ in 0..iters {
-                    seq += 1;
-                    tx.send(request("echo", seq, pb::Solver::Unspecified))
-                        .await
-                        .expect("send");
-                    rx.message().await.expect("ok").expect("response");
-                }
-                start.elapsed()
-            })
-        })
-    });
+    bench_stream(&mut group, "echo_streaming_step", &rt, "echo", (tx, rx));
     group.finish();
     let _ = std::fs::remove_dir_all(dir);
 }
