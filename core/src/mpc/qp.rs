@@ -139,6 +139,7 @@ pub struct ConstrainedQp {
     refactored: u64,
     /// The nominal tracking Hessian split by input (scheduled first moves without a rebuild).
     split: Option<Arc<InputSplit>>,
+    split_scratch: Vec<f64>,
     split_steps: u64,
 }
 
@@ -200,6 +201,7 @@ impl ConstrainedQp {
             rescaled: 0,
             refactored: 0,
             split: None,
+            split_scratch: Vec::new(),
             split_steps: 0,
         })
     }
@@ -220,6 +222,7 @@ impl ConstrainedQp {
             Condensed::Tracking(p) => InputSplit::of(p, &self.model).map(Arc::new),
             Condensed::Regulator(_) => None,
         };
+        self.split_scratch = vec![0.0; self.split.as_ref().map_or(0, |s| s.horizon())];
         Ok(self)
     }
 
@@ -493,7 +496,8 @@ impl ConstrainedQp {
             return Ok(false);
         }
         let held = reference.len() != p.preview_len();
-        if !split.increment_into(&self.scratch, x, u_prev, reference, held, out)? {
+        let t = &mut self.split_scratch;
+        if !split.increment_into(&self.scratch, x, u_prev, reference, held, t, out)? {
             return Ok(false);
         }
         for (o, u) in out.iter_mut().zip(u_prev) {

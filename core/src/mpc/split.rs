@@ -27,8 +27,8 @@ pub(crate) struct InputSplit {
     lambda: Vec<f64>,
     /// `V_i[0, k]`: the first row of each `V_i` (the `Δu_i(0)` entry of each eigenvector).
     v0: Vec<f64>,
-    /// `W_i = V_iᵀ [F_x | F_u | F_r | F_r_held]_i`, the rows of input `i` (row-major,
-    /// `N` rows of `stride` per input).
+    /// `W_i = 2Σ U_iᵀ B` (`= V_iᵀ [F_x | F_u | F_r | F_r_held]_i`), per input `N × stride`,
+    /// column-major (one column of `N` values per entry of `w′`: the step is a sum of columns).
     w: Vec<f64>,
     nx: usize,
     nr: usize,
@@ -132,15 +132,16 @@ impl InputSplit {
             split.lambda_range.push((lo, hi));
             split.lambda.extend(&lambda);
             split.v0.extend(vt.column(0).iter());
-            for k in 0..lambda.len() {
-                split.w.extend(w_i.row(k).iter());
-            }
             // a thin SVD of a short A (fewer rows than N) has fewer than N directions: pad with
             // zero modes (λ = 0, no effect on the first move)
-            for _ in lambda.len()..horizon {
+            let modes = lambda.len();
+            for _ in modes..horizon {
                 split.lambda.push(0.0);
                 split.v0.push(0.0);
-                split.w.extend(std::iter::repeat_n(0.0, stride));
+            }
+            for c in 0..stride {
+                split.w.extend(w_i.column(c).iter());
+                split.w.extend(std::iter::repeat_n(0.0, horizon - modes));
             }
         }
         if !split.w.iter().chain(&split.v0).all(|v| v.is_finite()) {
@@ -170,8 +171,9 @@ impl InputSplit {
 
     /// `Δu(0) = −[H(D)⁻¹ q(D)]_{u(0)}` for `B_nk·diag(d)` (the scheduled first move, eq. 16 with
     /// `q(D) = D̄ (F_x x + F_u D u_prev + F_r r)`), into `out` (m) without allocation; `held`: `r`
-    /// is `p` values held over the horizon. `Ok(false)` when a block is too ill-conditioned for
-    /// this route (then nothing is written).
+    /// is `p` values held over the horizon; `t` is scratch of `N` values. `Ok(false)` when a
+    /// block is too ill-conditioned for this route (then nothing is written to `out`).
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn increment_into(
         &self,
         d: &[f64],
@@ -179,36 +181,56 @@ impl InputSplit {
         u_prev: &[f64],
         r: &[f64],
         held: bool,
+        t: &mut [f64],
         out: &mut [f64],
     ) -> Result<bool, MpcError> {
-        let m = self.m;
+        let (m, n) = (self.m, self.horizon);
         check_vec("gain factors", d, m)?;
         check_vec("x", x, self.nx)?;
         check_vec("u_prev", u_prev, m)?;
         check_vec("reference", r, if held { self.nh } else { self.nr })?;
+        check_vec("scratch", t, n)?;
         check_vec("out", out, m)?;
         if !self.accurate_for(d) {
             return Ok(false);
         }
-        let dot = |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(p, q)| p * q).sum() };
         let r_offset = self.nx + m + if held { self.nr } else { 0 };
-        let n = self.horizon;
         for (i, o) in out.iter_mut().enumerate() {
+            let cols = &self.w[i * n * self.stride..(i + 1) * n * self.stride];
+            // t = W_i w′ as a sum of columns (no reduction in the inner loop: it vectorises)
+            t.iter_mut().for_each(|v| *v = 0.0);
+            let mut add = |c: usize, v: f64| {
+                if v != 0.0 {
+                    for (tk, wk) in t.iter_mut().zip(&cols[c * n..(c + 1) * n]) {
+                        *tk += wk * v;
+                    }
+                }
+            };
+            x.iter().enumerate().for_each(|(c, v)| add(c, *v));
+            for (c, (dc, uc)) in d.iter().zip(u_prev).enumerate() {
+                add(self.nx + c, dc * uc);
+            }
+            r.iter()
+                .enumerate()
+                .for_each(|(c, v)| add(r_offset + c, *v));
             let (di, ridge) = (d[i], self.ridge[i]);
             let d2 = di * di;
-            let rows = &self.w[i * n * self.stride..(i + 1) * n * self.stride];
-            let mut acc = 0.0;
-            for (k, row) in rows.chunks_exact(self.stride).enumerate() {
-                let (row_x, rest) = row.split_at(self.nx);
-                let mut t = dot(row_x, x);
-                for ((wu, dc), uc) in rest[..m].iter().zip(d).zip(u_prev) {
-                    t += wu * dc * uc;
-                }
-                t += dot(&row[r_offset..r_offset + r.len()], r);
-                acc += self.v0[i * n + k] * t / (d2 * self.lambda[i * n + k] + ridge);
-            }
+            let (lambda, v0) = (
+                &self.lambda[i * n..(i + 1) * n],
+                &self.v0[i * n..(i + 1) * n],
+            );
+            let acc: f64 = t
+                .iter()
+                .zip(lambda.iter().zip(v0))
+                .map(|(tk, (lk, vk))| vk * tk / (d2 * lk + ridge))
+                .sum();
             *o = -di * acc;
         }
         Ok(true)
+    }
+
+    /// Horizon N (the length of the scratch [`increment_into`](Self::increment_into) needs).
+    pub(crate) fn horizon(&self) -> usize {
+        self.horizon
     }
 }
