@@ -95,6 +95,25 @@ pub(crate) trait QpBackend {
 /// (`backend`): the same delegation for every backend.
 macro_rules! qp_law {
     ($law:ty, $name:literal) => {
+        impl $law {
+            /// The last full decision (`U` or `ΔU`): the solver's answer, the unconstrained
+            /// optimum (shortcut), or the unconstrained optimum after a fallback.
+            pub fn decision(&self) -> &[f64] {
+                &self.driver.decision
+            }
+
+            /// The last input sequence `u(0..N−1) = T U + S u_prev` (N·m, before clipping).
+            pub fn inputs(&self) -> &[f64] {
+                &self.driver.inputs
+            }
+
+            /// Signed multipliers of the rows of the last step (`> 0` upper, `< 0` lower; zero
+            /// after the shortcut or a fallback).
+            pub fn multipliers(&self) -> &[f64] {
+                &self.driver.lambda
+            }
+        }
+
         impl $crate::mpc::Law for $law {
             fn name(&self) -> &'static str {
                 $name

@@ -530,21 +530,6 @@ impl OsqpLaw {
         &self.backend.settings
     }
 
-    /// The last full decision (`U` or `ΔU`).
-    pub fn decision(&self) -> &[f64] {
-        &self.driver.decision
-    }
-
-    /// The last input sequence `u(0..N−1)` (N·m, before clipping).
-    pub fn inputs(&self) -> &[f64] {
-        &self.driver.inputs
-    }
-
-    /// Signed multipliers of the input rows from the last step (`> 0` upper, `< 0` lower).
-    pub fn multipliers(&self) -> &[f64] {
-        &self.driver.lambda
-    }
-
     /// How often the solver had to be re-created (pattern change after a schedule rebuild).
     pub fn recreated(&self) -> usize {
         self.backend.recreated

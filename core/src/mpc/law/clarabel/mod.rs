@@ -530,23 +530,6 @@ impl ClarabelLaw {
         &self.backend.settings
     }
 
-    /// The last full decision (`U` or `ΔU`): the solver's answer, the unconstrained optimum
-    /// (shortcut), or the unconstrained optimum after a fallback.
-    pub fn decision(&self) -> &[f64] {
-        &self.driver.decision
-    }
-
-    /// The last input sequence `u(0..N−1) = T U + S u_prev` (N·m, before clipping).
-    pub fn inputs(&self) -> &[f64] {
-        &self.driver.inputs
-    }
-
-    /// Signed multipliers of the input rows from the last step (`z_upper − z_lower`; zero after
-    /// the shortcut or a fallback).
-    pub fn multipliers(&self) -> &[f64] {
-        &self.driver.lambda
-    }
-
     /// The last linear term `q` of the condensed QP.
     pub fn linear_term(&self) -> &[f64] {
         &self.driver.q

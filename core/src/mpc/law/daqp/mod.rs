@@ -368,22 +368,6 @@ impl DaqpLaw {
         &self.backend.settings
     }
 
-    /// The last full decision (`U` or `ΔU`).
-    pub fn decision(&self) -> &[f64] {
-        &self.driver.decision
-    }
-
-    /// The last input sequence `u(0..N−1)` (N·m, before clipping).
-    pub fn inputs(&self) -> &[f64] {
-        &self.driver.inputs
-    }
-
-    /// Signed multipliers of the rows of the last step (`> 0` upper, `< 0` lower; zero after
-    /// the shortcut or a fallback).
-    pub fn multipliers(&self) -> &[f64] {
-        &self.driver.lambda
-    }
-
     /// DAQP's exit flag name of the last solver call (None if it was never called).
     pub fn solver_status(&self) -> Option<String> {
         self.backend.solver_status()
