@@ -1,5 +1,5 @@
 """docs/controller.md's numpy controller, run from a TuneResponse alone, against `Step`
-(unconstrained law, fixed B) over 1000 steps: agreement within 1e-10."""
+(unconstrained law, fixed and scheduled B) over 1000 steps: agreement within 1e-10."""
 
 import pathlib
 import re
@@ -70,16 +70,38 @@ def test_the_packaged_runner_is_the_doc_one(client):
     assert worst <= 1e-10
 
 
-def test_scheduled_b_is_not_the_exported_law(client):
-    """docs/controller.md: with gain tables the service re-solves for B(u(k−1)) every step; the
-    exported first_move is the nominal-B law, equal to Step only while u(k−1) = 0."""
+@pytest.mark.parametrize("packaged", [False, True])
+def test_scheduled_b_matches_step(client, packaged):
+    """With the quadrotor's gain tables the service re-solves for B(u(k−1)) every step; the doc's
+    controller runs it from `scheduled_first_move` and agrees with `Step` within 1e-10 over 1000
+    steps (the scheduled factors move away from 1: the nominal first_move alone departs)."""
     ctrl = client.tune(quadrotor_plant(scheduled=True), quadrotor_spec())
-    ours = doc_controller()(ctrl.response)
-    diffs = []
+    c = ctrl.response.controller
+    blocks = c.scheduled_first_move.inputs
+    assert len(blocks) == 2
+    cols = c.a_nk.rows + c.a_dk.rows + 2 + ctrl.horizon * 2  # n + d + m + N p
+    assert all((b.projection.rows, b.projection.cols) == (ctrl.horizon, cols) for b in blocks)
+    print(f"projection {ctrl.horizon} x {cols} per input")
+    cls = ltrmpc.NumpyController if packaged else doc_controller()
+    ours, nominal = cls(ctrl.response), cls(ctrl.response)
+    nominal.blocks, nominal.tables = [], []  # the nominal-B law and observer
+    worst, departs, smallest = 0.0, 0.0, 1.0
     with client.session(ctrl, solver="unconstrained_ls") as s:
-        for k in range(1, 51):
-            y, sent, preview = data(k, 4, 2, ctrl.horizon, False)
-            diffs.append(float(np.abs(s.step(y, reference=sent).u - ours.step(y, preview)).max()))
-    print(f"scheduled B: step 1 differs by {diffs[0]:.1e}, the largest of 50 steps by {max(diffs):.3g}")
-    assert diffs[0] <= 1e-10, "u(k-1) = 0 at the first step: the nominal B is the scheduled one"
-    assert max(diffs) > 1e-3, "afterwards the scheduled law departs from the nominal gains"
+        for k in range(1, 1001):
+            y, sent, preview = data(k, 4, 2, ctrl.horizon, k > 500)
+            served = s.step(y, reference=sent).u
+            worst = max(worst, float(np.abs(served - ours.step(y, preview)).max()))
+            departs = max(departs, float(np.abs(served - nominal.step(y, preview)).max()))
+            smallest = min(smallest, *(np.interp(abs(v), *t) for v, t in zip(served, ours.tables)))
+    print(f"scheduled B: max |u_step - u_numpy| = {worst:.3e} over 1000 steps; the nominal law "
+          f"departs by {departs:.3g}; smallest gain factor {smallest:.3f}")
+    assert smallest < 0.99, "the run reaches the schedule"
+    assert departs > 1e-3, "the scheduled law is not the nominal one"
+    assert worst <= 1e-10
+
+
+def test_no_scheduled_export_without_tables(client):
+    ctrl = client.tune(quadrotor_plant(scheduled=False), quadrotor_spec())
+    assert not ctrl.response.controller.HasField("scheduled_first_move")
+    reg = client.tune(quadrotor_plant(scheduled=True), quadrotor_spec(preset="inverse", formulation="regulator"))
+    assert not reg.response.controller.HasField("scheduled_first_move")

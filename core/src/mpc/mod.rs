@@ -41,7 +41,7 @@ mod qr;
 mod regulator;
 mod rows;
 mod schedule;
-mod split;
+pub(crate) mod split;
 mod target;
 mod tracking;
 
@@ -67,5 +67,6 @@ pub use qp::{Condensed, ConstrainedQp, QpForm, QpVariables};
 pub use regulator::{RegulatorQp, RegulatorWeights};
 pub use rows::GeneralForm;
 pub use schedule::GainSchedule;
+pub use split::InputBlock;
 pub use target::SteadyTarget;
 pub use tracking::{expand_reference, expand_reference_into, TrackingQp, TrackingWeights};

@@ -16,6 +16,21 @@ use crate::lti::Mat;
 /// Largest `κ₂(H_i)·ε` accepted, as for the Cholesky factor of a rescaled Hessian.
 const MAX_KAPPA_EPS: f64 = 1e-8;
 
+/// One input's block of a split tracking Hessian, as exported for running the scheduled law
+/// outside the service (docs/controller.md): `d² G_i + 2 r_i I = V (d² Λ + 2 r_i) Vᵀ` and
+/// `Δu_i(0) = −d Σ_k v0_k (W w′)_k / (d² λ_k + 2 r_i)` with `w′ = [x̂; D u(k−1); r(k+1..k+N)]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputBlock {
+    /// `2 r_i`.
+    pub ridge: f64,
+    /// The `N` eigenvalues `λ_k` of `G_i` (zero for directions the outputs do not see).
+    pub eigenvalues: Vec<f64>,
+    /// `V_i[0, k]`, the `Δu_i(0)` entry of each eigenvector.
+    pub first_row: Vec<f64>,
+    /// `W_i` (`N × (n_x + m + N·p)`): the columns acting on `x̂`, on `D u(k−1)` and on the preview.
+    pub projection: Mat,
+}
+
 /// The per-input eigendecomposition of a tracking problem whose Hessian splits by input.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct InputSplit {
@@ -227,6 +242,23 @@ impl InputSplit {
             *o = -di * acc;
         }
         Ok(true)
+    }
+
+    /// The blocks as [`InputBlock`]s (the held-reference columns left out: a held reference is
+    /// the preview `1_N ⊗ r`).
+    pub(crate) fn blocks(&self) -> Vec<InputBlock> {
+        let (n, cols) = (self.horizon, self.nx + self.m + self.nr);
+        (0..self.m)
+            .map(|i| {
+                let w = &self.w[i * n * self.stride..][..n * cols];
+                InputBlock {
+                    ridge: self.ridge[i],
+                    eigenvalues: self.lambda[i * n..(i + 1) * n].to_vec(),
+                    first_row: self.v0[i * n..(i + 1) * n].to_vec(),
+                    projection: Mat::from_column_slice(n, cols, w),
+                }
+            })
+            .collect()
     }
 
     /// Horizon N (the length of the scratch [`increment_into`](Self::increment_into) needs).

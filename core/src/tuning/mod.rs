@@ -20,8 +20,9 @@ use crate::deadline::{Deadline, Expired};
 use crate::error::FieldError;
 use crate::loopshape::LoopShapeError;
 use crate::lti::{self, LtiError, Mat};
+use crate::mpc::split::InputSplit;
 use crate::mpc::{
-    Condensed, MpcError, PredictionModel, RegulatorQp, RegulatorWeights, TrackingQp,
+    Condensed, InputBlock, MpcError, PredictionModel, RegulatorQp, RegulatorWeights, TrackingQp,
     TrackingWeights,
 };
 use crate::riccati;
@@ -122,6 +123,20 @@ impl TunedController {
     /// steady-state target.
     pub fn prediction_model(&self) -> Result<PredictionModel, MpcError> {
         prediction_model(&self.observer, &self.plant)
+    }
+
+    /// The per-input blocks of the scheduled law (docs/method.md §9.1, docs/controller.md): for a
+    /// plant with gain tables whose tracking Hessian splits by input (no cross-input entry, `R`
+    /// diagonal); `None` otherwise (the service then rebuilds the condensed problem per step).
+    pub fn input_blocks(&self) -> Option<Vec<InputBlock>> {
+        if self.plant.input_gain.is_empty() {
+            return None;
+        }
+        let Condensed::Tracking(qp) = &self.law else {
+            return None;
+        };
+        let model = self.prediction_model().ok()?;
+        InputSplit::of(qp, &model).map(|s| s.blocks())
     }
 }
 

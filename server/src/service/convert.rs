@@ -11,7 +11,7 @@ mod plant;
 use ltrmpc::error::FieldError;
 use ltrmpc::lti::{Mat, StateSpace};
 use ltrmpc::mpc::{
-    FirstMoveGains, InputBounds, LimitsOverride, MoveKind, OutputBounds, RateBounds,
+    FirstMoveGains, GainSchedule, InputBounds, LimitsOverride, MoveKind, OutputBounds, RateBounds,
 };
 use ltrmpc::tuning::{
     self, Discretization, DisturbanceModel, EstimateForm, Formulation, GainTable, ObserverSpec,
@@ -502,6 +502,48 @@ fn first_move(g: &FirstMoveGains) -> pb::FirstMoveGains {
     }
 }
 
+/// Most `projection` entries `scheduled_first_move` exports (2 MiB of doubles over all inputs),
+/// so a `TuneResponse` stays under the 4 MiB a stock gRPC client accepts.
+const MAX_SCHEDULED_ENTRIES: usize = 1 << 18;
+
+/// The scheduled unconstrained law of a plant with gain tables whose Hessian splits by input
+/// (`None` otherwise, or beyond [`MAX_SCHEDULED_ENTRIES`]): the normalised tables and each
+/// input's block.
+fn scheduled_first_move(ctrl: &TunedController) -> Option<pb::ScheduledFirstMove> {
+    let blocks = ctrl.input_blocks()?;
+    let entries: usize = blocks.iter().map(|b| b.projection.len()).sum();
+    if entries > MAX_SCHEDULED_ENTRIES {
+        return None;
+    }
+    let tables = ctrl
+        .plant
+        .input_gain
+        .iter()
+        .map(|t| (t.abs_input.clone(), t.relative_gain.clone()))
+        .collect();
+    // the tuned plant's tables were validated; a refusal here means no export, not a panic
+    let schedule = GainSchedule::new(tables).ok()?;
+    Some(pb::ScheduledFirstMove {
+        input_gain: schedule
+            .tables()
+            .iter()
+            .map(|(bp, val)| pb::InputGainTable {
+                abs_input: bp.clone(),
+                relative_gain: val.clone(),
+            })
+            .collect(),
+        inputs: blocks
+            .into_iter()
+            .map(|b| pb::InputBlock {
+                ridge: b.ridge,
+                eigenvalues: b.eigenvalues,
+                first_row: b.first_row,
+                projection: Some(to_matrix(&b.projection)),
+            })
+            .collect(),
+    })
+}
+
 /// The `TuneResponse` of a tuned controller.
 pub fn tune_response(id: &str, ctrl: &TunedController) -> pb::TuneResponse {
     let obs = &ctrl.observer;
@@ -529,6 +571,7 @@ pub fn tune_response(id: &str, ctrl: &TunedController) -> pb::TuneResponse {
                 EstimateForm::Predicted => pb::EstimateForm::Predicted,
             } as i32,
             c_dk: Some(to_matrix(&obs.c_dk)),
+            scheduled_first_move: scheduled_first_move(ctrl),
         }),
         diagnostics: Some(pb::Diagnostics {
             gamma_min: d.gamma_min,

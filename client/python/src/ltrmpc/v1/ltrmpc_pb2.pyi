@@ -275,7 +275,7 @@ class TuneResponse(_message.Message):
     def __init__(self, controller_id: _Optional[str] = ..., controller: _Optional[_Union[Controller, _Mapping]] = ..., diagnostics: _Optional[_Union[Diagnostics, _Mapping]] = ...) -> None: ...
 
 class Controller(_message.Message):
-    __slots__ = ("sample_time", "horizon", "a_nk", "b_nk", "c_meas", "c_control", "a_dk", "x_k", "l_nk", "l_dk", "filter_gain", "q", "r", "p", "first_move", "estimate", "c_dk")
+    __slots__ = ("sample_time", "horizon", "a_nk", "b_nk", "c_meas", "c_control", "a_dk", "x_k", "l_nk", "l_dk", "filter_gain", "q", "r", "p", "first_move", "estimate", "c_dk", "scheduled_first_move")
     SAMPLE_TIME_FIELD_NUMBER: _ClassVar[int]
     HORIZON_FIELD_NUMBER: _ClassVar[int]
     A_NK_FIELD_NUMBER: _ClassVar[int]
@@ -293,6 +293,7 @@ class Controller(_message.Message):
     FIRST_MOVE_FIELD_NUMBER: _ClassVar[int]
     ESTIMATE_FIELD_NUMBER: _ClassVar[int]
     C_DK_FIELD_NUMBER: _ClassVar[int]
+    SCHEDULED_FIRST_MOVE_FIELD_NUMBER: _ClassVar[int]
     sample_time: float
     horizon: int
     a_nk: Matrix
@@ -310,7 +311,28 @@ class Controller(_message.Message):
     first_move: FirstMoveGains
     estimate: EstimateForm
     c_dk: Matrix
-    def __init__(self, sample_time: _Optional[float] = ..., horizon: _Optional[int] = ..., a_nk: _Optional[_Union[Matrix, _Mapping]] = ..., b_nk: _Optional[_Union[Matrix, _Mapping]] = ..., c_meas: _Optional[_Union[Matrix, _Mapping]] = ..., c_control: _Optional[_Union[Matrix, _Mapping]] = ..., a_dk: _Optional[_Union[Matrix, _Mapping]] = ..., x_k: _Optional[_Union[Matrix, _Mapping]] = ..., l_nk: _Optional[_Union[Matrix, _Mapping]] = ..., l_dk: _Optional[_Union[Matrix, _Mapping]] = ..., filter_gain: _Optional[_Union[Matrix, _Mapping]] = ..., q: _Optional[_Union[Matrix, _Mapping]] = ..., r: _Optional[_Union[Matrix, _Mapping]] = ..., p: _Optional[_Union[Matrix, _Mapping]] = ..., first_move: _Optional[_Union[FirstMoveGains, _Mapping]] = ..., estimate: _Optional[_Union[EstimateForm, str]] = ..., c_dk: _Optional[_Union[Matrix, _Mapping]] = ...) -> None: ...
+    scheduled_first_move: ScheduledFirstMove
+    def __init__(self, sample_time: _Optional[float] = ..., horizon: _Optional[int] = ..., a_nk: _Optional[_Union[Matrix, _Mapping]] = ..., b_nk: _Optional[_Union[Matrix, _Mapping]] = ..., c_meas: _Optional[_Union[Matrix, _Mapping]] = ..., c_control: _Optional[_Union[Matrix, _Mapping]] = ..., a_dk: _Optional[_Union[Matrix, _Mapping]] = ..., x_k: _Optional[_Union[Matrix, _Mapping]] = ..., l_nk: _Optional[_Union[Matrix, _Mapping]] = ..., l_dk: _Optional[_Union[Matrix, _Mapping]] = ..., filter_gain: _Optional[_Union[Matrix, _Mapping]] = ..., q: _Optional[_Union[Matrix, _Mapping]] = ..., r: _Optional[_Union[Matrix, _Mapping]] = ..., p: _Optional[_Union[Matrix, _Mapping]] = ..., first_move: _Optional[_Union[FirstMoveGains, _Mapping]] = ..., estimate: _Optional[_Union[EstimateForm, str]] = ..., c_dk: _Optional[_Union[Matrix, _Mapping]] = ..., scheduled_first_move: _Optional[_Union[ScheduledFirstMove, _Mapping]] = ...) -> None: ...
+
+class ScheduledFirstMove(_message.Message):
+    __slots__ = ("input_gain", "inputs")
+    INPUT_GAIN_FIELD_NUMBER: _ClassVar[int]
+    INPUTS_FIELD_NUMBER: _ClassVar[int]
+    input_gain: _containers.RepeatedCompositeFieldContainer[InputGainTable]
+    inputs: _containers.RepeatedCompositeFieldContainer[InputBlock]
+    def __init__(self, input_gain: _Optional[_Iterable[_Union[InputGainTable, _Mapping]]] = ..., inputs: _Optional[_Iterable[_Union[InputBlock, _Mapping]]] = ...) -> None: ...
+
+class InputBlock(_message.Message):
+    __slots__ = ("ridge", "eigenvalues", "first_row", "projection")
+    RIDGE_FIELD_NUMBER: _ClassVar[int]
+    EIGENVALUES_FIELD_NUMBER: _ClassVar[int]
+    FIRST_ROW_FIELD_NUMBER: _ClassVar[int]
+    PROJECTION_FIELD_NUMBER: _ClassVar[int]
+    ridge: float
+    eigenvalues: _containers.RepeatedScalarFieldContainer[float]
+    first_row: _containers.RepeatedScalarFieldContainer[float]
+    projection: Matrix
+    def __init__(self, ridge: _Optional[float] = ..., eigenvalues: _Optional[_Iterable[float]] = ..., first_row: _Optional[_Iterable[float]] = ..., projection: _Optional[_Union[Matrix, _Mapping]] = ...) -> None: ...
 
 class FirstMoveGains(_message.Message):
     __slots__ = ("state", "previous_input", "reference")
