@@ -170,6 +170,9 @@ pub enum StepMethod {
     /// The previous step's active set, shifted one step, gave an exact KKT point (the optimum)
     /// before the solver was called (Clarabel's warm active-set stage); no solver call.
     ActiveSet,
+    /// A scheduled step solved by input from the nominal Hessian's split (docs/method.md §9.2):
+    /// a certified optimum with limits active, without a rebuild or a solver call.
+    Split,
     /// No usable answer: the law applied the clipped least-squares input (`x_ours` is then the
     /// unconstrained optimum, not a solution of the QP).
     Fallback,
@@ -488,6 +491,23 @@ impl SequenceRecorder {
             .into());
         }
         let f = QpVariables::Inputs;
+        // a law that solved a scheduled step by input (the split, docs/method.md §9.2) kept its
+        // data at other gain factors: the step's own Hessian is that of B(u_prev)
+        let mut own = None;
+        if let Some(schedule) = qp.schedule() {
+            let mut factors = vec![0.0; qp.ninputs()];
+            schedule
+                .factors(u_prev, &mut factors)
+                .map_err(|e| SequenceError::Numerical(e.to_string()))?;
+            if factors != qp.factors() {
+                let mut rebuilt = qp.clone();
+                rebuilt
+                    .rebuild_for(&factors)
+                    .map_err(|e| SequenceError::Numerical(e.to_string()))?;
+                own = Some(rebuilt);
+            }
+        }
+        let qp = own.as_ref().unwrap_or(qp);
         let h = qp.solver_hessian(f);
         let key: Vec<u64> = h.iter().map(|v| v.to_bits()).collect();
         let next = self.seq.hessians.len();
@@ -506,6 +526,7 @@ impl SequenceRecorder {
         let method = match (info.status, last.solver_called) {
             (StepStatus::Fallback, _) => StepMethod::Fallback,
             (_, true) => StepMethod::Solver,
+            (_, false) if last.split && !info.unconstrained_feasible => StepMethod::Split,
             (_, false) if last.active_set_warm => StepMethod::ActiveSet,
             (_, false) => StepMethod::Shortcut,
         };

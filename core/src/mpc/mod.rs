@@ -42,6 +42,7 @@ mod regulator;
 mod rows;
 mod schedule;
 pub(crate) mod split;
+mod split_qp;
 mod target;
 mod tracking;
 

@@ -507,6 +507,25 @@ impl ConstrainedQp {
         Ok(true)
     }
 
+    /// The split and the gain factors of `B(u_prev)` when a scheduled step can be solved by
+    /// input without a rebuild (a schedule, a split, the factors differ from the data's);
+    /// `None` otherwise (the step takes [`apply_schedule`](Self::apply_schedule)).
+    pub(crate) fn split_step(
+        &mut self,
+        u_prev: &[f64],
+    ) -> Result<Option<(&InputSplit, &[f64])>, LawError> {
+        let (Some(schedule), Some(split), Condensed::Tracking(_)) =
+            (&self.schedule, &self.split, &self.condensed)
+        else {
+            return Ok(None);
+        };
+        schedule.factors(u_prev, &mut self.scratch)?;
+        if self.scratch == self.factors {
+            return Ok(None);
+        }
+        Ok(Some((split, &self.scratch)))
+    }
+
     /// How many scheduled first moves came from the per-input split without a rebuild.
     pub fn split_steps(&self) -> u64 {
         self.split_steps

@@ -51,6 +51,14 @@ pub(crate) struct InputSplit {
     stride: usize,
     /// `min_k λ_k` and `max_k λ_k` per input, for the condition check.
     lambda_range: Vec<(f64, f64)>,
+    /// `V_i` per input, `N × N` column-major (the constrained split, `split_qp.rs`).
+    pub(super) v: Vec<f64>,
+    /// `C_i = L V_i` per input (`L` the lower-triangular ones: row `j` gives `u_i(j) − u_i(k−1)`
+    /// in the coordinates `Vᵀ ΔU_i`), `N × N` row-major.
+    pub(super) c: Vec<f64>,
+    /// Whether every `V_i` is a whole basis (`N` modes; a short least-squares matrix has fewer,
+    /// and the constrained split then declines).
+    pub(super) complete: bool,
 }
 
 impl InputSplit {
@@ -122,6 +130,9 @@ impl InputSplit {
             nh,
             stride,
             lambda_range: Vec::with_capacity(m),
+            v: Vec::with_capacity(dim * horizon),
+            c: Vec::with_capacity(dim * horizon),
+            complete: true,
         };
         for i in 0..m {
             let mut a = Mat::zeros(rows, horizon);
@@ -147,6 +158,25 @@ impl InputSplit {
             split.lambda_range.push((lo, hi));
             split.lambda.extend(&lambda);
             split.v0.extend(vt.column(0).iter());
+            // V (N × modes) by columns, zero columns for the padded modes; C = L V by rows
+            let modes_v = vt.nrows();
+            split.complete &= modes_v == horizon;
+            for k in 0..horizon {
+                if k < modes_v {
+                    split.v.extend(vt.row(k).iter());
+                } else {
+                    split.v.extend(std::iter::repeat_n(0.0, horizon));
+                }
+            }
+            let mut acc = vec![0.0; horizon];
+            for j in 0..horizon {
+                for (k, a) in acc.iter_mut().enumerate() {
+                    if k < modes_v {
+                        *a += vt[(k, j)];
+                    }
+                }
+                split.c.extend(&acc);
+            }
             // a thin SVD of a short A (fewer rows than N) has fewer than N directions: pad with
             // zero modes (λ = 0, no effect on the first move)
             let modes = lambda.len();
@@ -159,7 +189,13 @@ impl InputSplit {
                 split.w.extend(std::iter::repeat_n(0.0, horizon - modes));
             }
         }
-        if !split.w.iter().chain(&split.v0).all(|v| v.is_finite()) {
+        if !split
+            .w
+            .iter()
+            .chain(&split.v0)
+            .chain(&split.c)
+            .all(|v| v.is_finite())
+        {
             return None;
         }
         Some(split)
@@ -168,12 +204,62 @@ impl InputSplit {
     /// Heap bytes (memory accounting).
     pub(crate) fn heap_bytes(&self) -> usize {
         8 * (self.ridge.len() + self.lambda.len() + self.v0.len() + self.w.len())
+            + 8 * (self.v.len() + self.c.len())
             + 16 * self.lambda_range.len()
+    }
+
+    /// `t = W_i w′` of input `i` with `w′ = [x; D u_prev; r]` (sizes checked by the caller), as a
+    /// sum of columns (no reduction in the inner loop: it vectorises).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn projected_into(
+        &self,
+        i: usize,
+        d: &[f64],
+        x: &[f64],
+        u_prev: &[f64],
+        r: &[f64],
+        held: bool,
+        t: &mut [f64],
+    ) {
+        let (m, n) = (self.m, self.horizon);
+        let r_offset = self.nx + m + if held { self.nr } else { 0 };
+        let cols = &self.w[i * n * self.stride..(i + 1) * n * self.stride];
+        t.iter_mut().for_each(|v| *v = 0.0);
+        let mut add = |c: usize, v: f64| {
+            if v != 0.0 {
+                for (tk, wk) in t.iter_mut().zip(&cols[c * n..(c + 1) * n]) {
+                    *tk += wk * v;
+                }
+            }
+        };
+        x.iter().enumerate().for_each(|(c, v)| add(c, *v));
+        for (c, (dc, uc)) in d.iter().zip(u_prev).enumerate() {
+            add(self.nx + c, dc * uc);
+        }
+        r.iter()
+            .enumerate()
+            .for_each(|(c, v)| add(r_offset + c, *v));
+    }
+
+    /// Sizes of `x`, a preview and a held reference.
+    pub(super) fn sizes(&self) -> (usize, usize, usize) {
+        (self.nx, self.nr, self.nh)
+    }
+
+    /// `2 r_i` and the eigenvalues `λ` of input `i`'s block.
+    pub(super) fn block(&self, i: usize) -> (f64, &[f64]) {
+        let n = self.horizon;
+        (self.ridge[i], &self.lambda[i * n..(i + 1) * n])
+    }
+
+    /// Inputs m.
+    pub(super) fn ninputs(&self) -> usize {
+        self.m
     }
 
     /// Whether every block `d_i² G_i + 2 r_i I` is conditioned well enough
     /// (`κ₂·ε ≤ 1e-8`, as the rescaled Cholesky factor).
-    fn accurate_for(&self, d: &[f64]) -> bool {
+    pub(super) fn accurate_for(&self, d: &[f64]) -> bool {
         d.iter()
             .zip(&self.lambda_range)
             .zip(&self.ridge)
@@ -209,25 +295,8 @@ impl InputSplit {
         if !self.accurate_for(d) {
             return Ok(false);
         }
-        let r_offset = self.nx + m + if held { self.nr } else { 0 };
         for (i, o) in out.iter_mut().enumerate() {
-            let cols = &self.w[i * n * self.stride..(i + 1) * n * self.stride];
-            // t = W_i w′ as a sum of columns (no reduction in the inner loop: it vectorises)
-            t.iter_mut().for_each(|v| *v = 0.0);
-            let mut add = |c: usize, v: f64| {
-                if v != 0.0 {
-                    for (tk, wk) in t.iter_mut().zip(&cols[c * n..(c + 1) * n]) {
-                        *tk += wk * v;
-                    }
-                }
-            };
-            x.iter().enumerate().for_each(|(c, v)| add(c, *v));
-            for (c, (dc, uc)) in d.iter().zip(u_prev).enumerate() {
-                add(self.nx + c, dc * uc);
-            }
-            r.iter()
-                .enumerate()
-                .for_each(|(c, v)| add(r_offset + c, *v));
+            self.projected_into(i, d, x, u_prev, r, held, t);
             let (di, ridge) = (d[i], self.ridge[i]);
             let d2 = di * di;
             let (lambda, v0) = (

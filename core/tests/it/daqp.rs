@@ -97,8 +97,11 @@ fn on_the_aggressive_run_daqp_gives_clarabels_answers_and_the_hot_start_saves_wo
     let mut iterations = [Vec::new(), Vec::new()];
     let (mut worst_w, mut worst_kkt, mut solver_steps) = (0f64, 0f64, 0usize);
     for (variant, hot_start) in [true, false].into_iter().enumerate() {
+        // DAQP itself on every scheduled step (the recording's default Clarabel law answers most of
+        // them by the per-input split: this compares the two routes too)
         let settings = DaqpSettings {
             hot_start,
+            split: false,
             ..Default::default()
         };
         let mut law = DaqpLaw::new(prep.qp().clone(), settings).unwrap();

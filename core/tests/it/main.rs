@@ -27,6 +27,7 @@ mod qp_fixtures;
 mod qp_schedule;
 mod qp_sequence;
 mod riccati_fixtures;
+mod split_qp;
 mod structure_fixtures;
 mod study_limits;
 mod study_reference;

@@ -115,7 +115,7 @@ fn quadrotor_controller() -> std::sync::Arc<ltrmpc::tuning::TunedController> {
 /// The aggressive waypoint run of the tracking study (true plant, the session's observer and
 /// scheduled B(u(k−1)), Clarabel in the loop) with the warm active-set stage off, so that every
 /// step that misses the shortcut is a Clarabel solve; with the controller that ran it.
-fn aggressive_ipm_recording() -> (
+pub(crate) fn aggressive_ipm_recording() -> (
     std::sync::Arc<ltrmpc::tuning::TunedController>,
     ltrmpc::study::TrackingParams,
     ltrmpc::qp_sequence::Recording,
@@ -533,13 +533,22 @@ fn laws_can_move_between_threads() {
     send::<ltrmpc::mpc::OsqpLaw>();
 }
 
+/// The default Clarabel law without the per-input split (so that every scheduled step that misses
+/// the shortcut reaches the warm active-set stage; the split has its own tests, `split_qp.rs`).
+fn warm_only() -> ClarabelSettings {
+    ClarabelSettings {
+        split: false,
+        ..ClarabelSettings::default()
+    }
+}
+
 /// The warm active-set stage of the default Clarabel law (the previous step's active set, shifted,
 /// polished to an exact KKT point before any Clarabel call) over the aggressive run: every answer
 /// it gives is the optimum the interior-point law reaches, it answers most QP steps, and a guess
 /// from an unrelated step (the QP steps replayed in a scrambled order) is never accepted wrongly.
 #[test]
 fn warm_active_set_answers_are_the_interior_point_optima() {
-    use ltrmpc::qp_sequence::{record_tracking, StepMethod};
+    use ltrmpc::qp_sequence::StepMethod;
     use ltrmpc::session::{Prepared, SolverKind};
 
     let (ctrl, params, ipm_rec) = aggressive_ipm_recording();
@@ -563,7 +572,7 @@ fn warm_active_set_answers_are_the_interior_point_optima() {
                 qp_steps
             );
         }
-        let mut warm = ClarabelLaw::new(prep.qp().clone(), ClarabelSettings::default()).unwrap();
+        let mut warm = ClarabelLaw::new(prep.qp().clone(), warm_only()).unwrap();
         let mut ipm = ClarabelLaw::new(prep.qp().clone(), ClarabelSettings::ipm_only()).unwrap();
         let (mut hits, mut worst) = (0usize, 0f64);
         let mut u = [0.0; 2];
@@ -604,11 +613,12 @@ fn warm_active_set_answers_are_the_interior_point_optima() {
             );
         }
     }
-    // the session's default law records the warm answers as their own method, with exact KKT
-    let rec = record_tracking(
+    // the law records the warm answers as their own method, with exact KKT
+    let rec = ltrmpc::qp_sequence::record_tracking_with(
         std::sync::Arc::clone(&ctrl),
         &params,
         SolverKind::ClarabelQp,
+        Some(warm_only()),
         "warm",
     )
     .unwrap();

@@ -44,7 +44,12 @@ fn scheduled_laws_predict_with_the_previous_inputs_gain() {
     let qp = quadrotor_qp(n_h, 1e-3)
         .with_schedule(schedule.clone())
         .unwrap();
-    let mut clar = ClarabelLaw::new(qp.clone(), ClarabelSettings::default()).unwrap();
+    // the rebuild route (the split's own route: split_qp.rs)
+    let rebuild = ClarabelSettings {
+        split: false,
+        ..ClarabelSettings::default()
+    };
+    let mut clar = ClarabelLaw::new(qp.clone(), rebuild).unwrap();
     let mut unc = UnconstrainedLaw::new(qp.clone(), true);
     let (mut worst_c, mut worst_u, mut rebuilt, mut constrained) = (0f64, 0f64, 0, 0);
     let mut min_factor = 1f64;
@@ -110,7 +115,11 @@ fn unchanged_gain_skips_the_rebuild() {
     let qp = quadrotor_qp(n_h, 1e-3)
         .with_schedule(quadrotor_schedule())
         .unwrap();
-    let mut law = ClarabelLaw::new(qp, ClarabelSettings::default()).unwrap();
+    let rebuild = ClarabelSettings {
+        split: false,
+        ..ClarabelSettings::default()
+    };
+    let mut law = ClarabelLaw::new(qp, rebuild).unwrap();
     let x = vec![0.0; 8];
     let r = preview(0, n_h);
     let a = law.step_owned(&x, &[0.0, 0.0], &r).unwrap();

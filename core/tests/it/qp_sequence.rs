@@ -78,7 +78,7 @@ fn the_recorded_sequence_is_the_one_the_tracking_study_solves() {
         .sequence
         .steps
         .iter()
-        .any(|s| s.method == StepMethod::Solver));
+        .any(|s| matches!(s.method, StepMethod::Solver | StepMethod::Split)));
     // replaying the recorded law inputs through a fresh law gives the same inputs
     let prep = Prepared::new(controller()).unwrap();
     let mut law = ClarabelLaw::new(prep.qp().clone(), ClarabelSettings::default()).unwrap();
@@ -183,8 +183,8 @@ fn the_kkt_check_catches_a_wrong_answer() {
     let k = seq
         .steps
         .iter()
-        .position(|s| s.method == StepMethod::Solver && s.active > 0)
-        .expect("a solver step with an active bound");
+        .position(|s| matches!(s.method, StepMethod::Solver | StepMethod::Split) && s.active > 0)
+        .expect("a solved step with an active bound");
     let s = &seq.steps[k];
     let h = seq.hessians[s.hessian].to_dense();
     let good = box_kkt_residuals(&h, &s.q, &s.lower, &s.upper, &s.x_ours, &s.multipliers);

@@ -5,6 +5,7 @@
 
 use super::{clipped_fallback, elapsed_us, LastSolve, StepInfo, StepStatus};
 use crate::mpc::rows::clip_first_move;
+use crate::mpc::split_qp::SplitQpWork;
 use crate::mpc::{ConstrainedQp, GeneralForm, LawError, QpVariables};
 use std::time::Instant;
 
@@ -166,10 +167,14 @@ pub(crate) struct QpDriver {
     stepped: bool,
     solver_called: bool,
     warm_answer: bool,
+    split_answer: bool,
     /// The general form, when the QP has rate or output limits.
     pub general: Option<GeneralForm>,
     /// The general form's variables of the last answer.
     gv: Vec<f64>,
+    /// Solve a scheduled box QP by input without a rebuild when the Hessian splits (§9.2).
+    pub split: bool,
+    split_work: Option<SplitQpWork>,
 }
 
 impl QpDriver {
@@ -209,8 +214,11 @@ impl QpDriver {
             stepped: false,
             solver_called: false,
             warm_answer: false,
+            split_answer: false,
             general,
             gv: vec![0.0; nv],
+            split: true,
+            split_work: None,
         })
     }
 
@@ -238,6 +246,7 @@ impl QpDriver {
             },
             polished: called && backend.polished(),
             active_set_warm: self.warm_answer,
+            split: self.split_answer,
             general_solution: self.general.as_ref().map(|_| &self.gv[..]),
         })
     }
@@ -250,6 +259,7 @@ impl QpDriver {
         self.stepped = true;
         self.solver_called = false;
         self.warm_answer = false;
+        self.split_answer = false;
         self.qp
             .linear_term_into(x, u_prev, reference, &mut self.q)?;
         if !self.q.iter().all(|v| v.is_finite()) {
@@ -294,6 +304,11 @@ impl QpDriver {
     ) -> Result<StepInfo, LawError> {
         let start = Instant::now();
         self.qp.check_step(x, u_prev, reference, u_out)?;
+        if self.split && self.general.is_none() {
+            if let Some(info) = self.split_step(backend, start, (x, u_prev, reference), u_out)? {
+                return Ok(info);
+            }
+        }
         let rebuilt = self.qp.apply_schedule(u_prev)?;
         if self.general.is_some() {
             if let Some(g) = self.general.as_mut() {
@@ -377,6 +392,56 @@ impl QpDriver {
             rebuilt,
             ..StepInfo::default()
         })
+    }
+
+    /// A scheduled box step solved by input from the nominal split (`split_qp.rs`): `None` when
+    /// the step is not of that kind or the answer is not certified (the caller goes on as usual).
+    fn split_step<B: QpBackend>(
+        &mut self,
+        backend: &mut B,
+        start: Instant,
+        args: (&[f64], &[f64], &[f64]),
+        u_out: &mut [f64],
+    ) -> Result<Option<StepInfo>, LawError> {
+        let u_prev = args.1;
+        let m = self.qp.ninputs();
+        self.qp
+            .solver_bounds_into(QpVariables::Inputs, u_prev, &mut self.lo, &mut self.hi);
+        let Self {
+            qp,
+            q,
+            lo,
+            hi,
+            decision,
+            inputs,
+            lambda,
+            split_work,
+            ..
+        } = self;
+        let Some((split, d)) = qp.split_step(u_prev)? else {
+            return Ok(None);
+        };
+        let work = split_work.get_or_insert_with(|| SplitQpWork::new(split));
+        let Some(answer) = work.solve(split, d, args, lo, hi, (q, decision, inputs, lambda)) else {
+            return Ok(None);
+        };
+        self.stepped = true;
+        self.solver_called = false;
+        self.warm_answer = false;
+        self.split_answer = true;
+        u_out.copy_from_slice(&self.inputs[..m]);
+        backend.finished(&self.inputs, &self.lambda);
+        let bounds = self.qp.bounds();
+        bounds.clip(u_out);
+        Ok(Some(StepInfo {
+            status: StepStatus::Optimal,
+            iterations: answer.iterations,
+            solve_time_us: elapsed_us(start),
+            unconstrained_feasible: answer.unconstrained,
+            active_bounds: bounds.count_active(u_out),
+            rebuilt: false,
+            ..StepInfo::default()
+        }))
     }
 
     /// The step of a QP with rate or output limits, after the schedule (module documentation;

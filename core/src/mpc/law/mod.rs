@@ -124,6 +124,9 @@ pub struct LastSolve<'a> {
     /// The answer came from the previous step's active set (an exact KKT point found before the
     /// solver was called; `solver_called` is then false).
     pub active_set_warm: bool,
+    /// The answer came from the per-input split of a scheduled step (docs/method.md §9.2: a
+    /// certified optimum of the step's QP without a rebuild; `solver_called` is then false).
+    pub split: bool,
     /// With rate or output limits: the general form's answer `[w; ε]` (input sequence, then the
     /// slacks), whose multipliers `multipliers` are over `[box; general]` rows
     /// ([`GeneralForm`](crate::mpc::GeneralForm)); `None` for the input box alone.
@@ -204,4 +207,9 @@ pub(crate) fn clipped_fallback(
 /// Microseconds since `start`.
 pub(crate) fn elapsed_us(start: Instant) -> f64 {
     start.elapsed().as_secs_f64() * 1e6
+}
+
+/// `true` (a serde default of the settings' newer switches).
+pub(crate) fn default_true() -> bool {
+    true
 }

@@ -19,6 +19,11 @@ pub struct OsqpSettings {
     pub formulation: QpVariables,
     /// Take the exact unconstrained shortcut when it is feasible.
     pub shortcut: bool,
+    /// Solve a scheduled box QP by input, from the nominal Hessian's per-input split, without a
+    /// rebuild when the Hessian splits (docs/method.md §9.2); a step it cannot certify takes
+    /// this solver. Off: every scheduled step rebuilds and calls this solver.
+    #[serde(default = "crate::mpc::law::default_true")]
+    pub split: bool,
     /// Warm-start from the previous solution shifted one step.
     pub warm_start: bool,
     /// ADMM iteration limit.
@@ -41,6 +46,7 @@ impl Default for OsqpSettings {
         Self {
             formulation: QpVariables::Inputs,
             shortcut: true,
+            split: true,
             warm_start: true,
             max_iter: 20_000,
             eps_abs: 1e-8,
@@ -521,7 +527,9 @@ impl OsqpLaw {
     /// Build the law: OSQP is set up (and its KKT matrix factored) once here and kept.
     pub fn new(qp: ConstrainedQp, settings: OsqpSettings) -> Result<Self, LawError> {
         let backend = OsqpBackend::new(&qp, settings)?;
-        let driver = QpDriver::new(qp, backend.settings.formulation, backend.settings.shortcut)?;
+        let mut driver =
+            QpDriver::new(qp, backend.settings.formulation, backend.settings.shortcut)?;
+        driver.split = backend.settings.split;
         Ok(Self { driver, backend })
     }
 

@@ -46,6 +46,11 @@ pub struct ClarabelSettings {
     pub formulation: QpVariables,
     /// Take the exact unconstrained shortcut when it is feasible.
     pub shortcut: bool,
+    /// Solve a scheduled box QP by input, from the nominal Hessian's per-input split, without a
+    /// rebuild when the Hessian splits (docs/method.md §9.2); a step it cannot certify takes
+    /// this solver. Off: every scheduled step rebuilds and calls this solver.
+    #[serde(default = "crate::mpc::law::default_true")]
+    pub split: bool,
     /// Polish the interior-point answer on its active set (box formulations only, see
     /// [`BoxPolisher`]): an exact KKT point, or the interior-point answer if the check fails.
     pub polish: bool,
@@ -53,7 +58,7 @@ pub struct ClarabelSettings {
     /// the polish's corrective passes, see [`BoxPolisher`]); an exact KKT point found that way is
     /// the optimum and Clarabel is not called (box formulations only). Off: every step that
     /// misses the unconstrained shortcut goes to the interior-point method.
-    #[serde(default = "default_true")]
+    #[serde(default = "crate::mpc::law::default_true")]
     pub warm_active_set: bool,
     /// Interior-point iteration limit.
     pub max_iter: u32,
@@ -81,6 +86,7 @@ impl Default for ClarabelSettings {
         Self {
             formulation: QpVariables::Inputs,
             shortcut: true,
+            split: true,
             polish: true,
             warm_active_set: true,
             max_iter: 50,
@@ -98,16 +104,13 @@ impl Default for ClarabelSettings {
 /// Passes of the warm active-set stage after a success (the guess, then corrective passes).
 pub(super) const WARM_PASSES: usize = 4;
 
-fn default_true() -> bool {
-    true
-}
-
 impl ClarabelSettings {
     /// The defaults with the warm active-set stage off: every step that misses the unconstrained
     /// shortcut is an interior-point solve (for measuring and comparing Clarabel itself).
     pub fn ipm_only() -> Self {
         Self {
             warm_active_set: false,
+            split: false,
             ..Self::default()
         }
     }
@@ -521,7 +524,9 @@ impl ClarabelLaw {
     /// Build the law: the Clarabel solver is set up once here (P, A, cones) and kept.
     pub fn new(qp: ConstrainedQp, settings: ClarabelSettings) -> Result<Self, LawError> {
         let backend = ClarabelBackend::new(&qp, settings)?;
-        let driver = QpDriver::new(qp, backend.settings.formulation, backend.settings.shortcut)?;
+        let mut driver =
+            QpDriver::new(qp, backend.settings.formulation, backend.settings.shortcut)?;
+        driver.split = backend.settings.split;
         Ok(Self { driver, backend })
     }
 

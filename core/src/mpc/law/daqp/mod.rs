@@ -35,6 +35,11 @@ pub struct DaqpSettings {
     pub formulation: QpVariables,
     /// Take the exact unconstrained shortcut when it is feasible.
     pub shortcut: bool,
+    /// Solve a scheduled box QP by input, from the nominal Hessian's per-input split, without a
+    /// rebuild when the Hessian splits (docs/method.md §9.2); a step it cannot certify takes
+    /// this solver. Off: every scheduled step rebuilds and calls this solver.
+    #[serde(default = "crate::mpc::law::default_true")]
+    pub split: bool,
     /// Start each solve from the previous step's final working set shifted one step ahead
     /// (off: every solve starts from an empty working set).
     pub hot_start: bool,
@@ -53,6 +58,7 @@ impl Default for DaqpSettings {
         Self {
             formulation: QpVariables::Inputs,
             shortcut: true,
+            split: true,
             hot_start: true,
             primal_tol: 1e-9,
             dual_tol: 1e-12,
@@ -359,7 +365,9 @@ impl DaqpLaw {
     /// Build the law: DAQP is set up once here (H factorised, the rows formed) and kept.
     pub fn new(qp: ConstrainedQp, settings: DaqpSettings) -> Result<Self, LawError> {
         let backend = DaqpBackend::new(&qp, settings)?;
-        let driver = QpDriver::new(qp, backend.settings.formulation, backend.settings.shortcut)?;
+        let mut driver =
+            QpDriver::new(qp, backend.settings.formulation, backend.settings.shortcut)?;
+        driver.split = backend.settings.split;
         Ok(Self { driver, backend })
     }
 

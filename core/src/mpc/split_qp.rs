@@ -1,0 +1,387 @@
+//! The scheduled input-box QP without a rebuild (docs/method.md §9.2): when the tracking Hessian
+//! splits by input ([`InputSplit`]), the box rows `lo ≤ u_i(j) ≤ hi` are per input too, so the QP
+//! of a step is `m` independent `N`-variable QPs. In the coordinates `y = V_iᵀ ΔU_i` each has the
+//! diagonal Hessian `h = d_i² λ + 2 r_i` and the rows `u_i(j) − u_i(k−1) = c_jᵀ y` (`C_i = L V_i`,
+//! computed once), and a dual active-set method (Goldfarb–Idnani, as DAQP) solves it from the
+//! previous step's active rows shifted one step: the Gram matrix `C_W h⁻¹ C_Wᵀ` of the working
+//! set is small, grown by one row per added limit, refactorised only when a limit leaves.
+//! Nothing of size `N·m` is factorised. An answer is returned only when it is certified (every
+//! limit met to [`CERTIFY_TOL`], the active ones tight to it, every multiplier `≥ 0`); otherwise
+//! `None`, and the law takes its ordinary route.
+
+use super::split::InputSplit;
+
+/// A limit violated by more than this (absolute, in input units) enters the working set.
+const ADD_TOL: f64 = 1e-11;
+/// The certificate: limits met, and the active ones tight, to this (absolute, input units).
+const CERTIFY_TOL: f64 = 1e-9;
+/// Relative pivot below which the Gram matrix is taken as singular.
+const PIVOT_TOL: f64 = 1e-13;
+
+/// What a certified split answer was.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct SplitAnswer {
+    /// Working-set changes over all inputs.
+    pub iterations: u32,
+    /// Every input's unconstrained optimum met its limits (nothing active).
+    pub unconstrained: bool,
+}
+
+/// The buffers of the split QP and the final active rows of the last answer (for the hot start).
+#[derive(Clone, Debug)]
+pub(crate) struct SplitQpWork {
+    n: usize,
+    m: usize,
+    t: Vec<f64>,
+    h: Vec<f64>,
+    y0: Vec<f64>,
+    y: Vec<f64>,
+    g0: Vec<f64>,
+    g: Vec<f64>,
+    w: Vec<f64>,
+    /// Working set: (row, side `+1` upper / `−1` lower).
+    set: Vec<(usize, i8)>,
+    lam: Vec<f64>,
+    lam_star: Vec<f64>,
+    rhs: Vec<f64>,
+    /// Lower-triangular Cholesky factor of the working set's Gram matrix, row-major `N × N`.
+    chol: Vec<f64>,
+    /// Final sides of the last answer, input-major (`i·N + j`).
+    sides: Vec<i8>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+}
+
+impl SplitQpWork {
+    /// Buffers for `split`'s sizes, no active rows remembered.
+    pub(crate) fn new(split: &InputSplit) -> Self {
+        let (n, m) = (split.horizon(), split.ninputs());
+        Self {
+            n,
+            m,
+            t: vec![0.0; n],
+            h: vec![0.0; n],
+            y0: vec![0.0; n],
+            y: vec![0.0; n],
+            g0: vec![0.0; n],
+            g: vec![0.0; n],
+            w: vec![0.0; n],
+            set: Vec::with_capacity(n),
+            lam: Vec::with_capacity(n),
+            lam_star: vec![0.0; n],
+            rhs: vec![0.0; n],
+            chol: vec![0.0; n * n],
+            sides: vec![0; n * m],
+            lo: vec![0.0; n],
+            hi: vec![0.0; n],
+        }
+    }
+
+    /// Forget the remembered active rows (the next solve starts from an empty working set).
+    pub(crate) fn forget(&mut self) {
+        self.sides.iter_mut().for_each(|s| *s = 0);
+    }
+
+    /// Solve the scheduled box QP of one step for the gain factors `d` (see the module
+    /// documentation). `lower`/`upper`: the absolute limits of `u(0..N−1)` (time-major, `N·m`).
+    /// On success writes the linear term `q(D)`, the decision `ΔU`, the inputs `u(0..N−1)` and the
+    /// signed row multipliers (`> 0` upper, `< 0` lower), all time-major; `None` (nothing
+    /// certified, the remembered rows forgotten) otherwise.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn solve(
+        &mut self,
+        split: &InputSplit,
+        d: &[f64],
+        state: (&[f64], &[f64], &[f64]),
+        lower: &[f64],
+        upper: &[f64],
+        out: (&mut [f64], &mut [f64], &mut [f64], &mut [f64]),
+    ) -> Option<SplitAnswer> {
+        let (x, u_prev, r) = state;
+        let (q, decision, inputs, lambda) = out;
+        let (n, m) = (self.n, self.m);
+        let (nx, nr, nh) = split.sizes();
+        let held = r.len() != nr;
+        let sizes_ok = split.horizon() == n
+            && split.ninputs() == m
+            && d.len() == m
+            && x.len() == nx
+            && u_prev.len() == m
+            && r.len() == if held { nh } else { nr }
+            && [lower.len(), upper.len(), q.len(), decision.len()]
+                .iter()
+                .chain(&[inputs.len(), lambda.len()])
+                .all(|&l| l == n * m);
+        if !sizes_ok || !split.complete || !split.accurate_for(d) {
+            self.forget();
+            return None;
+        }
+        let mut answer = SplitAnswer {
+            iterations: 0,
+            unconstrained: true,
+        };
+        for i in 0..m {
+            match self.solve_input(split, i, d, (x, u_prev, r, held), lower, upper) {
+                Some((iterations, free)) => {
+                    answer.iterations += iterations;
+                    answer.unconstrained &= free;
+                }
+                None => {
+                    self.forget();
+                    return None;
+                }
+            }
+            self.write_input(split, i, d[i], u_prev[i], (q, decision, inputs, lambda));
+        }
+        Some(answer)
+    }
+
+    /// The QP of input `i` into `y`, `set`, `lam`, `g`; `(iterations, unconstrained)`.
+    fn solve_input(
+        &mut self,
+        split: &InputSplit,
+        i: usize,
+        d: &[f64],
+        state: (&[f64], &[f64], &[f64], bool),
+        lower: &[f64],
+        upper: &[f64],
+    ) -> Option<(u32, bool)> {
+        let (x, u_prev, r, held) = state;
+        let (n, m) = (self.n, self.m);
+        let c = &split.c[i * n * n..(i + 1) * n * n];
+        split.projected_into(i, d, x, u_prev, r, held, &mut self.t);
+        let (ridge, lambda) = split.block(i);
+        let di = d[i];
+        for (((h, y0), t), l) in self.h.iter_mut().zip(&mut self.y0).zip(&self.t).zip(lambda) {
+            *h = di * di * l + ridge;
+            *y0 = -di * t / *h;
+        }
+        for j in 0..n {
+            self.lo[j] = lower[j * m + i] - u_prev[i];
+            self.hi[j] = upper[j * m + i] - u_prev[i];
+            self.g0[j] = dot(&c[j * n..(j + 1) * n], &self.y0);
+        }
+        if !self.y0.iter().chain(&self.g0).all(|v| v.is_finite()) {
+            return None;
+        }
+        self.set.clear();
+        self.lam.clear();
+        if most_violated(&self.g0, &self.lo, &self.hi, &self.set).is_none() {
+            self.y.copy_from_slice(&self.y0);
+            self.g.copy_from_slice(&self.g0);
+            self.sides[i * n..(i + 1) * n]
+                .iter_mut()
+                .for_each(|s| *s = 0);
+            return Some((0, true));
+        }
+        // hot start: row j takes row j+1's side of the last answer (the last row repeats)
+        for j in 0..n {
+            let side = self.sides[i * n + (j + 1).min(n - 1)];
+            let bound = if side > 0 { self.hi[j] } else { self.lo[j] };
+            if side != 0 && bound.is_finite() {
+                self.set.push((j, side));
+                self.lam.push(0.0);
+            }
+        }
+        let mut iterations = 0u32;
+        let limit = 4 * n as u32 + 8;
+        self.factor(c)?;
+        loop {
+            if iterations > limit {
+                return None;
+            }
+            self.multipliers_star();
+            // the blocking multiplier on the way from lam to lam* (dual feasibility kept)
+            let mut block: Option<(usize, f64)> = None;
+            for (a, (&l, &ls)) in self.lam.iter().zip(&self.lam_star).enumerate() {
+                if ls < 0.0 {
+                    let alpha = l / (l - ls);
+                    if block.is_none_or(|(_, b)| alpha < b) {
+                        block = Some((a, alpha));
+                    }
+                }
+            }
+            if let Some((a, alpha)) = block {
+                for (l, ls) in self.lam.iter_mut().zip(&self.lam_star) {
+                    *l = (*l + alpha * (ls - *l)).max(0.0);
+                }
+                self.set.remove(a);
+                self.lam.remove(a);
+                iterations += 1;
+                self.factor(c)?;
+                continue;
+            }
+            let k = self.set.len();
+            self.lam.copy_from_slice(&self.lam_star[..k]);
+            self.primal(c);
+            match most_violated(&self.g, &self.lo, &self.hi, &self.set) {
+                None => break,
+                Some((j, side)) => {
+                    if self.set.len() == n {
+                        return None;
+                    }
+                    self.set.push((j, side));
+                    self.lam.push(0.0);
+                    iterations += 1;
+                    self.append(c, self.set.len() - 1)?;
+                }
+            }
+        }
+        self.certified().then_some((iterations, false))
+    }
+
+    /// Gram entry `s_a s_b c_aᵀ h⁻¹ c_b` of working-set members `a`, `b`.
+    fn gram(&self, c: &[f64], a: usize, b: usize) -> f64 {
+        let n = self.n;
+        let ((ja, sa), (jb, sb)) = (self.set[a], self.set[b]);
+        let (ca, cb) = (&c[ja * n..(ja + 1) * n], &c[jb * n..(jb + 1) * n]);
+        let s: f64 = ca
+            .iter()
+            .zip(cb)
+            .zip(&self.h)
+            .map(|((x, y), h)| x * y / h)
+            .sum();
+        f64::from(sa) * f64::from(sb) * s
+    }
+
+    /// Factor the Gram matrix of the whole working set.
+    fn factor(&mut self, c: &[f64]) -> Option<()> {
+        (0..self.set.len()).try_for_each(|a| self.append(c, a))
+    }
+
+    /// Row `a` of the factor from the rows before it (member `a` of the working set).
+    fn append(&mut self, c: &[f64], a: usize) -> Option<()> {
+        let n = self.n;
+        let diag = self.gram(c, a, a);
+        let mut sum = 0.0;
+        for b in 0..a {
+            let mut v = self.gram(c, a, b);
+            for e in 0..b {
+                v -= self.chol[a * n + e] * self.chol[b * n + e];
+            }
+            v /= self.chol[b * n + b];
+            self.chol[a * n + b] = v;
+            sum += v * v;
+        }
+        let pivot = diag - sum;
+        if pivot.partial_cmp(&(PIVOT_TOL * diag)) != Some(std::cmp::Ordering::Greater) {
+            return None;
+        }
+        self.chol[a * n + a] = pivot.sqrt();
+        Some(())
+    }
+
+    /// `lam* = G⁻¹ s (C_W y0 − b_W)` by the factor.
+    fn multipliers_star(&mut self) {
+        let n = self.n;
+        let k = self.set.len();
+        for (a, &(j, s)) in self.set.iter().enumerate() {
+            let b = if s > 0 { self.hi[j] } else { self.lo[j] };
+            self.rhs[a] = f64::from(s) * (self.g0[j] - b);
+        }
+        for a in 0..k {
+            let mut v = self.rhs[a];
+            for e in 0..a {
+                v -= self.chol[a * n + e] * self.lam_star[e];
+            }
+            self.lam_star[a] = v / self.chol[a * n + a];
+        }
+        for a in (0..k).rev() {
+            let mut v = self.lam_star[a];
+            for e in a + 1..k {
+                v -= self.chol[e * n + a] * self.lam_star[e];
+            }
+            self.lam_star[a] = v / self.chol[a * n + a];
+        }
+    }
+
+    /// `y = y0 − h⁻¹ C_Wᵀ s lam` and `g = C y`.
+    fn primal(&mut self, c: &[f64]) {
+        let n = self.n;
+        self.y.copy_from_slice(&self.y0);
+        self.w.iter_mut().for_each(|v| *v = 0.0);
+        for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
+            let coef = f64::from(s) * l;
+            for (wk, ck) in self.w.iter_mut().zip(&c[j * n..(j + 1) * n]) {
+                *wk += coef * ck;
+            }
+        }
+        for ((yk, wk), hk) in self.y.iter_mut().zip(&self.w).zip(&self.h) {
+            *yk -= wk / hk;
+        }
+        for j in 0..n {
+            self.g[j] = dot(&c[j * n..(j + 1) * n], &self.y);
+        }
+    }
+
+    /// Every limit met, the active ones tight, every multiplier `≥ 0` and finite.
+    fn certified(&self) -> bool {
+        let met = self.g.iter().enumerate().all(|(j, &gj)| {
+            let tol = CERTIFY_TOL * self.hi[j].abs().max(self.lo[j].abs()).max(1.0);
+            gj <= self.hi[j] + tol && gj >= self.lo[j] - tol
+        });
+        let tight = self.set.iter().all(|&(j, s)| {
+            let b = if s > 0 { self.hi[j] } else { self.lo[j] };
+            (self.g[j] - b).abs() <= CERTIFY_TOL * b.abs().max(1.0)
+        });
+        met && tight && self.lam.iter().all(|l| l.is_finite() && *l >= 0.0)
+    }
+
+    /// Input `i`'s answer into the time-major outputs, and its sides for the next hot start.
+    fn write_input(
+        &mut self,
+        split: &InputSplit,
+        i: usize,
+        di: f64,
+        u_prev: f64,
+        out: (&mut [f64], &mut [f64], &mut [f64], &mut [f64]),
+    ) {
+        let (q, decision, inputs, lambda) = out;
+        let (n, m) = (self.n, self.m);
+        let v = &split.v[i * n * n..(i + 1) * n * n];
+        for j in 0..n {
+            q[j * m + i] = 0.0;
+            decision[j * m + i] = 0.0;
+            lambda[j * m + i] = 0.0;
+            inputs[j * m + i] = u_prev + self.g[j];
+        }
+        // q_i = d V t and ΔU_i = V y, by columns of V
+        for k in 0..n {
+            let (tk, yk) = (di * self.t[k], self.y[k]);
+            for (j, vjk) in v[k * n..(k + 1) * n].iter().enumerate() {
+                q[j * m + i] += vjk * tk;
+                decision[j * m + i] += vjk * yk;
+            }
+        }
+        let sides = &mut self.sides[i * n..(i + 1) * n];
+        sides.iter_mut().for_each(|s| *s = 0);
+        for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
+            lambda[j * m + i] = f64::from(s) * l;
+            if l > 0.0 {
+                sides[j] = s;
+            }
+        }
+    }
+}
+
+/// `(row, side)` of the largest violation of `lo ≤ g ≤ hi` above [`ADD_TOL`] among the rows not
+/// in `set`.
+fn most_violated(g: &[f64], lo: &[f64], hi: &[f64], set: &[(usize, i8)]) -> Option<(usize, i8)> {
+    let mut worst: Option<(usize, i8, f64)> = None;
+    for (j, &gj) in g.iter().enumerate() {
+        let tol = ADD_TOL * hi[j].abs().max(lo[j].abs()).max(1.0);
+        let (v, side) = if gj - hi[j] > lo[j] - gj {
+            (gj - hi[j], 1)
+        } else {
+            (lo[j] - gj, -1)
+        };
+        if v > tol && !set.iter().any(|&(r, _)| r == j) && worst.is_none_or(|(_, _, w)| v > w) {
+            worst = Some((j, side, v));
+        }
+    }
+    worst.map(|(j, s, _)| (j, s))
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
