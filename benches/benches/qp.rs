@@ -63,6 +63,15 @@ fn daqp(qp: &ConstrainedQp) -> DaqpLaw {
     DaqpLaw::new(qp.clone(), DaqpSettings::default()).expect("law")
 }
 
+/// The DAQP law without the per-input split: every scheduled step rebuilds `H(D)` and calls DAQP.
+fn daqp_rebuild(qp: &ConstrainedQp) -> DaqpLaw {
+    let settings = DaqpSettings {
+        split: false,
+        ..DaqpSettings::default()
+    };
+    DaqpLaw::new(qp.clone(), settings).expect("law")
+}
+
 /// The Clarabel law without its warm active-set stage: an interior-point solve at every QP step.
 fn clarabel_ipm(qp: &ConstrainedQp) -> ClarabelLaw {
     ClarabelLaw::new(qp.clone(), ClarabelSettings::ipm_only()).expect("law")
@@ -196,6 +205,7 @@ fn quadrotor_n50(c: &mut Criterion) {
         let mut ipm = clarabel_ipm(&sched);
         let mut ipm_f = clarabel_ipm(&fixed);
         let (mut dq, mut dq_f) = (daqp(&sched), daqp(&fixed));
+        let mut dq_r = daqp_rebuild(&sched);
         bench_law(&mut g, "unconstrained", &mut unc, all);
         bench_law(&mut g, "unconstrained_scheduled", &mut unc_s, all);
         bench_law(&mut g, "clarabel", &mut clar, all);
@@ -206,6 +216,7 @@ fn quadrotor_n50(c: &mut Criterion) {
         bench_law(&mut g, "daqp", &mut dq, all);
         bench_law(&mut g, "daqp_qp_only", &mut dq, &qp_only);
         bench_law(&mut g, "daqp_fixed_qp_only", &mut dq_f, &qp_only);
+        bench_law(&mut g, "daqp_rebuild_qp_only", &mut dq_r, &qp_only);
         #[cfg(feature = "osqp")]
         let (mut osq, mut osq_f) = (osqp(&sched), osqp(&fixed));
         #[cfg(feature = "osqp")]
@@ -286,6 +297,10 @@ fn quadrotor_n50(c: &mut Criterion) {
             );
             summary("clarabel own solve_time (in the loop)", &own);
             summary("daqp, QP steps", &timed_steps(&mut dq, &qp_only, 2));
+            summary(
+                "daqp without the split, QP steps",
+                &timed_steps(&mut dq_r, &qp_only, 2),
+            );
             summary(
                 "daqp fixed H, QP steps",
                 &timed_steps(&mut dq_f, &qp_only, 2),

@@ -3,7 +3,8 @@
 //! `ltrmpc-qp-sequence/1` files (`docs/qp-sequence.md`): `normal.json` and `aggressive.json`.
 //!
 //! Each file also records every law's step time on its solver steps, replayed in order after the
-//! run (`laws`: unconstrained, Clarabel, DAQP, and OSQP with the `osqp` feature).
+//! run (`laws`: unconstrained, Clarabel, DAQP, DAQP without the per-input split, and OSQP with the
+//! `osqp` feature).
 //!
 //! `cargo run --release -p ltrmpc-benches --bin export-qp -- --out target/qp/`
 
@@ -62,6 +63,19 @@ fn law_timings(qp: &ConstrainedQp, steps: &[LoopStep]) -> Vec<LawTiming> {
         timing(
             "daqp_qp",
             &mut DaqpLaw::new(qp.clone(), DaqpSettings::default()).expect("law"),
+            steps,
+        ),
+        // without the per-input split: every scheduled step rebuilds H(D) and calls DAQP
+        timing(
+            "daqp_qp_rebuild",
+            &mut DaqpLaw::new(
+                qp.clone(),
+                DaqpSettings {
+                    split: false,
+                    ..DaqpSettings::default()
+                },
+            )
+            .expect("law"),
             steps,
         ),
     ];
