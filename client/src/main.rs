@@ -40,6 +40,13 @@ enum Command {
         /// Print the whole response as JSON-like debug output.
         #[arg(long)]
         full: bool,
+        /// Write the loop-shape figures of the tuning (σ of the observer loop against the target
+        /// ω_B/s, the shaped plant, G K, S and T, the poles) into this directory.
+        #[arg(long)]
+        plot: Option<std::path::PathBuf>,
+        /// Plot format: svg or png.
+        #[arg(long, default_value = "svg")]
+        format: ltrmpc_client::plot::Format,
     },
     /// Controllers in the store.
     Controller {
@@ -233,13 +240,25 @@ async fn run(cli: Cli) -> Result<(), String> {
             print!("{table}");
             println!("wrote {}", path.display());
         }
-        Command::Tune { file, full } => {
+        Command::Tune {
+            file,
+            full,
+            plot,
+            format,
+        } => {
             let req = TuneFile::read(file)
                 .map_err(|e| e.to_string())?
                 .to_request()?;
             let mut client = connect().await?;
-            let resp = client.tune(req).await.map_err(|e| e.to_string())?;
+            let resp = client.tune(req.clone()).await.map_err(|e| e.to_string())?;
             print_tune(&resp, *full);
+            if let Some(dir) = plot {
+                let files = ltrmpc_client::plot::tune_plots(&req, &resp, dir, *format)
+                    .map_err(|e| e.to_string())?;
+                for f in files {
+                    println!("wrote {}", f.display());
+                }
+            }
         }
         Command::Controller {
             command: ControllerCommand::Show { id, full },

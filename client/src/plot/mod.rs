@@ -7,9 +7,11 @@
 //!
 //! This module holds the output format, the errors and the rendering of a figure; `style` the
 //! colours, fonts, ranges and legends the figures share, `tracking`, `prediction` and `ltr` the
-//! figures of each study, `sweep` that of `ltrmpc sweep`, and `limits` those of a tracking study with rate or output limits.
+//! figures of each study, `sweep` that of `ltrmpc sweep`, `limits` those of a tracking study with rate or output limits,
+//! and `loops` the loop-shape figures of a tuning (`ltrmpc tune --plot`).
 
 mod limits;
+mod loops;
 mod ltr;
 mod prediction;
 mod style;
@@ -25,6 +27,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 pub use limits::{has_slack, increments, tracking_rates, tracking_slack};
+pub use loops::{loop_shape, tune_plots, tuning_poles};
 pub use ltr::{ltr_error, ltr_loops};
 pub use prediction::{
     is_kalman, prediction_rmse, prediction_rmse_on, prediction_traces, prediction_traces_of,

@@ -34,6 +34,22 @@ pub fn controller_map(
     gains: &FirstMoveGains,
     estimate: EstimateForm,
 ) -> Result<StateSpace, TuningError> {
+    let previous_input = match gains.kind() {
+        MoveKind::Input => None,
+        MoveKind::Increment => Some(Mat::identity(gains.ninputs(), gains.ninputs()) + gains.g_u()),
+    };
+    first_move_map(observer, gains.g_x(), previous_input.as_ref(), estimate)
+}
+
+/// [`controller_map`] of the first move as exported (`Controller.first_move`): `u(k) = state·x̂ +
+/// previous_input·u(k−1)`, `previous_input` `None` in the regulator form (`u(k−1)` is then no
+/// controller state).
+pub fn first_move_map(
+    observer: &DiscreteObserver,
+    state: &Mat,
+    previous_input: Option<&Mat>,
+    estimate: EstimateForm,
+) -> Result<StateSpace, TuningError> {
     let a = observer.a_aug();
     let b = observer.b_aug();
     let c = observer.c_aug();
@@ -41,6 +57,13 @@ pub fn controller_map(
     let nx = observer.nstates();
     let ny = c.nrows();
     let m = b.ncols();
+    if state.shape() != (m, nx) {
+        return Err(TuningError::Precondition(format!(
+            "the state gain is {}x{}, the observer needs {m}x{nx}",
+            state.nrows(),
+            state.ncols()
+        )));
+    }
     // Estimate used by the MPC: x̂ = E ξ + F y, ξ = x̂(k|k−1).
     let (e, f) = match estimate {
         EstimateForm::Filtered => (
@@ -49,28 +72,31 @@ pub fn controller_map(
         ),
         EstimateForm::Predicted => (Mat::identity(nx, nx), Mat::zeros(nx, ny)),
     };
-    let gx = gains.g_x();
-    let gxe = gx * &e;
-    let gxf = gx * &f;
+    let gxe = state * &e;
+    let gxf = state * &f;
     let a_lc = &a - &l * &c;
-    let sys = match gains.kind() {
-        MoveKind::Input => {
-            StateSpace::dss(&a_lc + &b * &gxe, &l + &b * &gxf, gxe, gxf, observer.ts)?
-        }
-        MoveKind::Increment => {
-            let iu = Mat::identity(m, m) + gains.g_u();
+    let sys = match previous_input {
+        None => StateSpace::dss(&a_lc + &b * &gxe, &l + &b * &gxf, gxe, gxf, observer.ts)?,
+        Some(iu) => {
+            if iu.shape() != (m, m) {
+                return Err(TuningError::Precondition(format!(
+                    "the previous-input gain is {}x{}, the observer needs {m}x{m}",
+                    iu.nrows(),
+                    iu.ncols()
+                )));
+            }
             let mut ak = Mat::zeros(nx + m, nx + m);
             ak.view_mut((0, 0), (nx, nx))
                 .copy_from(&(&a_lc + &b * &gxe));
-            ak.view_mut((0, nx), (nx, m)).copy_from(&(&b * &iu));
+            ak.view_mut((0, nx), (nx, m)).copy_from(&(&b * iu));
             ak.view_mut((nx, 0), (m, nx)).copy_from(&gxe);
-            ak.view_mut((nx, nx), (m, m)).copy_from(&iu);
+            ak.view_mut((nx, nx), (m, m)).copy_from(iu);
             let mut bk = Mat::zeros(nx + m, ny);
             bk.view_mut((0, 0), (nx, ny)).copy_from(&(&l + &b * &gxf));
             bk.view_mut((nx, 0), (m, ny)).copy_from(&gxf);
             let mut ck = Mat::zeros(m, nx + m);
             ck.view_mut((0, 0), (m, nx)).copy_from(&gxe);
-            ck.view_mut((0, nx), (m, m)).copy_from(&iu);
+            ck.view_mut((0, nx), (m, m)).copy_from(iu);
             StateSpace::dss(ak, bk, ck, gxf, observer.ts)?
         }
     };
