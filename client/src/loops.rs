@@ -169,11 +169,24 @@ pub fn observer_of(
     Ok((obs, state, prev, estimate))
 }
 
+/// Size limits of the local design: the server that tuned the request has enforced its own.
+const LOCAL_LIMIT: usize = 1 << 24;
+
 /// The target's ω_B and the shaped plant of `req` (the core's design of its plant and spec; the
-/// checks are those of the service with its default limits).
+/// checks are those of the service, its size limits lifted, as the server already applied them).
 pub fn design_of(req: &pb::TuneRequest) -> Result<LoopDesign, LoopsError> {
-    let (plant, spec) = convert::tune_request(req, &Limits::default())
-        .map_err(|s| invalid("request", s.message()))?;
+    let limits = Limits {
+        max_states: LOCAL_LIMIT,
+        max_inputs: LOCAL_LIMIT,
+        max_outputs: LOCAL_LIMIT,
+        max_horizon: LOCAL_LIMIT,
+        max_dimension: LOCAL_LIMIT,
+        max_table_points: LOCAL_LIMIT,
+        max_decision_variables: LOCAL_LIMIT,
+        ..Limits::default()
+    };
+    let (plant, spec) =
+        convert::tune_request(req, &limits).map_err(|s| invalid("request", s.message()))?;
     match &spec.observer {
         ObserverSpec::LoopShaping {
             bandwidth,

@@ -443,3 +443,56 @@ async fn tune_plot_on_the_command_line() {
     let _ = std::fs::remove_dir_all(dir);
     let _ = std::fs::remove_dir_all(data);
 }
+
+/// A Kalman observer (output integrators: C_dk ≠ 0): no target, no shaped plant, no γ; the
+/// figures are drawn all the same and the loops still give back the server's e_LTR.
+#[test]
+fn a_kalman_tuning_is_drawn_without_target() {
+    let base = std::fs::read_to_string(QUADROTOR).expect("example reads");
+    let ls =
+        "[spec.observer.loop_shaping]\nbandwidth = 0.9\npreset = \"inverse\"\ngamma_factor = 1.1\n";
+    assert!(base.contains(ls), "the example's observer section moved");
+    let toml = base.replace(
+        ls,
+        "[spec.observer.kalman]\ndisturbance = \"output_integrators\"\n",
+    );
+    let dir = out_dir("kalman");
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join("kalman.toml");
+    std::fs::write(&path, toml).expect("writes");
+    let req = TuneFile::read(path.to_str().expect("utf-8"))
+        .expect("parses")
+        .to_request()
+        .expect("converts");
+    let (plant, spec) = convert::tune_request(&req, &Limits::default()).expect("valid");
+    let ctrl = ltrmpc::tuning::tune(&plant, &spec).expect("tunes");
+    let resp = convert::tune_response("kalman", &ctrl);
+    let design = design_of(&req).expect("design");
+    assert!(design.bandwidth.is_none() && design.shaped_plant.is_none());
+    let c = resp.controller.as_ref().expect("controller");
+    let c_dk = c.c_dk.as_ref().expect("c_dk");
+    assert!(c_dk.data.iter().any(|v| *v != 0.0), "C_dk is zero");
+    // the server's grid of a Kalman tuning: 10⁻⁴·Nyquist to Nyquist, 200 points
+    let grid = ltrmpc::tuning::analysis::nyquist_grid(
+        1e-4 * std::f64::consts::PI / c.sample_time,
+        c.sample_time,
+        200,
+    );
+    let r = tuning_loops(&resp, &design, Some(&grid)).expect("loops");
+    let server = resp.diagnostics.as_ref().expect("diagnostics").ltr_error;
+    println!(
+        "Kalman: e_LTR server {server:.12}, from the matrices {:.12}",
+        r.sweep.ltr_error
+    );
+    assert!((r.sweep.ltr_error - server).abs() <= 1e-9 * server);
+    let files = tune_plots(&req, &resp, &dir.join("plots"), Format::Svg).expect("figures");
+    let texts = svg_texts(&files[0]);
+    has(&texts, "Kalman observer (no γ)", &files[0]);
+    assert!(
+        !texts
+            .iter()
+            .any(|t| t.contains("target ω_B/ω") || t.contains("σ(G_s)")),
+        "a target or shaped plant drawn for a Kalman observer"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
