@@ -42,10 +42,10 @@ enum Command {
         full: bool,
         /// Write the loop-shape figures of the tuning (σ of the observer loop against the target
         /// ω_B/s, the shaped plant, G K, S and T, the poles) into this directory.
-        #[arg(long)]
+        #[arg(long, value_name = "DIR")]
         plot: Option<std::path::PathBuf>,
-        /// Plot format: svg or png.
-        #[arg(long, default_value = "svg")]
+        /// Plot format of --plot: svg or png.
+        #[arg(long, default_value = "svg", requires = "plot")]
         format: ltrmpc_client::plot::Format,
     },
     /// Controllers in the store.
