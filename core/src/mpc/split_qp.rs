@@ -34,6 +34,7 @@ pub(crate) struct SplitQpWork {
     m: usize,
     t: Vec<f64>,
     h: Vec<f64>,
+    inv_h: Vec<f64>,
     y0: Vec<f64>,
     y: Vec<f64>,
     g0: Vec<f64>,
@@ -44,6 +45,11 @@ pub(crate) struct SplitQpWork {
     lam: Vec<f64>,
     lam_star: Vec<f64>,
     rhs: Vec<f64>,
+    /// Whether row `j` is in the working set.
+    member: Vec<bool>,
+    /// The working set's Gram matrix (lower triangle, row-major `N × N`), kept as members come
+    /// and go so that a removal refactorises without new dot products.
+    gm: Vec<f64>,
     /// Lower-triangular Cholesky factor of the working set's Gram matrix, row-major `N × N`.
     chol: Vec<f64>,
     /// Final sides of the last answer, input-major (`i·N + j`).
@@ -61,6 +67,7 @@ impl SplitQpWork {
             m,
             t: vec![0.0; n],
             h: vec![0.0; n],
+            inv_h: vec![0.0; n],
             y0: vec![0.0; n],
             y: vec![0.0; n],
             g0: vec![0.0; n],
@@ -70,6 +77,8 @@ impl SplitQpWork {
             lam: Vec::with_capacity(n),
             lam_star: vec![0.0; n],
             rhs: vec![0.0; n],
+            member: vec![false; n],
+            gm: vec![0.0; n * n],
             chol: vec![0.0; n * n],
             sides: vec![0; n * m],
             lo: vec![0.0; n],
@@ -152,9 +161,17 @@ impl SplitQpWork {
         split.projected_into(i, d, x, u_prev, r, held, &mut self.t);
         let (ridge, lambda) = split.block(i);
         let di = d[i];
-        for (((h, y0), t), l) in self.h.iter_mut().zip(&mut self.y0).zip(&self.t).zip(lambda) {
+        for ((((h, ih), y0), t), l) in self
+            .h
+            .iter_mut()
+            .zip(&mut self.inv_h)
+            .zip(&mut self.y0)
+            .zip(&self.t)
+            .zip(lambda)
+        {
             *h = di * di * l + ridge;
-            *y0 = -di * t / *h;
+            *ih = 1.0 / *h;
+            *y0 = -di * t * *ih;
         }
         for j in 0..n {
             self.lo[j] = lower[j * m + i] - u_prev[i];
@@ -166,7 +183,8 @@ impl SplitQpWork {
         }
         self.set.clear();
         self.lam.clear();
-        if most_violated(&self.g0, &self.lo, &self.hi, &self.set).is_none() {
+        self.member.iter_mut().for_each(|b| *b = false);
+        if most_violated(&self.g0, &self.lo, &self.hi, &self.member).is_none() {
             self.y.copy_from_slice(&self.y0);
             self.g.copy_from_slice(&self.g0);
             self.sides[i * n..(i + 1) * n]
@@ -181,11 +199,15 @@ impl SplitQpWork {
             if side != 0 && bound.is_finite() {
                 self.set.push((j, side));
                 self.lam.push(0.0);
+                self.member[j] = true;
             }
         }
         let mut iterations = 0u32;
         let limit = 4 * n as u32 + 8;
-        self.factor(c)?;
+        for a in 0..self.set.len() {
+            self.gram_row(c, a);
+        }
+        self.factor_from(0)?;
         loop {
             if iterations > limit {
                 return None;
@@ -205,16 +227,15 @@ impl SplitQpWork {
                 for (l, ls) in self.lam.iter_mut().zip(&self.lam_star) {
                     *l = (*l + alpha * (ls - *l)).max(0.0);
                 }
-                self.set.remove(a);
-                self.lam.remove(a);
+                self.remove(a);
                 iterations += 1;
-                self.factor(c)?;
+                self.factor_from(a)?;
                 continue;
             }
             let k = self.set.len();
             self.lam.copy_from_slice(&self.lam_star[..k]);
             self.primal(c);
-            match most_violated(&self.g, &self.lo, &self.hi, &self.set) {
+            match most_violated(&self.g, &self.lo, &self.hi, &self.member) {
                 None => break,
                 Some((j, side)) => {
                     if self.set.len() == n {
@@ -222,52 +243,73 @@ impl SplitQpWork {
                     }
                     self.set.push((j, side));
                     self.lam.push(0.0);
+                    self.member[j] = true;
                     iterations += 1;
-                    self.append(c, self.set.len() - 1)?;
+                    let a = self.set.len() - 1;
+                    self.gram_row(c, a);
+                    self.factor_from(a)?;
                 }
             }
         }
         self.certified().then_some((iterations, false))
     }
 
-    /// Gram entry `s_a s_b c_aᵀ h⁻¹ c_b` of working-set members `a`, `b`.
-    fn gram(&self, c: &[f64], a: usize, b: usize) -> f64 {
+    /// Row `a` of the Gram matrix, `s_a s_b c_aᵀ h⁻¹ c_b` for `b ≤ a`, into the cache.
+    fn gram_row(&mut self, c: &[f64], a: usize) {
         let n = self.n;
-        let ((ja, sa), (jb, sb)) = (self.set[a], self.set[b]);
-        let (ca, cb) = (&c[ja * n..(ja + 1) * n], &c[jb * n..(jb + 1) * n]);
-        let s: f64 = ca
-            .iter()
-            .zip(cb)
-            .zip(&self.h)
-            .map(|((x, y), h)| x * y / h)
-            .sum();
-        f64::from(sa) * f64::from(sb) * s
-    }
-
-    /// Factor the Gram matrix of the whole working set.
-    fn factor(&mut self, c: &[f64]) -> Option<()> {
-        (0..self.set.len()).try_for_each(|a| self.append(c, a))
-    }
-
-    /// Row `a` of the factor from the rows before it (member `a` of the working set).
-    fn append(&mut self, c: &[f64], a: usize) -> Option<()> {
-        let n = self.n;
-        let diag = self.gram(c, a, a);
-        let mut sum = 0.0;
-        for b in 0..a {
-            let mut v = self.gram(c, a, b);
-            for e in 0..b {
-                v -= self.chol[a * n + e] * self.chol[b * n + e];
+        let (ja, sa) = self.set[a];
+        let ca = &c[ja * n..(ja + 1) * n];
+        for b in 0..=a {
+            let (jb, sb) = self.set[b];
+            let cb = &c[jb * n..(jb + 1) * n];
+            let mut acc = 0.0;
+            for ((x, y), ih) in ca.iter().zip(cb).zip(&self.inv_h) {
+                acc += x * y * ih;
             }
-            v /= self.chol[b * n + b];
-            self.chol[a * n + b] = v;
-            sum += v * v;
+            self.gm[a * n + b] = f64::from(sa) * f64::from(sb) * acc;
         }
-        let pivot = diag - sum;
-        if pivot.partial_cmp(&(PIVOT_TOL * diag)) != Some(std::cmp::Ordering::Greater) {
-            return None;
+    }
+
+    /// Take member `a` out of the working set (its Gram row and column out of the cache; the
+    /// factor's rows from `a` on are then stale).
+    fn remove(&mut self, a: usize) {
+        let n = self.n;
+        let k = self.set.len();
+        self.member[self.set[a].0] = false;
+        self.set.remove(a);
+        self.lam.remove(a);
+        for r in a..k - 1 {
+            // row r takes row r+1 without its column a
+            for b in 0..a {
+                self.gm[r * n + b] = self.gm[(r + 1) * n + b];
+            }
+            for b in a..=r {
+                self.gm[r * n + b] = self.gm[(r + 1) * n + b + 1];
+            }
         }
-        self.chol[a * n + a] = pivot.sqrt();
+    }
+
+    /// The factor's rows `start..` from the cached Gram matrix (the rows before stay).
+    fn factor_from(&mut self, start: usize) -> Option<()> {
+        let n = self.n;
+        for a in start..self.set.len() {
+            let diag = self.gm[a * n + a];
+            let mut sum = 0.0;
+            for b in 0..a {
+                let mut v = self.gm[a * n + b];
+                for e in 0..b {
+                    v -= self.chol[a * n + e] * self.chol[b * n + e];
+                }
+                v /= self.chol[b * n + b];
+                self.chol[a * n + b] = v;
+                sum += v * v;
+            }
+            let pivot = diag - sum;
+            if pivot.partial_cmp(&(PIVOT_TOL * diag)) != Some(std::cmp::Ordering::Greater) {
+                return None;
+            }
+            self.chol[a * n + a] = pivot.sqrt();
+        }
         Some(())
     }
 
@@ -306,8 +348,8 @@ impl SplitQpWork {
                 *wk += coef * ck;
             }
         }
-        for ((yk, wk), hk) in self.y.iter_mut().zip(&self.w).zip(&self.h) {
-            *yk -= wk / hk;
+        for ((yk, wk), ih) in self.y.iter_mut().zip(&self.w).zip(&self.inv_h) {
+            *yk -= wk * ih;
         }
         for j in 0..n {
             self.g[j] = dot(&c[j * n..(j + 1) * n], &self.y);
@@ -365,8 +407,8 @@ impl SplitQpWork {
 }
 
 /// `(row, side)` of the largest violation of `lo ≤ g ≤ hi` above [`ADD_TOL`] among the rows not
-/// in `set`.
-fn most_violated(g: &[f64], lo: &[f64], hi: &[f64], set: &[(usize, i8)]) -> Option<(usize, i8)> {
+/// in the working set (`member`).
+fn most_violated(g: &[f64], lo: &[f64], hi: &[f64], member: &[bool]) -> Option<(usize, i8)> {
     let mut worst: Option<(usize, i8, f64)> = None;
     for (j, &gj) in g.iter().enumerate() {
         let tol = ADD_TOL * hi[j].abs().max(lo[j].abs()).max(1.0);
@@ -375,7 +417,7 @@ fn most_violated(g: &[f64], lo: &[f64], hi: &[f64], set: &[(usize, i8)]) -> Opti
         } else {
             (lo[j] - gj, -1)
         };
-        if v > tol && !set.iter().any(|&(r, _)| r == j) && worst.is_none_or(|(_, _, w)| v > w) {
+        if v > tol && !member[j] && worst.is_none_or(|(_, _, w)| v > w) {
             worst = Some((j, side, v));
         }
     }
