@@ -3,6 +3,7 @@
 pub mod demo;
 pub mod file;
 pub mod load;
+pub mod load_resume;
 pub mod plot;
 pub mod plot_cmd;
 pub mod report;

@@ -68,6 +68,8 @@ pub struct LoadReport {
     pub reordered: u64,
     /// Sessions that ended with an error (open failed, stream status, transport, timeout).
     pub errors: u64,
+    /// Times a session was reopened with `resume_from` (`ltrmpc load --resume`; 0 otherwise).
+    pub resumes: u64,
     /// The first error seen, if any.
     pub first_error: Option<String>,
     /// Wall time from the first session opening to the last answer.
@@ -98,14 +100,15 @@ impl std::fmt::Display for LoadReport {
         let ms = |d: Duration| d.as_secs_f64() * 1e3;
         writeln!(
             f,
-            "sessions: {}  steps/session: {}  answered: {}  lost: {}  duplicated: {}  reordered: {}  errors: {}",
+            "sessions: {}  steps/session: {}  answered: {}  lost: {}  duplicated: {}  reordered: {}  errors: {}  resumes: {}",
             self.sessions,
             self.steps_per_session,
             self.answered,
             self.lost,
             self.duplicated,
             self.reordered,
-            self.errors
+            self.errors,
+            self.resumes
         )?;
         writeln!(
             f,
@@ -136,25 +139,42 @@ pub enum LoadError {
     /// The controller could not be fetched or probed.
     #[error("{0}")]
     Client(#[from] ClientError),
+    /// The probe's resumable session failed (`--resume`).
+    #[error("{0}")]
+    Resume(#[from] crate::resume::ResumeError),
 }
 
 /// The dimensions a step needs: measured outputs l, and the reference length (p, or 0 for a
 /// regulator-form controller).
 #[derive(Debug, Clone, Copy)]
-struct Shape {
-    l: usize,
-    reference: usize,
+pub(crate) struct Shape {
+    pub(crate) l: usize,
+    pub(crate) reference: usize,
+}
+
+/// The controller's measured outputs l and controlled outputs p.
+pub(crate) async fn dimensions(
+    client: &mut Client,
+    controller_id: &str,
+) -> Result<(usize, usize), LoadError> {
+    let ctrl = client.get_controller(controller_id).await?;
+    let c = ctrl
+        .controller
+        .ok_or_else(|| LoadError::Config("the controller answer has no controller".into()))?;
+    let rows = |m: &Option<pb::Matrix>| m.as_ref().map_or(0, |m| m.rows as usize);
+    Ok((rows(&c.c_meas), rows(&c.c_control)))
+}
+
+/// Whether a probe step was refused for its reference's length (the other length is then tried).
+pub(crate) fn refuses_reference(e: &ClientError) -> bool {
+    matches!(e, ClientError::Status(s)
+        if s.code() == tonic::Code::InvalidArgument && s.message().starts_with("reference"))
 }
 
 /// Learn l and p from the controller, then probe one step to find out whether it takes a reference
 /// (the tracking form does, the regulator form refuses one).
 async fn probe(client: &mut Client, cfg: &LoadConfig) -> Result<Shape, LoadError> {
-    let ctrl = client.get_controller(&cfg.controller_id).await?;
-    let c = ctrl
-        .controller
-        .ok_or_else(|| LoadError::Config("the controller answer has no controller".into()))?;
-    let rows = |m: &Option<pb::Matrix>| m.as_ref().map_or(0, |m| m.rows as usize);
-    let (l, p) = (rows(&c.c_meas), rows(&c.c_control));
+    let (l, p) = dimensions(client, &cfg.controller_id).await?;
     for reference in [p, 0] {
         let sid = client
             .open_session(&cfg.controller_id, cfg.solver, vec![], vec![])
@@ -173,9 +193,7 @@ async fn probe(client: &mut Client, cfg: &LoadConfig) -> Result<Shape, LoadError
         client.close_session(&sid).await?;
         match r {
             Ok(_) => return Ok(Shape { l, reference }),
-            Err(ClientError::Status(s))
-                if s.code() == tonic::Code::InvalidArgument
-                    && s.message().starts_with("reference") => {}
+            Err(e) if refuses_reference(&e) => {}
             Err(e) => return Err(e.into()),
         }
     }
@@ -185,7 +203,7 @@ async fn probe(client: &mut Client, cfg: &LoadConfig) -> Result<Shape, LoadError
 }
 
 /// The measurement sent at step `k` of session `s`: a small deterministic signal.
-fn measurement(s: usize, k: u64, l: usize) -> Vec<f64> {
+pub(crate) fn measurement(s: usize, k: u64, l: usize) -> Vec<f64> {
     (0..l)
         .map(|i| 0.1 * ((k as f64) * 0.01 + (s * 7 + i) as f64).sin())
         .collect()
@@ -193,12 +211,14 @@ fn measurement(s: usize, k: u64, l: usize) -> Vec<f64> {
 
 /// The outcome of one session.
 #[derive(Default)]
-struct SessionTally {
-    answered: u64,
-    duplicated: u64,
-    reordered: u64,
-    error: Option<String>,
-    latencies_us: Vec<u32>,
+pub(crate) struct SessionTally {
+    pub(crate) answered: u64,
+    pub(crate) duplicated: u64,
+    pub(crate) reordered: u64,
+    pub(crate) resumes: u64,
+    pub(crate) error: Option<String>,
+    /// Each answered step's latency, µs.
+    pub(crate) latencies_us: Vec<u32>,
 }
 
 async fn run_session(
@@ -334,6 +354,25 @@ pub async fn run(client: &Client, cfg: &LoadConfig) -> Result<LoadReport, LoadEr
             deadline,
         )));
     }
+    let mut tallies = Vec::with_capacity(cfg.sessions);
+    for t in tasks {
+        tallies.push(match t.await {
+            Ok(t) => t,
+            Err(e) => SessionTally {
+                error: Some(format!("session task failed: {e}")),
+                ..SessionTally::default()
+            },
+        });
+    }
+    Ok(report_of(cfg, tallies, start.elapsed()))
+}
+
+/// The report of a run's session tallies over `elapsed`.
+pub(crate) fn report_of(
+    cfg: &LoadConfig,
+    tallies: Vec<SessionTally>,
+    elapsed: Duration,
+) -> LoadReport {
     let mut report = LoadReport {
         sessions: cfg.sessions,
         steps_per_session: cfg.steps,
@@ -342,32 +381,26 @@ pub async fn run(client: &Client, cfg: &LoadConfig) -> Result<LoadReport, LoadEr
         duplicated: 0,
         reordered: 0,
         errors: 0,
+        resumes: 0,
         first_error: None,
-        elapsed: Duration::ZERO,
+        elapsed,
         throughput: 0.0,
         p50: Duration::ZERO,
         p99: Duration::ZERO,
         max: Duration::ZERO,
     };
     let mut latencies: Vec<u32> = Vec::with_capacity(cfg.sessions * cfg.steps as usize);
-    for t in tasks {
-        let tally = match t.await {
-            Ok(t) => t,
-            Err(e) => SessionTally {
-                error: Some(format!("session task failed: {e}")),
-                ..SessionTally::default()
-            },
-        };
+    for tally in tallies {
         report.answered += tally.answered;
         report.duplicated += tally.duplicated;
         report.reordered += tally.reordered;
+        report.resumes += tally.resumes;
         if let Some(e) = tally.error {
             report.errors += 1;
             report.first_error.get_or_insert(e);
         }
         latencies.extend(tally.latencies_us);
     }
-    report.elapsed = start.elapsed();
     report.lost = (cfg.sessions as u64 * cfg.steps).saturating_sub(report.answered);
     report.throughput = report.answered as f64 / report.elapsed.as_secs_f64().max(1e-9);
     latencies.sort_unstable();
@@ -381,7 +414,7 @@ pub async fn run(client: &Client, cfg: &LoadConfig) -> Result<LoadReport, LoadEr
     report.p50 = pct(0.50);
     report.p99 = pct(0.99);
     report.max = pct(1.0);
-    Ok(report)
+    report
 }
 
 /// The arguments of `ltrmpc load`.
@@ -409,12 +442,20 @@ pub struct LoadArgs {
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 600)]
     pub timeout_secs: u64,
+    /// Run every session as a resumable session over all the --server URLs (replicas sharing a
+    /// store with --persist-sessions-every, or one proxy): a session whose replica dies is reopened
+    /// with resume_from on another and continues, no step lost. Lock-step only (--window 1).
+    #[arg(long)]
+    pub resume: bool,
+    /// With --resume: steps each session keeps for a replay after a resume (at least the
+    /// servers' --persist-sessions-every).
+    #[arg(long, default_value_t = 64, requires = "resume")]
+    pub keep: usize,
 }
 
-/// `ltrmpc load`: tune the example unless a controller is given, run, print the report; an error
-/// when anything was lost or failed.
-pub async fn run_cli(client: Client, args: &LoadArgs) -> Result<(), String> {
-    let solver = match args.solver.as_str() {
+/// The `--solver` argument.
+pub(crate) fn parse_solver(name: &str) -> Result<pb::Solver, String> {
+    Ok(match name {
         "ls" => pb::Solver::UnconstrainedLs,
         "clipped" => pb::Solver::UnconstrainedClipped,
         "clarabel" => pb::Solver::ClarabelQp,
@@ -425,9 +466,13 @@ pub async fn run_cli(client: Client, args: &LoadArgs) -> Result<(), String> {
                 "--solver: unknown {other:?} (ls, clipped, clarabel, daqp, osqp)"
             ))
         }
-    };
-    let id = match &args.controller {
-        Some(id) => id.clone(),
+    })
+}
+
+/// The controller of a run: `--controller`, or the example tuned on `client` now.
+pub(crate) async fn controller_of(client: &Client, args: &LoadArgs) -> Result<String, String> {
+    match &args.controller {
+        Some(id) => Ok(id.clone()),
         None => {
             let mut req = quadrotor_example()?;
             if args.no_schedule {
@@ -436,14 +481,23 @@ pub async fn run_cli(client: Client, args: &LoadArgs) -> Result<(), String> {
                 }
             }
             let mut c = client.clone();
-            c.tune(req).await.map_err(|e| e.to_string())?.controller_id
+            Ok(c.tune(req).await.map_err(|e| e.to_string())?.controller_id)
         }
-    };
+    }
+}
+
+/// `ltrmpc load` (without `--resume`): tune the example unless a controller is given, run, print
+/// the report; an error when anything was lost or failed.
+pub async fn run_cli(client: Client, args: &LoadArgs) -> Result<(), String> {
     let cfg = LoadConfig {
-        solver,
+        solver: parse_solver(&args.solver)?,
         window: args.window,
         timeout: std::time::Duration::from_secs(args.timeout_secs),
-        ..LoadConfig::new(id, args.sessions, args.steps)
+        ..LoadConfig::new(
+            controller_of(&client, args).await?,
+            args.sessions,
+            args.steps,
+        )
     };
     let report = run(&client, &cfg).await.map_err(|e| e.to_string())?;
     println!("{report}");

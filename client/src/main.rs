@@ -18,7 +18,7 @@ const DEFAULT_SERVER: &str = "http://127.0.0.1:50051";
 )]
 struct Cli {
     /// Server URL (default http://127.0.0.1:50051; `demo` starts its own server without it);
-    /// `sweep` takes it repeatedly (one URL per server, or one proxy URL).
+    /// `sweep` and `load --resume` take it repeatedly (one URL per server, or one proxy URL).
     #[arg(long, global = true, action = clap::ArgAction::Append)]
     server: Vec<String>,
     /// Bearer token (default: $LTRMPC_TOKEN).
@@ -162,8 +162,13 @@ async fn run(cli: Cli) -> Result<(), String> {
         }
         None => None,
     };
-    if cli.server.len() > 1 && !matches!(cli.command, Command::Sweep(_)) {
-        return Err("--server: one URL (only `sweep` takes several)".into());
+    let several = match &cli.command {
+        Command::Sweep(_) => true,
+        Command::Load(args) => args.resume,
+        _ => false,
+    };
+    if cli.server.len() > 1 && !several {
+        return Err("--server: one URL (only `sweep` and `load --resume` take several)".into());
     }
     let server = cli.server.first().cloned();
     let connect = || async {
@@ -176,6 +181,14 @@ async fn run(cli: Cli) -> Result<(), String> {
         .map_err(|e| e.to_string())
     };
     match &cli.command {
+        Command::Load(args) if args.resume => {
+            let urls = if cli.server.is_empty() {
+                vec![DEFAULT_SERVER.to_string()]
+            } else {
+                cli.server.clone()
+            };
+            ltrmpc_client::load_resume::run_cli(urls, cli.token.clone(), tls.clone(), args).await?
+        }
         Command::Load(args) => ltrmpc_client::load::run_cli(connect().await?, args).await?,
         Command::Demo {
             out,

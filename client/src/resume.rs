@@ -19,7 +19,7 @@ use std::time::Duration;
 use ltrmpc_proto::v1 as pb;
 use tonic::{Code, Request};
 
-use crate::{Client, ClientError};
+use crate::{Client, ClientError, ClientTls};
 
 /// The header naming the session of a call (for a proxy's affinity).
 pub const SESSION_HEADER: &str = "x-ltrmpc-session";
@@ -74,6 +74,7 @@ type Stream = (
 pub struct ResumableSession {
     urls: Vec<String>,
     token: Option<String>,
+    tls: Option<ClientTls>,
     /// The URL in use.
     at: usize,
     client: Client,
@@ -141,9 +142,21 @@ impl ResumableSession {
         solver: pb::Solver,
         keep: usize,
     ) -> Result<Self, ResumeError> {
+        Self::open_with(urls, token, None, controller_id, solver, keep).await
+    }
+
+    /// As [`ResumableSession::open`], with TLS settings for `https://` URLs.
+    pub async fn open_with(
+        urls: &[String],
+        token: Option<&str>,
+        tls: Option<&ClientTls>,
+        controller_id: &str,
+        solver: pb::Solver,
+        keep: usize,
+    ) -> Result<Self, ResumeError> {
         let mut last = String::from("no server URL");
         for (at, url) in urls.iter().enumerate() {
-            let mut client = match Client::connect(url, token).await {
+            let mut client = match Client::connect_with(url, token, tls).await {
                 Ok(c) => c,
                 Err(e) => {
                     last = e.to_string();
@@ -160,6 +173,7 @@ impl ResumableSession {
                     return Ok(Self {
                         urls: urls.to_vec(),
                         token: token.map(String::from),
+                        tls: tls.cloned(),
                         at,
                         client,
                         session_id: r.into_inner().session_id,
@@ -306,7 +320,7 @@ impl ResumableSession {
     async fn resume(&mut self) -> Result<Option<pb::StepResponse>, ResumeError> {
         self.stream = None;
         let url = &self.urls[self.at % self.urls.len().max(1)];
-        self.client = Client::connect(url, self.token.as_deref()).await?;
+        self.client = Client::connect_with(url, self.token.as_deref(), self.tls.as_ref()).await?;
         let req = pb::OpenSessionRequest {
             resume_from: self.session_id.clone(),
             ..Default::default()

@@ -17,7 +17,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use ltrmpc_client::resume::ResumableSession;
+use ltrmpc_client::load_resume::{self, Extras, Failover};
 use ltrmpc_client::{load, Client};
 use ltrmpc_proto::v1 as pb;
 
@@ -255,60 +255,50 @@ fn inputs(s: usize, k: u64) -> pb::StepRequest {
     }
 }
 
-fn solver(s: usize) -> pb::Solver {
-    if s.is_multiple_of(2) {
-        pb::Solver::UnconstrainedLs
-    } else {
-        pb::Solver::UnconstrainedClipped
-    }
-}
-
 /// What one run of the load gave: per session its answers in order, and its resumes.
 struct Run {
     answers: Vec<Vec<pb::StepResponse>>,
     /// Per session, the last sequence answered at each of its resumes.
     resumes: Vec<Vec<u64>>,
-    seconds: f64,
+    report: load::LoadReport,
 }
 
-/// `SESSIONS` resumable sessions over `urls`, `STEPS` each, concurrently; `progress` counts the
-/// steps answered.
+/// `SESSIONS` resumable sessions over `urls`, `STEPS` each, concurrently, through the library
+/// function of `ltrmpc load --resume`; `progress` counts the steps answered.
 async fn run_load(urls: &[String], controller_id: &str, progress: Arc<AtomicU64>) -> Run {
-    let start = Instant::now();
-    let tasks: Vec<_> = (0..SESSIONS)
-        .map(|s| {
-            let (urls, id, progress) = (urls.to_vec(), controller_id.to_string(), progress.clone());
-            tokio::spawn(async move {
-                let mut sess = ResumableSession::open(&urls, None, &id, solver(s), 1)
-                    .await
-                    .expect("open");
-                let mut answers = Vec::new();
-                for k in 1..=STEPS {
-                    let resp = sess
-                        .step(inputs(s, k))
-                        .await
-                        .unwrap_or_else(|e| panic!("session {s} step {k}: {e}"));
-                    answers.push(resp);
-                    progress.fetch_add(1, Ordering::Relaxed);
-                }
-                let resumes = sess.resumed_at().to_vec();
-                sess.finish().await;
-                (answers, resumes)
-            })
-        })
-        .collect();
-    let mut run = Run {
-        answers: Vec::new(),
-        resumes: Vec::new(),
-        seconds: 0.0,
+    let fo = Failover {
+        urls: urls.to_vec(),
+        keep: 1,
+        ..Failover::default()
     };
-    for t in tasks {
-        let (a, r) = t.await.expect("session task");
-        run.answers.push(a);
-        run.resumes.push(r);
+    let cfg = load::LoadConfig {
+        timeout: Duration::from_secs(300),
+        ..load::LoadConfig::new(controller_id, SESSIONS, STEPS)
+    };
+    let extras = Extras {
+        inputs: Some(Arc::new(inputs)),
+        solvers: vec![
+            pb::Solver::UnconstrainedLs,
+            pb::Solver::UnconstrainedClipped,
+        ],
+        progress: Some(progress),
+        keep_answers: true,
+    };
+    let run = load_resume::run(&fo, &cfg, &extras)
+        .await
+        .expect("the load runs");
+    let report = run.report;
+    assert!(report.is_clean(), "{report}");
+    assert_eq!(
+        report.resumes,
+        run.resumed_at.iter().map(|r| r.len() as u64).sum::<u64>(),
+        "the report counts every resume"
+    );
+    Run {
+        answers: run.answers,
+        resumes: run.resumed_at,
+        report,
     }
-    run.seconds = start.elapsed().as_secs_f64();
-    run
 }
 
 /// Every session answered each sequence once, in order, bit-for-bit as `reference`.
@@ -339,7 +329,7 @@ fn assert_exact(run: &Run, reference: &Run, what: &str) {
 }
 
 fn steps_per_second(run: &Run) -> f64 {
-    (SESSIONS as u64 * STEPS) as f64 / run.seconds
+    (SESSIONS as u64 * STEPS) as f64 / run.report.elapsed.as_secs_f64()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -430,6 +420,8 @@ async fn three_replicas_behind_nginx_survive_a_sigkill_with_every_session_resume
     let status = victim.0.wait().expect("wait");
     assert!(!status.success(), "killed: {status:?}");
     let killed = load.await.expect("the load under a kill");
+    assert_eq!(killed.report.lost, 0, "{}", killed.report);
+    assert_eq!(killed.report.duplicated, 0, "{}", killed.report);
     assert_exact(&killed, &reference, "after the SIGKILL");
     let resumed = killed
         .resumes
@@ -445,8 +437,9 @@ async fn three_replicas_behind_nginx_survive_a_sigkill_with_every_session_resume
          {SESSIONS} sessions resumed mid-run ({} resumes in all), 0 steps lost, 0 duplicated, every answer \
          bit-for-bit equal to the uninterrupted run",
         SESSIONS as u64 * STEPS,
-        killed.resumes.iter().map(Vec::len).sum::<usize>()
+        killed.report.resumes
     );
+    println!("the load under the kill:\n{}", killed.report);
 
     // The store goes away: a replica answers UNAVAILABLE with a retry hint, and stays up.
     drop(pg_proc);
