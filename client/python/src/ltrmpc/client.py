@@ -26,6 +26,10 @@ from .v1 import ltrmpc_pb2_grpc as pbg
 # As the Rust client: study reports up to 64 MiB.
 _MAX_MESSAGE = 64 << 20
 
+# The header naming the session of a call, for a proxy's affinity (as the Rust client's
+# `resume::SESSION_HEADER`; nginx: `hash $http_x_ltrmpc_session consistent`).
+SESSION_HEADER = "x-ltrmpc-session"
+
 
 def _channel(url: str, tls_ca) -> grpc.Channel:
     opts = [
@@ -76,10 +80,13 @@ class Client:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _call(self, rpc: str, request, timeout: Optional[float] = None):
+    def _session_metadata(self, session_id: Optional[str]) -> tuple:
+        return self._metadata + (((SESSION_HEADER, session_id),) if session_id else ())
+
+    def _call(self, rpc: str, request, timeout: Optional[float] = None, session: Optional[str] = None):
         try:
             return getattr(self._stub, rpc)(
-                request, metadata=self._metadata, timeout=timeout or self.timeout
+                request, metadata=self._session_metadata(session), timeout=timeout or self.timeout
             )
         except grpc.RpcError as e:
             raise from_rpc(e) from None
@@ -110,6 +117,20 @@ class Client:
             previous_input=_values(previous_input, "previous_input"),
         )
         return Session(self, self._call("OpenSession", req).session_id)
+
+    def resume(self, session_id: str) -> "Session":
+        """Reopen a persisted session (`OpenSessionRequest.resume_from`; the servers run with
+        `--persist-sessions-every K`) on this server or any sharing its store, under its id. The
+        session's `sequence` is then the last step the server holds (`next_sequence - 1`) and
+        `last_step` that step's answer (None before the first step): send again the steps after
+        `sequence` you had sent, then continue (docs/operations.md, "Failover, for client
+        authors")."""
+        req = pb.OpenSessionRequest(resume_from=session_id)
+        resp = self._call("OpenSession", req, session=session_id)
+        s = Session(self, resp.session_id)
+        s.sequence = resp.next_sequence - 1
+        s.last_step = step_from_proto(resp.last_step) if resp.HasField("last_step") else None
+        return s
 
     def study(
         self,
@@ -143,13 +164,16 @@ class Client:
 
 class Session:
     """An open session: `.step(y, reference=..., applied_input=...)` per sample (sequence numbers
-    kept here), `.control()` for the bidirectional stream, `.close()` (or `with`)."""
+    kept here), `.control()` for the bidirectional stream, `.close()` (or `with`). Its calls carry
+    its id in the `x-ltrmpc-session` header. `last_step`: a resumed session's last persisted
+    answer (`Client.resume`), else None."""
 
     def __init__(self, client: Client, session_id: str):
         self.client = client
         self.id = session_id
         self.sequence = 0
         self.closed = False
+        self.last_step: Optional[StepResult] = None
 
     def _request(self, y, reference, applied_input, solver) -> pb.StepRequest:
         return pb.StepRequest(
@@ -164,7 +188,9 @@ class Session:
     def step(self, y, reference=None, applied_input=None, solver=None) -> StepResult:
         """One step: measured `y` (l values), `reference` (p values held, or an N×p preview
         r(k+1..k+N)), optionally the input really applied at the previous sample."""
-        resp = self.client._call("Step", self._request(y, reference, applied_input, solver))
+        resp = self.client._call(
+            "Step", self._request(y, reference, applied_input, solver), session=self.id
+        )
         self.sequence = resp.sequence
         return step_from_proto(resp)
 
@@ -176,7 +202,9 @@ class Session:
         """Close the session (once; a session a Control stream closed is left alone)."""
         if not self.closed:
             self.closed = True
-            self.client._call("CloseSession", pb.CloseSessionRequest(session_id=self.id))
+            self.client._call(
+                "CloseSession", pb.CloseSessionRequest(session_id=self.id), session=self.id
+            )
 
     def __enter__(self) -> "Session":
         return self
@@ -202,7 +230,8 @@ class Control:
         self._requests: "queue.Queue" = queue.Queue()
         self._failed = False
         self._responses = session.client._stub.Control(
-            iter(self._requests.get, _END), metadata=session.client._metadata
+            iter(self._requests.get, _END),
+            metadata=session.client._session_metadata(session.id),
         )
 
     def step(self, y, reference=None, applied_input=None, solver=None) -> StepResult:
