@@ -37,6 +37,9 @@ def test_a_session_resumes_on_a_new_server_after_a_sigkill(tmp_path):
             stream = s.control()
             answered = [stream.step(*inputs(k)) for k in range(1, 6)]
             sid = s.id
+            # Killed with the stream open (closing it would persist step 5 with the close).
+            first.proc.kill()
+            first.proc.wait()
     finally:
         first.proc.kill()
         first.proc.wait()
