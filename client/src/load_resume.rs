@@ -303,3 +303,58 @@ pub async fn run_cli(
         Err("steps were lost, duplicated, reordered or failed".into())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        load: LoadArgs,
+    }
+
+    #[test]
+    fn keep_needs_resume_and_resume_defaults_to_keeping_64_steps() {
+        let e = Cli::try_parse_from(["ltrmpc", "--keep", "4"]).err();
+        let msg = e.map(|e| e.to_string()).unwrap_or_default();
+        assert!(msg.contains("--resume"), "{msg}");
+        let cli = Cli::try_parse_from(["ltrmpc", "--resume"]).expect("parses");
+        assert!(cli.load.resume);
+        assert_eq!(cli.load.keep, 64);
+        let cli = Cli::try_parse_from(["ltrmpc", "--resume", "--keep", "4"]).expect("parses");
+        assert_eq!(cli.load.keep, 4);
+        let cli = Cli::try_parse_from(["ltrmpc"]).expect("parses");
+        assert!(!cli.load.resume);
+    }
+
+    #[tokio::test]
+    async fn unusable_configurations_are_refused_by_flag_before_any_call() {
+        // Nothing listens on port 9 (discard): a refusal must come before a connection is tried.
+        let fo = Failover {
+            urls: vec!["http://127.0.0.1:9".into()],
+            keep: 1,
+            ..Failover::default()
+        };
+        let cfg = LoadConfig {
+            window: 4,
+            ..LoadConfig::new("f".repeat(32), 2, 10)
+        };
+        let msg = |r: Result<ResumeRun, LoadError>| r.err().map(|e| e.to_string());
+        let e = msg(run(&fo, &cfg, &Extras::default()).await).unwrap_or_default();
+        assert!(e.starts_with("--window"), "{e}");
+        let none = Failover {
+            urls: vec![],
+            ..fo.clone()
+        };
+        let e = msg(run(&none, &LoadConfig::new("x", 1, 1), &Extras::default()).await);
+        assert!(e.unwrap_or_default().starts_with("--server"));
+        let e = msg(run(&fo, &LoadConfig::new("x", 0, 1), &Extras::default()).await);
+        assert!(e.unwrap_or_default().contains("at least 1"));
+        // A usable configuration reaches the (absent) server: a connection error, not a panic.
+        let e = msg(run(&fo, &LoadConfig::new("x", 1, 1), &Extras::default()).await);
+        assert!(e.unwrap_or_default().contains("cannot connect"));
+    }
+}
