@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # `ltrmpc load --resume` against a real failure: PostgreSQL (initdb into a temp dir, a free port),
 # two `ltrmpc-server` replicas sharing it with --persist-sessions-every K, the built `ltrmpc`
-# binary running the load over both URLs, replica A killed with SIGKILL two seconds in. Prints
-# the load's report (0 lost expected, every session resumed on replica B) and exits with the
-# load's status.
+# binary running the load over both URLs (every session opens on A, the first), replica A killed
+# with SIGKILL once a session's persisted progress (the store's sessions.next_sequence) passes a
+# quarter of the steps. Prints the load's report and exits with the load's status (non-zero when
+# a step was lost, duplicated or failed); a load that passed must also show a session resumed
+# mid-run, else the script fails (the kill missed the run). `.ci/run` runs it.
 #
-# Usage: scripts/load_resume_demo.sh [K] [SESSIONS] [STEPS] [extra `ltrmpc load` flags...]
-# Needs: `cargo build -p ltrmpc-client --bin ltrmpc -p ltrmpc-server --bin ltrmpc-server`,
+# Usage: scripts/load_resume_sigkill.sh [K] [SESSIONS] [STEPS] [extra `ltrmpc load` flags...]
+# Needs: `cargo build [--profile test] -p ltrmpc-client --bin ltrmpc -p ltrmpc-server --bin ltrmpc-server`,
 # PostgreSQL's binaries (apt-get install postgresql). Run as root it runs PostgreSQL as `postgres`.
 set -euo pipefail
 K=${1:-4}
@@ -44,11 +46,28 @@ B=$(replica b)
 echo "replicas A $A, B $B (--persist-sessions-every $K), store $STORE"
 set +e
 "$BIN/ltrmpc" --server "http://$A" --server "http://$B" load --resume --no-schedule \
-    --sessions "$SESSIONS" --steps "$STEPS" "$@" &
+    --sessions "$SESSIONS" --steps "$STEPS" "$@" >"$D/load.out" 2>&1 &
 LOAD=$!
-sleep 2
-kill -9 "$(cat "$D/a.pid")" && echo "SIGKILL replica A"
+QUARTER=$((STEPS / 4))
+progress() {
+    "$PG/psql" -h 127.0.0.1 -p "$PGPORT" -U ltrmpc -d postgres -tAc \
+        "SELECT coalesce(max(next_sequence), 0) FROM sessions" 2>/dev/null || echo 0
+}
+DEADLINE=$((SECONDS + 120))
+until [ "$(progress)" -gt "$QUARTER" ] 2>/dev/null; do
+    if [ $SECONDS -gt $DEADLINE ] || ! kill -0 "$LOAD" 2>/dev/null; then
+        echo "error: the load did not pass step $QUARTER of a session" >&2
+        exit 1
+    fi
+    sleep 0.05
+done
+kill -9 "$(cat "$D/a.pid")" && echo "SIGKILL replica A (a session past step $QUARTER)"
 wait "$LOAD"
 STATUS=$?
+cat "$D/load.out"
 echo "ltrmpc exit status: $STATUS"
-exit $STATUS
+[ $STATUS = 0 ] || exit $STATUS
+if ! grep -Eq "^resumed: .*, [1-9][0-9]* of them mid-run" "$D/load.out"; then
+    echo "error: no session was resumed mid-run (the kill came after the load)" >&2
+    exit 1
+fi
