@@ -59,14 +59,25 @@ pub struct ResumeRun {
     pub answers: Vec<Vec<pb::StepResponse>>,
 }
 
+/// A client of the first of `fo`'s URLs that connects.
+async fn connect_any(fo: &Failover) -> Result<Client, LoadError> {
+    let mut last = None;
+    for url in &fo.urls {
+        match Client::connect_with(url, fo.token.as_deref(), fo.tls.as_ref()).await {
+            Ok(c) => return Ok(c),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.map_or_else(
+        || LoadError::Config("--server: no URL".into()),
+        LoadError::from,
+    ))
+}
+
 /// The plain load's inputs, the reference length learnt as the plain load does (one resumable
 /// session per tried length, so that a proxy's routing cannot fail the probe).
 async fn probe(fo: &Failover, cfg: &LoadConfig) -> Result<Shape, LoadError> {
-    let url = fo
-        .urls
-        .first()
-        .ok_or_else(|| LoadError::Config("--server: no URL".into()))?;
-    let mut client = Client::connect_with(url, fo.token.as_deref(), fo.tls.as_ref()).await?;
+    let mut client = connect_any(fo).await?;
     let (l, p) = load::dimensions(&mut client, &cfg.controller_id).await?;
     for reference in [p, 0] {
         let mut sess = ResumableSession::open_with(
@@ -254,7 +265,8 @@ pub async fn run(fo: &Failover, cfg: &LoadConfig, extras: &Extras) -> Result<Res
     })
 }
 
-/// `ltrmpc load --resume`: tune the example on the first URL unless a controller is given, run
+/// `ltrmpc load --resume`: tune the example on the first URL that connects unless a controller is
+/// given, run
 /// over all `urls`, print the report; an error when anything was lost or failed.
 pub async fn run_cli(
     urls: Vec<String>,
@@ -262,10 +274,19 @@ pub async fn run_cli(
     tls: Option<ClientTls>,
     args: &LoadArgs,
 ) -> Result<(), String> {
-    let first = urls.first().ok_or("--server: no URL")?;
-    let client = Client::connect_with(first, token.as_deref(), tls.as_ref())
-        .await
-        .map_err(|e| e.to_string())?;
+    if args.window != 1 {
+        return Err(format!(
+            "--window: a resumable session runs lock-step (1), got {}",
+            args.window
+        ));
+    }
+    let fo = Failover {
+        urls,
+        token,
+        tls,
+        keep: args.keep,
+    };
+    let client = connect_any(&fo).await.map_err(|e| e.to_string())?;
     let cfg = LoadConfig {
         solver: load::parse_solver(&args.solver)?,
         window: args.window,
@@ -275,12 +296,6 @@ pub async fn run_cli(
             args.sessions,
             args.steps,
         )
-    };
-    let fo = Failover {
-        urls,
-        token,
-        tls,
-        keep: args.keep,
     };
     let run = run(&fo, &cfg, &Extras::default())
         .await
