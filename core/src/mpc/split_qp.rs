@@ -50,6 +50,16 @@ pub(crate) struct SplitQpWork {
     /// The working set's Gram matrix (lower triangle, row-major `N × N`), kept as members come
     /// and go so that a removal refactorises without new dot products.
     gm: Vec<f64>,
+    /// `c_jᵀ h⁻¹ c_l` by row pair (lower triangle, per input `N × N`), valid while the input's
+    /// gain factor (so its `h`) stays the same: a saturated input keeps its factor, and the
+    /// shifted working set then finds most of its Gram entries already computed.
+    pairs: Vec<f64>,
+    /// The stamp each entry of `pairs` was computed under.
+    pair_stamp: Vec<u32>,
+    /// Per input: the stamp of its current `h`, and the gain factor it was taken for.
+    stamp: Vec<(u32, f64)>,
+    /// The input being solved.
+    input: usize,
     /// Lower-triangular Cholesky factor of the working set's Gram matrix, row-major `N × N`.
     chol: Vec<f64>,
     /// Final sides of the last answer, input-major (`i·N + j`).
@@ -79,6 +89,10 @@ impl SplitQpWork {
             rhs: vec![0.0; n],
             member: vec![false; n],
             gm: vec![0.0; n * n],
+            pairs: vec![0.0; m * n * n],
+            pair_stamp: vec![0; m * n * n],
+            stamp: vec![(0, f64::NAN); m],
+            input: 0,
             chol: vec![0.0; n * n],
             sides: vec![0; n * m],
             lo: vec![0.0; n],
@@ -161,6 +175,18 @@ impl SplitQpWork {
         split.projected_into(i, d, x, u_prev, r, held, &mut self.t);
         let (ridge, lambda) = split.block(i);
         let di = d[i];
+        self.input = i;
+        let (st, last) = self.stamp[i];
+        if last.to_bits() != di.to_bits() {
+            // a new h: the kept pairs are stale (stamp 0 is never current)
+            let next = st.wrapping_add(1).max(1);
+            if next < st {
+                self.pair_stamp[i * n * n..(i + 1) * n * n]
+                    .iter_mut()
+                    .for_each(|s| *s = 0);
+            }
+            self.stamp[i] = (next, di);
+        }
         for ((((h, ih), y0), t), l) in self
             .h
             .iter_mut()
@@ -254,19 +280,27 @@ impl SplitQpWork {
         self.certified().then_some((iterations, false))
     }
 
-    /// Row `a` of the Gram matrix, `s_a s_b c_aᵀ h⁻¹ c_b` for `b ≤ a`, into the cache.
+    /// Row `a` of the Gram matrix, `s_a s_b c_aᵀ h⁻¹ c_b` for `b ≤ a`, into the working-set
+    /// copy `gm` (from the kept pairs where they are current).
     fn gram_row(&mut self, c: &[f64], a: usize) {
         let n = self.n;
+        let base = self.input * n * n;
+        let current = self.stamp[self.input].0;
         let (ja, sa) = self.set[a];
-        let ca = &c[ja * n..(ja + 1) * n];
         for b in 0..=a {
             let (jb, sb) = self.set[b];
-            let cb = &c[jb * n..(jb + 1) * n];
-            let mut acc = 0.0;
-            for ((x, y), ih) in ca.iter().zip(cb).zip(&self.inv_h) {
-                acc += x * y * ih;
+            let (hi, lo) = if ja >= jb { (ja, jb) } else { (jb, ja) };
+            let at = base + hi * n + lo;
+            if self.pair_stamp[at] != current {
+                let (ca, cb) = (&c[hi * n..(hi + 1) * n], &c[lo * n..(lo + 1) * n]);
+                let mut acc = 0.0;
+                for ((x, y), ih) in ca.iter().zip(cb).zip(&self.inv_h) {
+                    acc += x * y * ih;
+                }
+                self.pairs[at] = acc;
+                self.pair_stamp[at] = current;
             }
-            self.gm[a * n + b] = f64::from(sa) * f64::from(sb) * acc;
+            self.gm[a * n + b] = f64::from(sa) * f64::from(sb) * self.pairs[at];
         }
     }
 
