@@ -253,9 +253,8 @@ impl SplitQpWork {
                 for (l, ls) in self.lam.iter_mut().zip(&self.lam_star) {
                     *l = (*l + alpha * (ls - *l)).max(0.0);
                 }
-                self.remove(a);
+                self.remove(a)?;
                 iterations += 1;
-                self.factor_from(a)?;
                 continue;
             }
             let k = self.set.len();
@@ -293,34 +292,51 @@ impl SplitQpWork {
             let at = base + hi * n + lo;
             if self.pair_stamp[at] != current {
                 let (ca, cb) = (&c[hi * n..(hi + 1) * n], &c[lo * n..(lo + 1) * n]);
-                let mut acc = 0.0;
-                for ((x, y), ih) in ca.iter().zip(cb).zip(&self.inv_h) {
-                    acc += x * y * ih;
-                }
-                self.pairs[at] = acc;
+                self.pairs[at] = weighted_dot(ca, cb, &self.inv_h);
                 self.pair_stamp[at] = current;
             }
             self.gm[a * n + b] = f64::from(sa) * f64::from(sb) * self.pairs[at];
         }
     }
 
-    /// Take member `a` out of the working set (its Gram row and column out of the cache; the
-    /// factor's rows from `a` on are then stale).
-    fn remove(&mut self, a: usize) {
+    /// Take member `a` out of the working set: its Gram row and column out of the cache, and
+    /// the factor updated in `O((k − a)²)` (the rows after `a` lose their column `a`, whose
+    /// entries return to the trailing block as a rank-one update).
+    fn remove(&mut self, a: usize) -> Option<()> {
         let n = self.n;
         let k = self.set.len();
         self.member[self.set[a].0] = false;
         self.set.remove(a);
         self.lam.remove(a);
-        for r in a..k - 1 {
-            // row r takes row r+1 without its column a
+        let x = &mut self.w;
+        for (r, xr) in x.iter_mut().enumerate().take(k - 1).skip(a) {
+            *xr = self.chol[(r + 1) * n + a];
+            // row r takes row r+1 without its column a (Gram matrix and factor alike)
             for b in 0..a {
                 self.gm[r * n + b] = self.gm[(r + 1) * n + b];
+                self.chol[r * n + b] = self.chol[(r + 1) * n + b];
             }
             for b in a..=r {
                 self.gm[r * n + b] = self.gm[(r + 1) * n + b + 1];
+                self.chol[r * n + b] = self.chol[(r + 1) * n + b + 1];
             }
         }
+        // L22 L22ᵀ + x xᵀ by Givens steps on the trailing block (rows and columns a..k−1)
+        for j in a..k - 1 {
+            let d = self.chol[j * n + j];
+            let r = d.hypot(x[j]);
+            if !(r.is_finite() && r > 0.0) {
+                return None;
+            }
+            let (c, s) = (r / d, x[j] / d);
+            self.chol[j * n + j] = r;
+            for (i, xi) in x.iter_mut().enumerate().take(k - 1).skip(j + 1) {
+                let l = (self.chol[i * n + j] + s * *xi) / c;
+                *xi = c * *xi - s * l;
+                self.chol[i * n + j] = l;
+            }
+        }
+        Some(())
     }
 
     /// The factor's rows `start..` from the cached Gram matrix (the rows before stay).
@@ -330,11 +346,8 @@ impl SplitQpWork {
             let diag = self.gm[a * n + a];
             let mut sum = 0.0;
             for b in 0..a {
-                let mut v = self.gm[a * n + b];
-                for e in 0..b {
-                    v -= self.chol[a * n + e] * self.chol[b * n + e];
-                }
-                v /= self.chol[b * n + b];
+                let (ra, rb) = (&self.chol[a * n..a * n + b], &self.chol[b * n..b * n + b]);
+                let v = (self.gm[a * n + b] - dot(ra, rb)) / self.chol[b * n + b];
                 self.chol[a * n + b] = v;
                 sum += v * v;
             }
@@ -458,6 +471,39 @@ fn most_violated(g: &[f64], lo: &[f64], hi: &[f64], member: &[bool]) -> Option<(
     worst.map(|(j, s, _)| (j, s))
 }
 
+/// `aᵀ b` with four accumulators (a reduction the compiler can pipeline and vectorise).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    let mut acc = [0.0; 4];
+    for (x, y) in ca.zip(cb) {
+        for q in 0..4 {
+            acc[q] += x[q] * y[q];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// `Σ a_k b_k w_k` with four accumulators.
+fn weighted_dot(a: &[f64], b: &[f64], w: &[f64]) -> f64 {
+    let (ca, cb, cw) = (a.chunks_exact(4), b.chunks_exact(4), w.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .zip(cw.remainder())
+        .map(|((x, y), z)| x * y * z)
+        .sum();
+    let mut acc = [0.0; 4];
+    for ((x, y), z) in ca.zip(cb).zip(cw) {
+        for q in 0..4 {
+            acc[q] += x[q] * y[q] * z[q];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
