@@ -378,5 +378,48 @@ fn horizons(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, quadrotor_n50, horizons);
+/// The per-input split route against N (docs/method.md §9.2): the scheduled `B(u(k−1))`, the DAQP
+/// law with the split (the default) and without it, on the QP steps of the same 12 s.
+fn horizons_scheduled(c: &mut Criterion) {
+    let mut g = c.benchmark_group("qp_horizon_scheduled");
+    group_config(&mut g);
+    let mut params = quadrotor_params(true);
+    params.duration = Some(SWEEP_DURATION_S);
+    for n_h in [10, 25, 50, 100, 200] {
+        let ctrl = quadrotor_controller(n_h, true);
+        let rec = record(&ctrl, &params, "horizon sweep, scheduled");
+        let qp_only = solver_steps(&rec);
+        let (sched, _) = qps(&ctrl);
+        let (mut split, mut rebuild) = (daqp(&sched), daqp_rebuild(&sched));
+        bench_law(
+            &mut g,
+            &format!("daqp_qp_only/N{n_h}"),
+            &mut split,
+            &qp_only,
+        );
+        bench_law(
+            &mut g,
+            &format!("daqp_rebuild_qp_only/N{n_h}"),
+            &mut rebuild,
+            &qp_only,
+        );
+        println!(
+            "N = {n_h} ({} variables), scheduled B: {} QP steps of {}",
+            n_h * 2,
+            qp_only.len(),
+            rec.steps.len()
+        );
+        summary(
+            "daqp (split), QP steps",
+            &timed_steps(&mut split, &qp_only, 2),
+        );
+        summary(
+            "daqp without the split, QP steps",
+            &timed_steps(&mut rebuild, &qp_only, 2),
+        );
+    }
+    g.finish();
+}
+
+criterion_group!(benches, quadrotor_n50, horizons, horizons_scheduled);
 criterion_main!(benches);

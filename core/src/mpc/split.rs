@@ -13,8 +13,12 @@ use super::tracking::{free_outputs, step_responses};
 use super::{MpcError, PredictionModel, TrackingQp};
 use crate::lti::Mat;
 
-/// Largest `κ₂(H_i)·ε` accepted, as for the Cholesky factor of a rescaled Hessian.
-const MAX_KAPPA_EPS: f64 = 1e-8;
+/// Largest `κ₂(H_i)·ε` the split is used at. Its data come from the SVD of each block's
+/// least-squares matrix (accuracy `√κ·ε`, not the normal equations' `κ·ε`), so the bound is
+/// looser than the rescaled Cholesky factor's 1e-8: at N = 120, where `κ(H_i)` passes that bound,
+/// the split's first moves and its certified QP answers stay within 5e-10 of the rebuilt
+/// problem's (`split_agrees_with_the_rebuild_route_at_a_long_horizon`).
+pub(super) const QP_MAX_KAPPA_EPS: f64 = 1e-4;
 
 /// One input's block of a split tracking Hessian, as exported for running the scheduled law
 /// outside the service (docs/controller.md): `d² G_i + 2 r_i I = V (d² Λ + 2 r_i) Vᵀ` and
@@ -257,16 +261,15 @@ impl InputSplit {
         self.m
     }
 
-    /// Whether every block `d_i² G_i + 2 r_i I` is conditioned well enough
-    /// (`κ₂·ε ≤ 1e-8`, as the rescaled Cholesky factor).
-    pub(super) fn accurate_for(&self, d: &[f64]) -> bool {
+    /// Whether every block `d_i² G_i + 2 r_i I` has `κ₂·ε ≤ limit` ([`QP_MAX_KAPPA_EPS`]).
+    pub(super) fn accurate_for(&self, d: &[f64], limit: f64) -> bool {
         d.iter()
             .zip(&self.lambda_range)
             .zip(&self.ridge)
             .all(|((di, (lo, hi)), ridge)| {
                 let d2 = di * di;
                 let kappa = (d2 * hi + ridge) / (d2 * lo + ridge);
-                kappa.is_finite() && kappa * f64::EPSILON <= MAX_KAPPA_EPS
+                kappa.is_finite() && kappa * f64::EPSILON <= limit
             })
     }
 
@@ -292,7 +295,7 @@ impl InputSplit {
         check_vec("reference", r, if held { self.nh } else { self.nr })?;
         check_vec("scratch", t, n)?;
         check_vec("out", out, m)?;
-        if !self.accurate_for(d) {
+        if !self.accurate_for(d, QP_MAX_KAPPA_EPS) {
             return Ok(false);
         }
         for (i, o) in out.iter_mut().enumerate() {

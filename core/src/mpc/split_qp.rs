@@ -9,7 +9,7 @@
 //! limit met to [`CERTIFY_TOL`], the active ones tight to it, every multiplier `≥ 0`); otherwise
 //! `None`, and the law takes its ordinary route.
 
-use super::split::InputSplit;
+use super::split::{InputSplit, QP_MAX_KAPPA_EPS};
 
 /// A limit violated by more than this (absolute, in input units) enters the working set.
 const ADD_TOL: f64 = 1e-11;
@@ -135,7 +135,7 @@ impl SplitQpWork {
                 .iter()
                 .chain(&[inputs.len(), lambda.len()])
                 .all(|&l| l == n * m);
-        if !sizes_ok || !split.complete || !split.accurate_for(d) {
+        if !sizes_ok || !split.complete || !split.accurate_for(d, QP_MAX_KAPPA_EPS) {
             self.forget();
             return None;
         }

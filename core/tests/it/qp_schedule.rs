@@ -12,7 +12,7 @@ use ltrmpc::mpc::{
 use qp_support::*;
 
 /// The docs/quadrotor.md table, the same for both inputs.
-fn quadrotor_schedule() -> GainSchedule {
+pub(crate) fn quadrotor_schedule() -> GainSchedule {
     GainSchedule::uniform(
         2,
         vec![0.0, 0.25, 0.5, 0.75, 1.0],

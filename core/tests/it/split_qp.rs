@@ -87,3 +87,111 @@ fn split_route_gives_the_interior_point_optima_in_order_and_scrambled() {
         );
     }
 }
+
+/// A small deterministic generator (the cases must be the same on every run).
+struct Lcg(u64);
+
+impl Lcg {
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
+
+/// 400 random steps (states, u(k−1) within and beyond the table, previews and held references,
+/// per-step input limits) through the DAQP law with and without the split: the same inputs, and
+/// every split answer a KKT point of the step's own QP; the unconstrained law's split first
+/// move equals the rebuilt problem's unconstrained optimum where that is feasible.
+fn random_steps(n_h: usize) {
+    use crate::qp_schedule::quadrotor_schedule;
+    use crate::qp_support::quadrotor_qp;
+    use ltrmpc::mpc::{InputBounds, LimitsOverride, UnconstrainedLaw};
+
+    let qp = quadrotor_qp(n_h, 1e-3)
+        .with_schedule(quadrotor_schedule())
+        .unwrap();
+    let mut unc = UnconstrainedLaw::new(qp.clone(), true);
+    let (mut w, mut worst_unc) = ([0.0; 2], 0f64);
+    let mut split = DaqpLaw::new(qp.clone(), DaqpSettings::default()).unwrap();
+    let rebuild_settings = DaqpSettings {
+        split: false,
+        ..DaqpSettings::default()
+    };
+    let mut rebuild = DaqpLaw::new(qp, rebuild_settings).unwrap();
+    let mut rng = Lcg(7);
+    let (mut by_split, mut constrained, mut worst, mut worst_kkt) = (0, 0, 0f64, 0f64);
+    let (mut u, mut v) = ([0.0; 2], [0.0; 2]);
+    for case in 0..400 {
+        // small states and references every other case (the unconstrained optimum often feasible)
+        let scale = if case % 2 == 0 { 0.002 } else { 1.0 };
+        let x: Vec<f64> = (0..8).map(|_| scale * rng.uniform(-3.0, 3.0)).collect();
+        let su = if case % 2 == 0 { 0.05 } else { 1.0 };
+        let u_prev = [su * rng.uniform(-1.2, 1.2), su * rng.uniform(-1.2, 1.2)];
+        // a held reference every third case, else a preview
+        let reference: Vec<f64> = if case % 3 == 0 {
+            (0..2).map(|_| scale * rng.uniform(-2.0, 2.0)).collect()
+        } else {
+            (0..2 * n_h).map(|_| scale * rng.uniform(-2.0, 2.0)).collect()
+        };
+        // per-step input limits every fourth case (asymmetric, per input)
+        let limits = (case % 4 == 1).then(|| LimitsOverride {
+            input: Some(
+                InputBounds::new(
+                    vec![rng.uniform(-1.0, -0.2), rng.uniform(-1.0, -0.2)],
+                    vec![rng.uniform(0.2, 1.0), rng.uniform(0.2, 1.0)],
+                )
+                .unwrap(),
+            ),
+            ..LimitsOverride::default()
+        });
+        split.set_step_limits(limits.as_ref()).unwrap();
+        rebuild.set_step_limits(limits.as_ref()).unwrap();
+        let a = split.step(&x, &u_prev, &reference, &mut u).unwrap();
+        let b = rebuild.step(&x, &u_prev, &reference, &mut v).unwrap();
+        assert_eq!(a.status, StepStatus::Optimal, "case {case}");
+        assert_eq!(b.status, StepStatus::Optimal, "case {case}");
+        let d = max_abs_diff(&u, &v);
+        assert!(d <= 1e-8, "case {case}: |Δu| = {d:e}");
+        worst = worst.max(d);
+        constrained += usize::from(!b.unconstrained_feasible);
+        if b.unconstrained_feasible && limits.is_none() {
+            unc.step(&x, &u_prev, &reference, &mut w).unwrap();
+            let e = max_abs_diff(&w, &v);
+            assert!(e <= 1e-8, "case {case}: unconstrained split |Δu| = {e:e}");
+            worst_unc = worst_unc.max(e);
+        }
+        let last = split.last_solve().unwrap();
+        if last.split && !a.unconstrained_feasible {
+            by_split += 1;
+            // a KKT point of the step's own QP: the rebuild law's data are for B(u_prev)
+            let r = rebuild
+                .qp()
+                .kkt_residuals(last.decision, last.linear_term, &u_prev, last.multipliers)
+                .unwrap();
+            assert!(r.max() <= 1e-9, "case {case}: {r:?}");
+            worst_kkt = worst_kkt.max(r.max());
+        }
+    }
+    println!(
+        "N = {n_h}, 400 random steps: {constrained} with limits active, {by_split} of them by the \
+         split; |Δu| vs the rebuild route ≤ {worst:.1e}, KKT ≤ {worst_kkt:.1e}; unconstrained \
+         split ≤ {worst_unc:.1e} ({} split first moves)",
+        unc.qp().split_steps()
+    );
+    assert!(constrained >= 100, "{constrained}");
+    assert!(by_split * 10 >= constrained * 9, "{by_split} of {constrained}");
+    assert!(constrained <= 350, "{constrained}: too few unconstrained steps");
+}
+
+#[test]
+fn split_agrees_with_the_rebuild_route_on_random_steps() {
+    random_steps(30);
+}
+
+#[test]
+fn split_agrees_with_the_rebuild_route_at_a_long_horizon() {
+    random_steps(120);
+}
