@@ -5,7 +5,7 @@ use nalgebra::linalg::{Hessenberg, SVD};
 use nalgebra::DMatrix;
 use num_complex::Complex64;
 
-use super::linalg::balance_system_matrix;
+use super::linalg::balance_system;
 use super::ss::{check_system, Domain, LtiError, Mat, StateSpace};
 
 /// Dense complex matrix (frequency-response values).
@@ -127,10 +127,7 @@ impl HessForm {
 
     /// As [`HessForm::new`] from the four matrices.
     pub(crate) fn from_parts(a: &Mat, b: &Mat, c: &Mat, d: &Mat) -> Result<Self, LtiError> {
-        // the system matrix [[A, B], [C, 0]] balanced, not A alone: with A's repeated eigenvalues
-        // (an observer loop's integrators) balancing A alone can cost eight digits of G
-        let (mut ab, mut bb, mut cb) = (a.clone(), b.clone(), c.clone());
-        balance_system_matrix(&mut ab, &mut bb, &mut cb);
+        let (ab, bb, cb) = balance_system(a, b, c);
         let n = ab.nrows();
         let (h, bt, ct) = if n == 0 {
             (ab, bb, cb)
