@@ -181,6 +181,13 @@ impl ConstrainedQp {
     ) -> Result<Self, LawError> {
         check_bound_inputs(&model, &bounds)?;
         let m = model.ninputs();
+        // the per-input split of a tracking Hessian without cross-input entries (§9.1): the QP
+        // laws' split stage (§9.2) uses it with or without a schedule
+        let split = match &condensed {
+            Condensed::Tracking(p) => InputSplit::of(p, &model).map(Arc::new),
+            Condensed::Regulator(_) => None,
+        };
+        let split_scratch = vec![0.0; split.as_ref().map_or(0, |s| s.horizon())];
         let nominal = Arc::new(condensed.clone());
         let lower_rep = bounds.lower().repeat(horizon);
         let upper_rep = bounds.upper().repeat(horizon);
@@ -200,8 +207,8 @@ impl ConstrainedQp {
             condensed,
             rescaled: 0,
             refactored: 0,
-            split: None,
-            split_scratch: Vec::new(),
+            split,
+            split_scratch,
             split_steps: 0,
         })
     }
@@ -218,11 +225,6 @@ impl ConstrainedQp {
             )));
         }
         self.schedule = Some(schedule);
-        self.split = match self.nominal.as_ref() {
-            Condensed::Tracking(p) => InputSplit::of(p, &self.model).map(Arc::new),
-            Condensed::Regulator(_) => None,
-        };
-        self.split_scratch = vec![0.0; self.split.as_ref().map_or(0, |s| s.horizon())];
         Ok(self)
     }
 
@@ -507,21 +509,19 @@ impl ConstrainedQp {
         Ok(true)
     }
 
-    /// The split and the gain factors of `B(u_prev)` when a scheduled step can be solved by
-    /// input without a rebuild (a schedule, a split, the factors differ from the data's);
-    /// `None` otherwise (the step takes [`apply_schedule`](Self::apply_schedule)).
+    /// The split and the gain factors of `B(u_prev)` (all 1 without a schedule) when the
+    /// Hessian splits by input (§9.2); `None` otherwise (the step takes
+    /// [`apply_schedule`](Self::apply_schedule) and the law's solver).
     pub(crate) fn split_step(
         &mut self,
         u_prev: &[f64],
     ) -> Result<Option<(&InputSplit, &[f64])>, LawError> {
-        let (Some(schedule), Some(split), Condensed::Tracking(_)) =
-            (&self.schedule, &self.split, &self.condensed)
-        else {
+        let (Some(split), Condensed::Tracking(_)) = (&self.split, &self.condensed) else {
             return Ok(None);
         };
-        schedule.factors(u_prev, &mut self.scratch)?;
-        if self.scratch == self.factors {
-            return Ok(None);
+        match &self.schedule {
+            Some(schedule) => schedule.factors(u_prev, &mut self.scratch)?,
+            None => self.scratch.iter_mut().for_each(|f| *f = 1.0),
         }
         Ok(Some((split, &self.scratch)))
     }

@@ -12,19 +12,29 @@ use crate::common::load;
 fn daqp_law_is_the_exact_optimum_of_every_fixture_qp() {
     let file: File = load("qp.json");
     let (mut worst_x, mut worst_l, mut worst_kkt) = (0f64, 0f64, 0f64);
+    let mut splits = 0;
     for c in &file.cases {
-        for formulation in [QpVariables::Inputs, QpVariables::Decision] {
+        // DAQP itself in both forms, and the split stage (docs/method.md §9.2) where the
+        // fixture's Hessian splits by input
+        for (formulation, split) in [
+            (QpVariables::Inputs, false),
+            (QpVariables::Decision, false),
+            (QpVariables::Inputs, true),
+        ] {
             let qp = build(c);
             let settings = DaqpSettings {
                 formulation,
+                split,
                 ..Default::default()
             };
             let mut law = DaqpLaw::new(qp.clone(), settings).unwrap();
             let out = law.step_owned(&c.x, &c.u_prev, &c.reference).unwrap();
-            let what = format!("{} ({formulation:?})", c.name);
+            let what = format!("{} ({formulation:?}, split {split})", c.name);
             assert_eq!(out.info.status, StepStatus::Optimal, "{what}");
             assert_eq!(out.info.unconstrained_feasible, c.bounds_inactive, "{what}");
-            if !c.bounds_inactive {
+            let by_split = law.last_solve().is_some_and(|l| l.split);
+            splits += usize::from(by_split && !c.bounds_inactive);
+            if !c.bounds_inactive && !by_split {
                 assert!(out.info.iterations > 0, "{what}");
                 assert_eq!(law.solver_status().as_deref(), Some("Optimal"), "{what}");
             }
@@ -54,8 +64,9 @@ fn daqp_law_is_the_exact_optimum_of_every_fixture_qp() {
         }
     }
     println!(
-        "DAQP on {} fixture QPs × 2 forms: |U − U_exact| {worst_x:.1e} (relative), multipliers \
-         {worst_l:.1e}, KKT {worst_kkt:.1e}",
+        "DAQP on {} fixture QPs × 2 forms and the split stage ({splits} constrained QPs by the \
+         split): |U − U_exact| {worst_x:.1e} (relative), multipliers {worst_l:.1e}, KKT \
+         {worst_kkt:.1e}",
         file.cases.len()
     );
 }

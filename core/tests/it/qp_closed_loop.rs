@@ -316,6 +316,7 @@ fn a_qp_stopped_early_falls_back_to_the_clipped_least_squares_input() {
     let one_iter = ClarabelSettings {
         max_iter: 1,
         polish: false,
+        split: false,
         ..Default::default()
     };
     let mut law = ClarabelLaw::new(qp.clone(), one_iter).unwrap();

@@ -216,7 +216,11 @@ fn only_qp_laws_keep_a_qp_record() {
     let prep = Prepared::new(controller()).unwrap();
     let unc = UnconstrainedLaw::new(prep.qp().clone(), true);
     assert!(unc.last_solve().is_none());
-    let mut clar = ClarabelLaw::new(prep.qp().clone(), ClarabelSettings::default()).unwrap();
+    let solver = ClarabelSettings {
+        split: false,
+        ..ClarabelSettings::default()
+    };
+    let mut clar = ClarabelLaw::new(prep.qp().clone(), solver).unwrap();
     assert!(clar.last_solve().is_none(), "no step yet");
     let x = vec![0.0; prep.qp().nstates()];
     let r = vec![4.0; 100];

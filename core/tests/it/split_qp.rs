@@ -134,7 +134,9 @@ fn random_steps(n_h: usize) {
         let reference: Vec<f64> = if case % 3 == 0 {
             (0..2).map(|_| scale * rng.uniform(-2.0, 2.0)).collect()
         } else {
-            (0..2 * n_h).map(|_| scale * rng.uniform(-2.0, 2.0)).collect()
+            (0..2 * n_h)
+                .map(|_| scale * rng.uniform(-2.0, 2.0))
+                .collect()
         };
         // per-step input limits every fourth case (asymmetric, per input)
         let limits = (case % 4 == 1).then(|| LimitsOverride {
@@ -182,8 +184,14 @@ fn random_steps(n_h: usize) {
         unc.qp().split_steps()
     );
     assert!(constrained >= 100, "{constrained}");
-    assert!(by_split * 10 >= constrained * 9, "{by_split} of {constrained}");
-    assert!(constrained <= 350, "{constrained}: too few unconstrained steps");
+    assert!(
+        by_split * 10 >= constrained * 9,
+        "{by_split} of {constrained}"
+    );
+    assert!(
+        constrained <= 350,
+        "{constrained}: too few unconstrained steps"
+    );
 }
 
 #[test]
