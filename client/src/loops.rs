@@ -8,7 +8,7 @@
 
 use ltrmpc::lti::{self, Mat, StateSpace};
 use ltrmpc::tuning::observer::{self, LoopShapingParams};
-use ltrmpc::tuning::{analysis, DiscreteObserver, EstimateForm, LoopSweep, ObserverSpec};
+use ltrmpc::tuning::{analysis, DiscreteObserver, EstimateForm, LoopSweep};
 use ltrmpc_proto::v1 as pb;
 use ltrmpc_server::service::{convert, Limits};
 
@@ -187,25 +187,9 @@ pub fn design_of(req: &pb::TuneRequest) -> Result<LoopDesign, LoopsError> {
     };
     let (plant, spec) =
         convert::tune_request(req, &limits).map_err(|s| invalid("request", s.message()))?;
-    match &spec.observer {
-        ObserverSpec::LoopShaping {
-            bandwidth,
-            preset,
-            integral_bandwidth,
-            gamma_factor,
-            w1,
-            input_weight,
-            w2,
-        } => {
-            let params = LoopShapingParams {
-                bandwidth: *bandwidth,
-                preset: *preset,
-                integral_bandwidth: *integral_bandwidth,
-                gamma_factor: *gamma_factor,
-                w1: w1.as_deref(),
-                input_weight: input_weight.as_deref(),
-                w2: w2.as_deref(),
-            };
+    match LoopShapingParams::of(&spec.observer) {
+        Some(params) => {
+            let bandwidth = &params.bandwidth;
             let design = observer::design_j(&plant, &params)
                 .map_err(|e| invalid("spec.observer.loop_shaping", e.to_string()))?;
             Ok(LoopDesign {
@@ -213,7 +197,7 @@ pub fn design_of(req: &pb::TuneRequest) -> Result<LoopDesign, LoopsError> {
                 shaped_plant: Some(design.shaped_plant),
             })
         }
-        ObserverSpec::Kalman { .. } => Ok(LoopDesign::default()),
+        None => Ok(LoopDesign::default()),
     }
 }
 

@@ -14,8 +14,8 @@ use crate::error::FieldError;
 use crate::estimator::Estimator;
 use crate::mpc::StepStatus;
 use crate::mpc::{
-    ClarabelLaw, ClarabelSettings, Condensed, ConstrainedQp, GainSchedule, Law, LawError,
-    LimitsOverride, QpForm, UnconstrainedLaw,
+    ClarabelLaw, ClarabelSettings, Condensed, ConstrainedQp, Law, LawError, LimitsOverride, QpForm,
+    UnconstrainedLaw,
 };
 use crate::tuning::TunedController;
 
@@ -138,16 +138,9 @@ fn constrained_qp(ctrl: &TunedController) -> Result<ConstrainedQp, LawError> {
                 ctrl.spec.rate_bounds.clone(),
                 ctrl.spec.output_bounds.clone(),
             )?;
-    if ctrl.plant.input_gain.is_empty() {
-        Ok(qp)
-    } else {
-        let tables = ctrl
-            .plant
-            .input_gain
-            .iter()
-            .map(|t| (t.abs_input.clone(), t.relative_gain.clone()))
-            .collect();
-        qp.with_schedule(GainSchedule::new(tables)?)
+    match ctrl.gain_schedule()? {
+        None => Ok(qp),
+        Some(schedule) => qp.with_schedule(schedule),
     }
 }
 

@@ -22,8 +22,8 @@ use crate::loopshape::LoopShapeError;
 use crate::lti::{self, LtiError, Mat};
 use crate::mpc::split::InputSplit;
 use crate::mpc::{
-    Condensed, InputBlock, MpcError, PredictionModel, RegulatorQp, RegulatorWeights, TrackingQp,
-    TrackingWeights,
+    Condensed, GainSchedule, InputBlock, MpcError, PredictionModel, RegulatorQp, RegulatorWeights,
+    TrackingQp, TrackingWeights,
 };
 use crate::riccati;
 
@@ -123,6 +123,20 @@ impl TunedController {
     /// steady-state target.
     pub fn prediction_model(&self) -> Result<PredictionModel, MpcError> {
         prediction_model(&self.observer, &self.plant)
+    }
+
+    /// The plant's input-gain tables as a [`GainSchedule`] (`None` without tables).
+    pub fn gain_schedule(&self) -> Result<Option<GainSchedule>, crate::mpc::LawError> {
+        if self.plant.input_gain.is_empty() {
+            return Ok(None);
+        }
+        let tables = self
+            .plant
+            .input_gain
+            .iter()
+            .map(|t| (t.abs_input.clone(), t.relative_gain.clone()))
+            .collect();
+        GainSchedule::new(tables).map(Some)
     }
 
     /// The per-input blocks of the scheduled law (docs/method.md §9.1, docs/controller.md): for a
@@ -314,25 +328,12 @@ fn tune_without_sweep_by(
     let mut warnings = Vec::new();
     let ts = spec.sample_time;
     // 1. Observer design (§2) and discretisation (§3).
-    let (observer, j, gm, dfl_err) = match &spec.observer {
-        ObserverSpec::LoopShaping {
-            bandwidth,
-            preset,
-            integral_bandwidth,
-            gamma_factor,
-            w1,
-            input_weight,
-            w2,
-        } => {
-            let params = observer::LoopShapingParams {
-                bandwidth: *bandwidth,
-                preset: *preset,
-                integral_bandwidth: *integral_bandwidth,
-                gamma_factor: *gamma_factor,
-                w1: w1.as_deref(),
-                input_weight: input_weight.as_deref(),
-                w2: w2.as_deref(),
-            };
+    let (observer, j, gm, dfl_err) = match (
+        observer::LoopShapingParams::of(&spec.observer),
+        &spec.observer,
+    ) {
+        (Some(params), _) => {
+            let bandwidth = &params.bandwidth;
             let design = observer::design_j(plant, &params)?;
             deadline.check()?;
             let obs = discretize::discretize_observer(
@@ -351,11 +352,14 @@ fn tune_without_sweep_by(
             );
             (obs, Some(design), gm, err)
         }
-        ObserverSpec::Kalman {
-            process_noise,
-            measurement_noise,
-            disturbance,
-        } => {
+        (
+            None,
+            ObserverSpec::Kalman {
+                process_noise,
+                measurement_noise,
+                disturbance,
+            },
+        ) => {
             let obs = observer::design_kalman(
                 plant,
                 ts,
@@ -374,6 +378,10 @@ fn tune_without_sweep_by(
                 ));
             }
             (obs, None, (0.0, 0.0, 0.0), 0.0)
+        }
+        (None, ObserverSpec::LoopShaping { .. }) => {
+            // LoopShapingParams::of answers every loop-shaping spec
+            return Err(FieldError::new("spec.observer", "no loop-shaping parameters").into());
         }
     };
     if gm.0 > GAMMA_MIN_WARN {

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::types::{DisturbanceModel, Plant, WeightPreset};
+use super::types::{DisturbanceModel, ObserverSpec, Plant, WeightPreset};
 use super::TuningError;
 use crate::error::FieldError;
 use crate::loopshape::{self, GloverMcFarlane, LoopShapeError};
@@ -50,6 +50,32 @@ pub struct LoopShapingParams<'a> {
     pub input_weight: Option<&'a StateSpace>,
     /// W2 (identity when absent).
     pub w2: Option<&'a StateSpace>,
+}
+
+impl<'a> LoopShapingParams<'a> {
+    /// The parameters of a loop-shaping observer spec (`None` for a Kalman observer).
+    pub fn of(spec: &'a ObserverSpec) -> Option<Self> {
+        match spec {
+            ObserverSpec::LoopShaping {
+                bandwidth,
+                preset,
+                integral_bandwidth,
+                gamma_factor,
+                w1,
+                input_weight,
+                w2,
+            } => Some(Self {
+                bandwidth: *bandwidth,
+                preset: *preset,
+                integral_bandwidth: *integral_bandwidth,
+                gamma_factor: *gamma_factor,
+                w1: w1.as_deref(),
+                input_weight: input_weight.as_deref(),
+                w2: w2.as_deref(),
+            }),
+            ObserverSpec::Kalman { .. } => None,
+        }
+    }
 }
 
 /// Design J(s) by Glover–McFarlane loop shaping of `Gs = W2 Ψ W1` (docs/method.md §2; `J = W1 Ks W2`).

@@ -8,12 +8,7 @@ use ltrmpc::mpc::{DaqpLaw, DaqpSettings, Law, StepStatus};
 use ltrmpc::qp_sequence::{record_tracking, StepMethod};
 use ltrmpc::session::{Prepared, SolverKind};
 
-fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
-}
+use crate::qp_fixtures::max_abs_diff;
 
 #[test]
 fn split_answers_are_kkt_points_of_the_steps_own_qp() {

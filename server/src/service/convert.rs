@@ -11,7 +11,7 @@ mod plant;
 use ltrmpc::error::FieldError;
 use ltrmpc::lti::{Mat, StateSpace};
 use ltrmpc::mpc::{
-    FirstMoveGains, GainSchedule, InputBounds, LimitsOverride, MoveKind, OutputBounds, RateBounds,
+    FirstMoveGains, InputBounds, LimitsOverride, MoveKind, OutputBounds, RateBounds,
 };
 use ltrmpc::tuning::{
     self, Discretization, DisturbanceModel, EstimateForm, Formulation, GainTable, ObserverSpec,
@@ -515,14 +515,8 @@ fn scheduled_first_move(ctrl: &TunedController) -> Option<pb::ScheduledFirstMove
     if entries > MAX_SCHEDULED_ENTRIES {
         return None;
     }
-    let tables = ctrl
-        .plant
-        .input_gain
-        .iter()
-        .map(|t| (t.abs_input.clone(), t.relative_gain.clone()))
-        .collect();
     // the tuned plant's tables were validated; a refusal here means no export, not a panic
-    let schedule = GainSchedule::new(tables).ok()?;
+    let schedule = ctrl.gain_schedule().ok()??;
     Some(pb::ScheduledFirstMove {
         input_gain: schedule
             .tables()
