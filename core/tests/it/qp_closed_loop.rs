@@ -202,9 +202,12 @@ fn aggressive_waypoint_run_every_clarabel_answer_is_a_kkt_point_and_agrees_with_
         // linear term — checked bit for bit), warm-started as in a session.
         use ltrmpc::qp_sequence::{SequenceRecorder, SolverDescription};
         let prep = ltrmpc::session::Prepared::new(std::sync::Arc::clone(&ctrl)).unwrap();
-        let mut osqp =
-            ltrmpc::mpc::OsqpLaw::new(prep.qp().clone(), ltrmpc::mpc::OsqpSettings::default())
-                .unwrap();
+        // OSQP itself (the split stage off), as the recorded interior-point law
+        let solver = ltrmpc::mpc::OsqpSettings {
+            split: false,
+            ..Default::default()
+        };
+        let mut osqp = ltrmpc::mpc::OsqpLaw::new(prep.qp().clone(), solver).unwrap();
         let mut orec = SequenceRecorder::new(
             prep.qp(),
             SolverDescription {
@@ -356,6 +359,7 @@ fn a_qp_stopped_early_falls_back_to_the_clipped_least_squares_input() {
             qp.clone(),
             OsqpSettings {
                 max_iter: 1,
+                split: false,
                 ..Default::default()
             },
         )

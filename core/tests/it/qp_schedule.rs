@@ -146,7 +146,12 @@ fn scheduled_osqp_law_agrees_with_the_rebuilt_one() {
     let qp = quadrotor_qp(n_h, 1e-3)
         .with_schedule(schedule.clone())
         .unwrap();
-    let mut osqp = OsqpLaw::new(qp, OsqpSettings::default()).unwrap();
+    // OSQP itself on the rebuilt data (the split stage has its own tests, split_qp.rs)
+    let solver = OsqpSettings {
+        split: false,
+        ..OsqpSettings::default()
+    };
+    let mut osqp = OsqpLaw::new(qp, solver).unwrap();
     let mut worst = 0f64;
     simulate(&mut osqp, 120, |k, rec, law| {
         let mut f = [0.0; 2];
