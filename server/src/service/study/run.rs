@@ -19,8 +19,10 @@ use tonic::Status;
 use super::delivery::{Delivery, DeliveryHandle, SlotHold};
 use super::StudyJob;
 
-/// Progress updates buffered for a slow client before further ones are dropped.
-const PROGRESS_BUFFER: usize = 16;
+/// Progress updates buffered for a slow client before further ones are dropped: room for a whole
+/// study's updates (about 100 at `PROGRESS_STEP`, plus the stage changes), so a study faster than
+/// its client's reads (a tracking study's QP steps take 20 µs by the split stage) loses none.
+const PROGRESS_BUFFER: usize = 256;
 
 /// Least time between two progress updates unless the fraction moved by [`PROGRESS_STEP`] or the
 /// stage changed.
