@@ -526,6 +526,11 @@ impl ConstrainedQp {
         Ok(Some((split, &self.scratch)))
     }
 
+    /// The per-input split of the Hessian, when it has one.
+    pub(crate) fn input_split(&self) -> Option<&InputSplit> {
+        self.split.as_deref()
+    }
+
     /// How many scheduled first moves came from the per-input split without a rebuild.
     pub fn split_steps(&self) -> u64 {
         self.split_steps

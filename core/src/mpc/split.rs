@@ -63,6 +63,10 @@ pub(crate) struct InputSplit {
     /// Whether every `V_i` is a whole basis (`N` modes; a short least-squares matrix has fewer,
     /// and the constrained split then declines).
     pub(super) complete: bool,
+    /// Per input, the entries of `w′` whose column of `W_i` is not structurally zero (an entry
+    /// that reaches only residual rows the input does not drive: the other axis's states and
+    /// references), ascending.
+    live: Vec<Vec<usize>>,
 }
 
 impl InputSplit {
@@ -137,6 +141,7 @@ impl InputSplit {
             v: Vec::with_capacity(dim * horizon),
             c: Vec::with_capacity(dim * horizon),
             complete: true,
+            live: Vec::with_capacity(m),
         };
         for i in 0..m {
             let mut a = Mat::zeros(rows, horizon);
@@ -147,6 +152,14 @@ impl InputSplit {
                         .copy_from(&blk);
                 }
             }
+            // the columns of B that touch only rows where A_i is zero: U's columns span A_i's
+            // range, so their W_i columns are zero exactly (set so, and skipped per step)
+            let seen: Vec<bool> = (0..rows)
+                .map(|r| a.row(r).iter().any(|v| *v != 0.0))
+                .collect();
+            let live: Vec<usize> = (0..stride)
+                .filter(|&c| (0..rows).any(|r| seen[r] && b[(r, c)] != 0.0))
+                .collect();
             let svd = nalgebra::SVD::try_new(a, true, true, f64::EPSILON, 10_000)?;
             let (u, vt) = (svd.u?, svd.v_t?);
             let sigma = svd.singular_values;
@@ -156,6 +169,12 @@ impl InputSplit {
             for (k, mut row) in w_i.row_iter_mut().enumerate() {
                 row *= 2.0 * sigma[k];
             }
+            for c in 0..stride {
+                if live.binary_search(&c).is_err() {
+                    w_i.column_mut(c).fill(0.0);
+                }
+            }
+            split.live.push(live);
             let lambda: Vec<f64> = sigma.iter().map(|s| 2.0 * s * s).collect();
             let lo = lambda.iter().copied().fold(f64::INFINITY, f64::min);
             let hi = lambda.iter().copied().fold(0.0, f64::max);
@@ -210,10 +229,11 @@ impl InputSplit {
         8 * (self.ridge.len() + self.lambda.len() + self.v0.len() + self.w.len())
             + 8 * (self.v.len() + self.c.len())
             + 16 * self.lambda_range.len()
+            + 8 * self.live.iter().map(Vec::len).sum::<usize>()
     }
 
     /// `t = W_i w′` of input `i` with `w′ = [x; D u_prev; r]` (sizes checked by the caller), as a
-    /// sum of columns (no reduction in the inner loop: it vectorises).
+    /// sum of the live columns (no reduction in the inner loop: it vectorises).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn projected_into(
         &self,
@@ -225,24 +245,57 @@ impl InputSplit {
         held: bool,
         t: &mut [f64],
     ) {
-        let (m, n) = (self.m, self.horizon);
-        let r_offset = self.nx + m + if held { self.nr } else { 0 };
+        let n = self.horizon;
         let cols = &self.w[i * n * self.stride..(i + 1) * n * self.stride];
         t.iter_mut().for_each(|v| *v = 0.0);
-        let mut add = |c: usize, v: f64| {
+        for &c in &self.live[i] {
+            let v = self.w_prime(c, d, x, u_prev, r, held);
             if v != 0.0 {
                 for (tk, wk) in t.iter_mut().zip(&cols[c * n..(c + 1) * n]) {
                     *tk += wk * v;
                 }
             }
-        };
-        x.iter().enumerate().for_each(|(c, v)| add(c, *v));
-        for (c, (dc, uc)) in d.iter().zip(u_prev).enumerate() {
-            add(self.nx + c, dc * uc);
         }
-        r.iter()
-            .enumerate()
-            .for_each(|(c, v)| add(r_offset + c, *v));
+    }
+
+    /// Entry `c` of `w′ = [x; D u_prev; r_preview; r_held]` (the preview's or the held
+    /// reference's entries are 0 for the other kind).
+    #[inline]
+    pub(super) fn w_prime(
+        &self,
+        c: usize,
+        d: &[f64],
+        x: &[f64],
+        u_prev: &[f64],
+        r: &[f64],
+        held: bool,
+    ) -> f64 {
+        let (nx, m, nr) = (self.nx, self.m, self.nr);
+        if c < nx {
+            x[c]
+        } else if c < nx + m {
+            d[c - nx] * u_prev[c - nx]
+        } else if c < nx + m + nr {
+            if held {
+                0.0
+            } else {
+                r[c - nx - m]
+            }
+        } else if held {
+            r[c - nx - m - nr]
+        } else {
+            0.0
+        }
+    }
+
+    /// The live entries of `w′` for input `i` and the matching columns of `W_i` (column-major,
+    /// `N` each): what a per-input map built from `W_i` needs.
+    pub(super) fn live_columns(&self, i: usize) -> (&[usize], &[f64]) {
+        let n = self.horizon;
+        (
+            &self.live[i],
+            &self.w[i * n * self.stride..(i + 1) * n * self.stride],
+        )
     }
 
     /// Sizes of `x`, a preview and a held reference.

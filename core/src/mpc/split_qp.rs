@@ -70,11 +70,64 @@ pub(crate) struct SplitQpWork {
     sides: Vec<i8>,
     lo: Vec<f64>,
     hi: Vec<f64>,
+    /// `1 / chol[a][a]`.
+    inv_diag: Vec<f64>,
+    /// Whether `g0[j]` is computed this solve (a hot start computes the rows it needs).
+    g0_ok: Vec<bool>,
+    /// Per input, the data of a fixed gain factor ([`Frozen`]; only without a schedule).
+    frozen: Vec<Option<Frozen>>,
+    /// Whether [`Frozen`] data are built (the QP has no schedule: `d = 1` at every step).
+    fixed: bool,
+    /// The last certified step's `x`, `u(k−1)`, `r`, `d` (its linear term on request).
+    last: (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>),
+}
+
+/// What a fixed gain factor `d_i` lets a step skip: the whole Gram matrix of the rows and the map
+/// from `w′` to the unconstrained row values, so no `N × N` product remains in the step.
+#[derive(Clone, Debug)]
+struct Frozen {
+    /// The gain factor these are for.
+    d: f64,
+    /// `C h⁻¹ Cᵀ`, `N × N` row-major.
+    p: Vec<f64>,
+    /// `−d C h⁻¹ W_c` for each live column `c` of `W_i` (`N` each): `g0 = Σ_c w′_c (·)`.
+    g0map: Vec<f64>,
+}
+
+impl Frozen {
+    /// The data of input `i` at gain factor `d` (`O(N³ + N²·live)`, once).
+    fn new(split: &InputSplit, i: usize, d: f64) -> Self {
+        let n = split.horizon();
+        let c = &split.c[i * n * n..(i + 1) * n * n];
+        let (ridge, lambda) = split.block(i);
+        let inv_h: Vec<f64> = lambda.iter().map(|l| 1.0 / (d * d * l + ridge)).collect();
+        let mut p = vec![0.0; n * n];
+        for j in 0..n {
+            for l in 0..=j {
+                let v = weighted_dot(&c[j * n..(j + 1) * n], &c[l * n..(l + 1) * n], &inv_h);
+                p[j * n + l] = v;
+                p[l * n + j] = v;
+            }
+        }
+        let (live, w) = split.live_columns(i);
+        let mut g0map = vec![0.0; live.len() * n];
+        let mut y = vec![0.0; n];
+        for (k, &col) in live.iter().enumerate() {
+            for ((yk, wk), ih) in y.iter_mut().zip(&w[col * n..(col + 1) * n]).zip(&inv_h) {
+                *yk = -d * wk * ih;
+            }
+            for j in 0..n {
+                g0map[k * n + j] = dot(&c[j * n..(j + 1) * n], &y);
+            }
+        }
+        Self { d, p, g0map }
+    }
 }
 
 impl SplitQpWork {
-    /// Buffers for `split`'s sizes, no active rows remembered.
-    pub(crate) fn new(split: &InputSplit) -> Self {
+    /// Buffers for `split`'s sizes, no active rows remembered; `fixed`: the QP has no schedule
+    /// (every step at `d = 1`), so the per-input [`Frozen`] data pay off.
+    pub(crate) fn new(split: &InputSplit, fixed: bool) -> Self {
         let (n, m) = (split.horizon(), split.ninputs());
         Self {
             n,
@@ -101,6 +154,36 @@ impl SplitQpWork {
             sides: vec![0; n * m],
             lo: vec![0.0; n],
             hi: vec![0.0; n],
+            inv_diag: vec![0.0; n],
+            g0_ok: vec![false; n],
+            frozen: vec![None; m],
+            fixed,
+            last: (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
+        }
+    }
+
+    /// The linear term `q(D)` (time-major, `N·m`) of the last certified step, which the step
+    /// itself does not form (it is for the record): `q_i = d_i V_i W_i w′`.
+    pub(crate) fn linear_term_into(&self, split: &InputSplit, q: &mut [f64]) {
+        let (n, m) = (self.n, self.m);
+        let (x, u_prev, r, d) = &self.last;
+        if q.len() != n * m || d.len() != m {
+            return;
+        }
+        let held = r.len() != split.sizes().1;
+        let mut t = vec![0.0; n];
+        for i in 0..m {
+            split.projected_into(i, d, x, u_prev, r, held, &mut t);
+            let v = &split.v[i * n * n..(i + 1) * n * n];
+            for j in 0..n {
+                q[j * m + i] = 0.0;
+            }
+            for (k, tk) in t.iter().enumerate() {
+                let tk = d[i] * tk;
+                for (j, vjk) in v[k * n..(k + 1) * n].iter().enumerate() {
+                    q[j * m + i] += vjk * tk;
+                }
+            }
         }
     }
 
@@ -111,9 +194,10 @@ impl SplitQpWork {
 
     /// Solve the scheduled box QP of one step for the gain factors `d` (see the module
     /// documentation). `lower`/`upper`: the absolute limits of `u(0..N−1)` (time-major, `N·m`).
-    /// On success writes the linear term `q(D)`, the decision `ΔU`, the inputs `u(0..N−1)` and the
-    /// signed row multipliers (`> 0` upper, `< 0` lower), all time-major; `None` (nothing
-    /// certified, the remembered rows forgotten) otherwise.
+    /// On success writes the decision `ΔU`, the inputs `u(0..N−1)` and the signed row multipliers
+    /// (`> 0` upper, `< 0` lower), all time-major (the linear term on request:
+    /// [`linear_term_into`](Self::linear_term_into)); `None` (nothing certified, the remembered
+    /// rows forgotten) otherwise.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn solve(
         &mut self,
@@ -122,10 +206,10 @@ impl SplitQpWork {
         state: (&[f64], &[f64], &[f64]),
         lower: &[f64],
         upper: &[f64],
-        out: (&mut [f64], &mut [f64], &mut [f64], &mut [f64]),
+        out: (&mut [f64], &mut [f64], &mut [f64]),
     ) -> Option<SplitAnswer> {
         let (x, u_prev, r) = state;
-        let (q, decision, inputs, lambda) = out;
+        let (decision, inputs, lambda) = out;
         let (n, m) = (self.n, self.m);
         let (nx, nr, nh) = split.sizes();
         let held = r.len() != nr;
@@ -135,7 +219,7 @@ impl SplitQpWork {
             && x.len() == nx
             && u_prev.len() == m
             && r.len() == if held { nh } else { nr }
-            && [lower.len(), upper.len(), q.len(), decision.len()]
+            && [lower.len(), upper.len(), decision.len()]
                 .iter()
                 .chain(&[inputs.len(), lambda.len()])
                 .all(|&l| l == n * m);
@@ -158,39 +242,47 @@ impl SplitQpWork {
                     return None;
                 }
             }
-            self.write_input(split, i, d[i], u_prev[i], (q, decision, inputs, lambda));
+            self.write_input(i, u_prev[i], (decision, inputs, lambda));
+        }
+        let (lx, lu, lr, ld) = &mut self.last;
+        for (dst, src) in [(lx, x), (lu, u_prev), (lr, r), (ld, d)] {
+            dst.clear();
+            dst.extend_from_slice(src);
         }
         Some(answer)
     }
 
-    /// The QP of input `i` into `y`, `set`, `lam`, `g`; `(iterations, unconstrained)`.
-    fn solve_input(
+    /// `y0` (unless frozen) and the unconstrained row values `g0` of input `i`: all of them
+    /// (`all`), or none yet (a hot start computes the rows it needs, [`ensure_g0`]).
+    #[allow(clippy::too_many_arguments)]
+    fn unconstrained_rows(
         &mut self,
         split: &InputSplit,
         i: usize,
         d: &[f64],
         state: (&[f64], &[f64], &[f64], bool),
-        lower: &[f64],
-        upper: &[f64],
-    ) -> Option<(u32, bool)> {
+        all: bool,
+    ) {
         let (x, u_prev, r, held) = state;
-        let (n, m) = (self.n, self.m);
+        let n = self.n;
         let c = &split.c[i * n * n..(i + 1) * n * n];
+        if let Some(fz) = &self.frozen[i] {
+            self.g0.iter_mut().for_each(|v| *v = 0.0);
+            let (live, _) = split.live_columns(i);
+            for (k, &col) in live.iter().enumerate() {
+                let v = split.w_prime(col, d, x, u_prev, r, held);
+                if v != 0.0 {
+                    for (g, a) in self.g0.iter_mut().zip(&fz.g0map[k * n..(k + 1) * n]) {
+                        *g += a * v;
+                    }
+                }
+            }
+            self.g0_ok.iter_mut().for_each(|b| *b = true);
+            return;
+        }
         split.projected_into(i, d, x, u_prev, r, held, &mut self.t);
         let (ridge, lambda) = split.block(i);
         let di = d[i];
-        self.input = i;
-        let (st, last) = self.stamp[i];
-        if last.to_bits() != di.to_bits() {
-            // a new h: the kept pairs are stale (stamp 0 is never current)
-            let next = st.wrapping_add(1).max(1);
-            if next < st {
-                self.pair_stamp[i * n * n..(i + 1) * n * n]
-                    .iter_mut()
-                    .for_each(|s| *s = 0);
-            }
-            self.stamp[i] = (next, di);
-        }
         for ((((h, ih), y0), t), l) in self
             .h
             .iter_mut()
@@ -204,24 +296,66 @@ impl SplitQpWork {
             *y0 = -di * t * *ih;
         }
         for j in 0..n {
+            self.g0_ok[j] = all;
+            if all {
+                self.g0[j] = dot(&c[j * n..(j + 1) * n], &self.y0);
+            }
+        }
+    }
+
+    /// `g0[j]` computed if it is not yet.
+    fn ensure_g0(&mut self, c: &[f64], j: usize) {
+        if !self.g0_ok[j] {
+            let n = self.n;
+            self.g0[j] = dot(&c[j * n..(j + 1) * n], &self.y0);
+            self.g0_ok[j] = true;
+        }
+    }
+
+    /// The QP of input `i` into `g`, `set`, `lam` (and `y` unless frozen);
+    /// `(iterations, unconstrained)`.
+    fn solve_input(
+        &mut self,
+        split: &InputSplit,
+        i: usize,
+        d: &[f64],
+        state: (&[f64], &[f64], &[f64], bool),
+        lower: &[f64],
+        upper: &[f64],
+    ) -> Option<(u32, bool)> {
+        let u_prev = state.1;
+        let (n, m) = (self.n, self.m);
+        let c = &split.c[i * n * n..(i + 1) * n * n];
+        let di = d[i];
+        self.input = i;
+        if self.fixed
+            && self.frozen[i]
+                .as_ref()
+                .is_none_or(|f| f.d.to_bits() != di.to_bits())
+        {
+            self.frozen[i] = Some(Frozen::new(split, i, di));
+        }
+        if !self.fixed {
+            self.frozen[i] = None;
+        }
+        let (st, last) = self.stamp[i];
+        if last.to_bits() != di.to_bits() {
+            // a new h: the kept pairs are stale (stamp 0 is never current)
+            let next = st.wrapping_add(1).max(1);
+            if next < st {
+                self.pair_stamp[i * n * n..(i + 1) * n * n]
+                    .iter_mut()
+                    .for_each(|s| *s = 0);
+            }
+            self.stamp[i] = (next, di);
+        }
+        for j in 0..n {
             self.lo[j] = lower[j * m + i] - u_prev[i];
             self.hi[j] = upper[j * m + i] - u_prev[i];
-            self.g0[j] = dot(&c[j * n..(j + 1) * n], &self.y0);
-        }
-        if !self.y0.iter().chain(&self.g0).all(|v| v.is_finite()) {
-            return None;
         }
         self.set.clear();
         self.lam.clear();
         self.member.iter_mut().for_each(|b| *b = false);
-        if most_violated(&self.g0, &self.lo, &self.hi, &self.member).is_none() {
-            self.y.copy_from_slice(&self.y0);
-            self.g.copy_from_slice(&self.g0);
-            self.sides[i * n..(i + 1) * n]
-                .iter_mut()
-                .for_each(|s| *s = 0);
-            return Some((0, true));
-        }
         // hot start: row j takes row j+1's side of the last answer (the last row repeats)
         for j in 0..n {
             let side = self.sides[i * n + (j + 1).min(n - 1)];
@@ -230,6 +364,25 @@ impl SplitQpWork {
                 self.set.push((j, side));
                 self.lam.push(0.0);
                 self.member[j] = true;
+            }
+        }
+        let cold = self.set.is_empty();
+        self.unconstrained_rows(split, i, d, state, cold);
+        if cold {
+            if !self.g0.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            if most_violated(&self.g0, &self.lo, &self.hi, &self.member).is_none() {
+                self.y.copy_from_slice(&self.y0);
+                self.g.copy_from_slice(&self.g0);
+                self.sides[i * n..(i + 1) * n]
+                    .iter_mut()
+                    .for_each(|s| *s = 0);
+                return Some((0, true));
+            }
+        } else {
+            for a in 0..self.set.len() {
+                self.ensure_g0(c, self.set[a].0);
             }
         }
         // working-set changes (reported), and passes of the loop (bounded)
@@ -266,6 +419,9 @@ impl SplitQpWork {
             let k = self.set.len();
             self.lam.copy_from_slice(&self.lam_star[..k]);
             self.primal(c);
+            if !self.g.iter().all(|v| v.is_finite()) {
+                return None;
+            }
             match most_violated(&self.g, &self.lo, &self.hi, &self.member) {
                 None => break,
                 Some((j, side)) => {
@@ -291,19 +447,29 @@ impl SplitQpWork {
                         }
                     }
                     for a in first..self.set.len() {
+                        self.ensure_g0(c, self.set[a].0);
                         self.gram_row(c, a);
                     }
                     self.factor_from(first)?;
                 }
             }
         }
-        self.certified().then_some((iterations, false))
+        let free = self.set.is_empty();
+        self.certified().then_some((iterations, free))
     }
 
     /// Row `a` of the Gram matrix, `s_a s_b c_aᵀ h⁻¹ c_b` for `b ≤ a`, into the working-set
     /// copy `gm` (from the kept pairs where they are current).
     fn gram_row(&mut self, c: &[f64], a: usize) {
         let n = self.n;
+        if let Some(fz) = &self.frozen[self.input] {
+            let (ja, sa) = self.set[a];
+            for b in 0..=a {
+                let (jb, sb) = self.set[b];
+                self.gm[a * n + b] = f64::from(sa) * f64::from(sb) * fz.p[ja * n + jb];
+            }
+            return;
+        }
         let base = self.input * n * n;
         let current = self.stamp[self.input].0;
         let (ja, sa) = self.set[a];
@@ -351,6 +517,7 @@ impl SplitQpWork {
             }
             let (c, s) = (r / d, x[j] / d);
             self.chol[j * n + j] = r;
+            self.inv_diag[j] = 1.0 / r;
             for (i, xi) in x.iter_mut().enumerate().take(k - 1).skip(j + 1) {
                 let l = (self.chol[i * n + j] + s * *xi) / c;
                 *xi = c * *xi - s * l;
@@ -368,7 +535,7 @@ impl SplitQpWork {
             let mut sum = 0.0;
             for b in 0..a {
                 let (ra, rb) = (&self.chol[a * n..a * n + b], &self.chol[b * n..b * n + b]);
-                let v = (self.gm[a * n + b] - dot(ra, rb)) / self.chol[b * n + b];
+                let v = (self.gm[a * n + b] - dot(ra, rb)) * self.inv_diag[b];
                 self.chol[a * n + b] = v;
                 sum += v * v;
             }
@@ -376,7 +543,9 @@ impl SplitQpWork {
             if pivot.partial_cmp(&(PIVOT_TOL * diag)) != Some(std::cmp::Ordering::Greater) {
                 return None;
             }
-            self.chol[a * n + a] = pivot.sqrt();
+            let root = pivot.sqrt();
+            self.chol[a * n + a] = root;
+            self.inv_diag[a] = 1.0 / root;
         }
         Some(())
     }
@@ -394,20 +563,33 @@ impl SplitQpWork {
             for e in 0..a {
                 v -= self.chol[a * n + e] * self.lam_star[e];
             }
-            self.lam_star[a] = v / self.chol[a * n + a];
+            self.lam_star[a] = v * self.inv_diag[a];
         }
         for a in (0..k).rev() {
             let mut v = self.lam_star[a];
             for e in a + 1..k {
                 v -= self.chol[e * n + a] * self.lam_star[e];
             }
-            self.lam_star[a] = v / self.chol[a * n + a];
+            self.lam_star[a] = v * self.inv_diag[a];
         }
     }
 
-    /// `y = y0 − h⁻¹ C_Wᵀ s lam` and `g = C y`.
+    /// `y = y0 − h⁻¹ C_Wᵀ s lam` and `g = C y`; frozen: `g = g0 − C h⁻¹ C_Wᵀ s lam` from the
+    /// whole Gram matrix (`y` not formed).
     fn primal(&mut self, c: &[f64]) {
         let n = self.n;
+        if let Some(fz) = &self.frozen[self.input] {
+            self.g.copy_from_slice(&self.g0);
+            for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
+                let coef = f64::from(s) * l;
+                if coef != 0.0 {
+                    for (gk, pk) in self.g.iter_mut().zip(&fz.p[j * n..(j + 1) * n]) {
+                        *gk -= coef * pk;
+                    }
+                }
+            }
+            return;
+        }
         self.y.copy_from_slice(&self.y0);
         self.w.iter_mut().for_each(|v| *v = 0.0);
         for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
@@ -437,31 +619,18 @@ impl SplitQpWork {
         met && tight && self.lam.iter().all(|l| l.is_finite() && *l >= 0.0)
     }
 
-    /// Input `i`'s answer into the time-major outputs, and its sides for the next hot start.
-    fn write_input(
-        &mut self,
-        split: &InputSplit,
-        i: usize,
-        di: f64,
-        u_prev: f64,
-        out: (&mut [f64], &mut [f64], &mut [f64], &mut [f64]),
-    ) {
-        let (q, decision, inputs, lambda) = out;
+    /// Input `i`'s answer into the time-major outputs (`ΔU_i` as the differences of the rows
+    /// `u_i(j) − u_i(k−1)`: `C = L V`), and its sides for the next hot start.
+    fn write_input(&mut self, i: usize, u_prev: f64, out: (&mut [f64], &mut [f64], &mut [f64])) {
+        let (decision, inputs, lambda) = out;
         let (n, m) = (self.n, self.m);
-        let v = &split.v[i * n * n..(i + 1) * n * n];
+        let mut before = 0.0;
         for j in 0..n {
-            q[j * m + i] = 0.0;
-            decision[j * m + i] = 0.0;
+            let g = self.g[j];
+            decision[j * m + i] = g - before;
+            before = g;
             lambda[j * m + i] = 0.0;
-            inputs[j * m + i] = u_prev + self.g[j];
-        }
-        // q_i = d V t and ΔU_i = V y, by columns of V
-        for k in 0..n {
-            let (tk, yk) = (di * self.t[k], self.y[k]);
-            for (j, vjk) in v[k * n..(k + 1) * n].iter().enumerate() {
-                q[j * m + i] += vjk * tk;
-                decision[j * m + i] += vjk * yk;
-            }
+            inputs[j * m + i] = u_prev + g;
         }
         let sides = &mut self.sides[i * n..(i + 1) * n];
         sides.iter_mut().for_each(|s| *s = 0);

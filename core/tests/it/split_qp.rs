@@ -99,15 +99,21 @@ impl Lcg {
 /// 400 random steps (states, u(k−1) within and beyond the table, previews and held references,
 /// per-step input limits) through the DAQP law with and without the split: the same inputs, and
 /// every split answer a KKT point of the step's own QP; the unconstrained law's split first
-/// move equals the rebuilt problem's unconstrained optimum where that is feasible.
-fn random_steps(n_h: usize) {
+/// move equals the rebuilt problem's unconstrained optimum where that is feasible. `scheduled`
+/// false: the nominal `B` (a fixed `H`, the split's frozen route: whole Gram matrix, no `N × N`
+/// product per step).
+fn random_steps(n_h: usize, scheduled: bool) {
     use crate::qp_schedule::quadrotor_schedule;
     use crate::qp_support::quadrotor_qp;
     use ltrmpc::mpc::{InputBounds, LimitsOverride, UnconstrainedLaw};
 
-    let qp = quadrotor_qp(n_h, 1e-3)
-        .with_schedule(quadrotor_schedule())
-        .unwrap();
+    let qp = if scheduled {
+        quadrotor_qp(n_h, 1e-3)
+            .with_schedule(quadrotor_schedule())
+            .unwrap()
+    } else {
+        quadrotor_qp(n_h, 1e-3)
+    };
     let mut unc = UnconstrainedLaw::new(qp.clone(), true);
     let (mut w, mut worst_unc) = ([0.0; 2], 0f64);
     let mut split = DaqpLaw::new(qp.clone(), DaqpSettings::default()).unwrap();
@@ -173,7 +179,7 @@ fn random_steps(n_h: usize) {
         }
     }
     println!(
-        "N = {n_h}, 400 random steps: {constrained} with limits active, {by_split} of them by the \
+        "N = {n_h}, scheduled {scheduled}, 400 random steps: {constrained} with limits active, {by_split} of them by the \
          split; |Δu| vs the rebuild route ≤ {worst:.1e}, KKT ≤ {worst_kkt:.1e}; unconstrained \
          split ≤ {worst_unc:.1e} ({} split first moves)",
         unc.qp().split_steps()
@@ -191,10 +197,16 @@ fn random_steps(n_h: usize) {
 
 #[test]
 fn split_agrees_with_the_rebuild_route_on_random_steps() {
-    random_steps(30);
+    random_steps(30, true);
 }
 
 #[test]
 fn split_agrees_with_the_rebuild_route_at_a_long_horizon() {
-    random_steps(120);
+    random_steps(120, true);
+}
+
+#[test]
+fn frozen_split_agrees_with_daqp_on_random_steps() {
+    random_steps(30, false);
+    random_steps(120, false);
 }

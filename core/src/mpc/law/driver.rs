@@ -175,6 +175,8 @@ pub(crate) struct QpDriver {
     /// Solve a scheduled box QP by input without a rebuild when the Hessian splits (§9.2).
     pub split: bool,
     split_work: Option<SplitQpWork>,
+    /// The linear term of a split answer, formed when the record asks for it.
+    split_q: std::cell::OnceCell<Vec<f64>>,
 }
 
 impl QpDriver {
@@ -219,12 +221,26 @@ impl QpDriver {
             gv: vec![0.0; nv],
             split: true,
             split_work: None,
+            split_q: std::cell::OnceCell::new(),
         })
     }
 
     /// Whether the solver was called in the last step.
     pub fn solver_called(&self) -> bool {
         self.solver_called
+    }
+
+    /// The linear term `q` of the last step's condensed QP (a split answer forms it here, on
+    /// request: the step itself does not need it).
+    pub fn linear_term(&self) -> &[f64] {
+        match (&self.split_work, self.qp.input_split()) {
+            (Some(work), Some(split)) if self.split_answer => self.split_q.get_or_init(|| {
+                let mut q = vec![0.0; self.q.len()];
+                work.linear_term_into(split, &mut q);
+                q
+            }),
+            _ => &self.q,
+        }
     }
 
     /// The record of the last step.
@@ -234,7 +250,7 @@ impl QpDriver {
         }
         let called = self.solver_called;
         Some(LastSolve {
-            linear_term: &self.q,
+            linear_term: self.linear_term(),
             decision: &self.decision,
             multipliers: &self.lambda,
             solver_called: called,
@@ -304,6 +320,7 @@ impl QpDriver {
     ) -> Result<StepInfo, LawError> {
         let start = Instant::now();
         self.qp.check_step(x, u_prev, reference, u_out)?;
+        self.split_q.take();
         if self.split && self.general.is_none() {
             if let Some(info) = self.split_step(backend, start, (x, u_prev, reference), u_out)? {
                 return Ok(info);
@@ -409,7 +426,6 @@ impl QpDriver {
             .solver_bounds_into(QpVariables::Inputs, u_prev, &mut self.lo, &mut self.hi);
         let Self {
             qp,
-            q,
             lo,
             hi,
             decision,
@@ -418,11 +434,12 @@ impl QpDriver {
             split_work,
             ..
         } = self;
+        let fixed = qp.schedule().is_none();
         let Some((split, d)) = qp.split_step(u_prev)? else {
             return Ok(None);
         };
-        let work = split_work.get_or_insert_with(|| SplitQpWork::new(split));
-        let Some(answer) = work.solve(split, d, args, lo, hi, (q, decision, inputs, lambda)) else {
+        let work = split_work.get_or_insert_with(|| SplitQpWork::new(split, fixed));
+        let Some(answer) = work.solve(split, d, args, lo, hi, (decision, inputs, lambda)) else {
             return Ok(None);
         };
         self.stepped = true;

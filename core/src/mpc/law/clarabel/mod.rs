@@ -537,7 +537,7 @@ impl ClarabelLaw {
 
     /// The last linear term `q` of the condensed QP.
     pub fn linear_term(&self) -> &[f64] {
-        &self.driver.q
+        self.driver.linear_term()
     }
 
     /// Whether the last solver answer was replaced by its exact active-set polish.
