@@ -14,6 +14,8 @@
 //!   `lb_j − Φ_i x̂ ≤ Γ_i w ≤ ub_j − Φ_i x̂` (±∞ outside the window), a soft one a row per finite
 //!   side with its slack: `Γ_i w − ε⁺ ≤ ub_j − Φ_i x̂`, `Γ_i w + ε⁻ ≥ lb_j − Φ_i x̂`.
 
+use super::split::InputSplit;
+use super::split_qp::{InputRows, RowKind, RowMeta, SplitRows};
 use super::{ConstrainedQp, LawError, Limits, QpVariables, Side, ACTIVE_TOL};
 use crate::lti::Mat;
 
@@ -202,11 +204,18 @@ impl GeneralForm {
     /// `q_w`, the box, and the row limits for the state estimate `x` and `u(k−1)` under the
     /// step's limits.
     pub fn fill_step(&mut self, limits: &Limits, x: &[f64], u_prev: &[f64], q_w: &[f64]) {
-        let (nw, m) = (self.nw, self.m);
+        let nw = self.nw;
         self.c[..nw].copy_from_slice(q_w);
         for (s, (_, _, w)) in self.slacks.iter().enumerate() {
             self.c[nw + s] = *w;
         }
+        self.fill_limits(limits, x, u_prev);
+    }
+
+    /// The box and row limits of one step (as [`fill_step`](Self::fill_step), without the
+    /// linear term).
+    pub(crate) fn fill_limits(&mut self, limits: &Limits, x: &[f64], u_prev: &[f64]) {
+        let (nw, m) = (self.nw, self.m);
         for i in 0..nw {
             self.lo[i] = limits.input.lower()[i % m];
             self.hi[i] = limits.input.upper()[i % m];
@@ -367,6 +376,170 @@ impl GeneralForm {
 }
 
 impl GeneralForm {
+    /// The rows by input for the split QP (docs/method.md §9.3, `split_qp.rs`) in the
+    /// coordinates of `split`: `None` when an output row acts through more than one input or a
+    /// slack serves rows of two inputs, or a slack weight is not positive (the QP does not split).
+    pub(crate) fn split_rows(&self, split: &InputSplit) -> Option<SplitRows> {
+        let (m, n, nw) = (self.m, self.horizon, self.nw);
+        if split.ninputs() != m || split.horizon() != n || !split.complete {
+            return None;
+        }
+        let nv = self.nvars();
+        let base = nv + self.rate_rows();
+        let p_out = self.zfree.len().checked_div(n).unwrap_or(0);
+        // the input each output row acts through (rows no input reaches: their slack's, or 0)
+        let mut slack_owner: Vec<Option<usize>> = vec![None; self.slacks.len()];
+        let mut owner = Vec::with_capacity(self.out_rows.len());
+        for row in &self.out_rows {
+            let src = (row.step - 1) * p_out + row.output;
+            let mut by: Option<usize> = None;
+            for col in 0..nw {
+                if self.gamma_nominal[(src, col)] != 0.0 {
+                    let i = col % m;
+                    if by.is_some_and(|b| b != i) {
+                        return None;
+                    }
+                    by = Some(i);
+                }
+            }
+            owner.push(by);
+        }
+        for (r, row) in self.out_rows.iter().enumerate() {
+            if let OutKind::Soft(_, s) = row.kind {
+                if let Some(i) = owner[r] {
+                    if slack_owner[s].is_some_and(|o| o != i) {
+                        return None;
+                    }
+                    slack_owner[s] = Some(i);
+                }
+            }
+        }
+        let owner: Vec<usize> = self
+            .out_rows
+            .iter()
+            .zip(&owner)
+            .map(|(row, o)| match (o, row.kind) {
+                (Some(i), _) => *i,
+                (None, OutKind::Soft(_, s)) => slack_owner[s].unwrap_or(0),
+                (None, OutKind::Hard) => 0,
+            })
+            .collect();
+        let slack_owner: Vec<usize> = slack_owner.iter().map(|o| o.unwrap_or(0)).collect();
+        if self
+            .slacks
+            .iter()
+            .any(|(_, _, w)| w.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater))
+        {
+            return None;
+        }
+        let per_step = self.out_rows.len().checked_div(n).unwrap_or(0);
+        let mut inputs = Vec::with_capacity(m);
+        for i in 0..m {
+            let c = &split.c[i * n * n..(i + 1) * n * n];
+            let v = &split.v[i * n * n..(i + 1) * n * n];
+            let slacks: Vec<usize> = (0..self.slacks.len())
+                .filter(|&s| slack_owner[s] == i)
+                .collect();
+            let ns = slacks.len();
+            let mut ir = InputRows {
+                y: Vec::new(),
+                e: Vec::new(),
+                inv_weight: slacks.iter().map(|&s| 1.0 / self.slacks[s].2).collect(),
+                slacks: slacks.clone(),
+                meta: Vec::new(),
+            };
+            let push = |ir: &mut InputRows, y: &[f64], e: &[f64], meta: RowMeta| {
+                ir.y.extend_from_slice(y);
+                ir.e.extend_from_slice(e);
+                ir.meta.push(meta);
+            };
+            let zeros = vec![0.0; ns];
+            for j in 0..n {
+                let meta = RowMeta {
+                    kind: RowKind::Input,
+                    index: j * m + i,
+                    shift: (j + 1).min(n - 1),
+                };
+                push(&mut ir, &c[j * n..(j + 1) * n], &zeros, meta);
+            }
+            if self.rate {
+                let mut row = vec![0.0; n];
+                for j in 0..n {
+                    for (k, rk) in row.iter_mut().enumerate() {
+                        *rk = v[k * n + j];
+                    }
+                    let meta = RowMeta {
+                        kind: if j == 0 {
+                            RowKind::RateFirst
+                        } else {
+                            RowKind::Rate
+                        },
+                        index: nv + j * m + i,
+                        shift: n + (j + 1).min(n - 1),
+                    };
+                    push(&mut ir, &row, &zeros, meta);
+                }
+            }
+            // output rows: local indices first (for the shift), then the rows
+            let mine: Vec<usize> = (0..self.out_rows.len())
+                .filter(|&r| owner[r] == i)
+                .collect();
+            let first = ir.meta.len();
+            let local = |r: usize| mine.binary_search(&r).ok().map(|k| first + k);
+            let mut yrow = vec![0.0; n];
+            let mut erow = vec![0.0; ns];
+            for &r in &mine {
+                let row = self.out_rows[r];
+                let src = (row.step - 1) * p_out + row.output;
+                yrow.iter_mut().for_each(|y| *y = 0.0);
+                let mut sum = 0.0;
+                for t in 0..n {
+                    let gam = self.gamma_nominal[(src, t * m + i)];
+                    if gam != 0.0 {
+                        sum += gam;
+                        for (yk, ck) in yrow.iter_mut().zip(&c[t * n..(t + 1) * n]) {
+                            *yk += gam * ck;
+                        }
+                    }
+                }
+                erow.iter_mut().for_each(|e| *e = 0.0);
+                if let OutKind::Soft(side, s) = row.kind {
+                    let k = slacks.iter().position(|&x| x == s)?;
+                    erow[k] = if side == Side::Upper { -1.0 } else { 1.0 };
+                }
+                let later = if r + per_step < self.out_rows.len() {
+                    r + per_step
+                } else {
+                    r
+                };
+                let own = local(r)?;
+                let meta = RowMeta {
+                    kind: RowKind::Output(sum),
+                    index: base + r,
+                    shift: local(later).unwrap_or(own),
+                };
+                push(&mut ir, &yrow, &erow, meta);
+            }
+            for (k, &s) in slacks.iter().enumerate() {
+                erow.iter_mut().for_each(|e| *e = 0.0);
+                erow[k] = 1.0;
+                let own = ir.meta.len();
+                let meta = RowMeta {
+                    kind: RowKind::Slack,
+                    index: nw + s,
+                    shift: own,
+                };
+                yrow.iter_mut().for_each(|y| *y = 0.0);
+                push(&mut ir, &yrow, &erow, meta);
+            }
+            if !ir.y.iter().chain(&ir.e).all(|x| x.is_finite()) {
+                return None;
+            }
+            inputs.push(ir);
+        }
+        Some(SplitRows { inputs, nw, nv })
+    }
+
     /// The relative KKT residual of `(v, λ)` (λ signed over `[box; general]` rows): the largest of
     /// stationarity `‖P v + c + [I; G]ᵀ λ‖∞ / max(1, ‖P v‖∞, ‖c‖∞)`, primal violation over
     /// `max(1, |limit|)`, and complementarity `|λ_i|·(distance to the limit λ_i acts on)` over

@@ -8,6 +8,12 @@
 //! Nothing of size `N·m` is factorised. An answer is returned only when it is certified (every
 //! limit met to [`CERTIFY_TOL`], the active ones tight to it, every multiplier `≥ 0`); otherwise
 //! `None`, and the law takes its ordinary route.
+//!
+//! With rate and output limits (docs/method.md §9.3) the same method takes more rows per input:
+//! the rate rows `Δu_i(j)` (rows of `V_i`), the output rows of the outputs that input `i` alone
+//! drives (`d_i Γ_i C_i`, with their slacks as extra variables of Hessian `w_s`) and the slacks'
+//! `ε ≥ 0` ([`SplitRows`], built by the general form when every output row and every slack
+//! belongs to one input).
 
 use super::split::{InputSplit, QP_MAX_KAPPA_EPS};
 
@@ -21,6 +27,8 @@ const ADD_FRACTION: f64 = 0.5;
 const CERTIFY_TOL: f64 = 1e-9;
 /// Relative pivot below which the Gram matrix is taken as singular.
 const PIVOT_TOL: f64 = 1e-13;
+/// Most kept Gram pairs (`m·rows²`, 12 bytes each: 3 MiB); a larger problem computes them.
+const MAX_PAIRS: usize = 1 << 18;
 
 /// What a certified split answer was.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -31,19 +39,136 @@ pub(crate) struct SplitAnswer {
     pub unconstrained: bool,
 }
 
+/// What one row of an input's split QP is, for its constant and its limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum RowKind {
+    /// `u_i(j)`: `c_jᵀ y` plus the constant `u_i(k−1)`.
+    Input,
+    /// The first rate row `u_i(0)` (the general form moved `u_i(k−1)` into its limits):
+    /// `(V_i y)_0` plus `u_i(k−1)`.
+    RateFirst,
+    /// `u_i(j) − u_i(j−1) = (V_i y)_j`.
+    Rate,
+    /// An output row `Γ_r w` (plus its slack): `d_i (Γ_r C_i) y` plus `d_i u_i(k−1) Σ_t Γ_{r,t}`
+    /// (the sum kept here).
+    Output(f64),
+    /// A slack's `ε ≥ 0`.
+    Slack,
+}
+
+/// One row of an input's split QP.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct RowMeta {
+    pub kind: RowKind,
+    /// Its index among the general form's rows `[box (n_v); general (n_g)]`: its limits and
+    /// its multiplier there.
+    pub index: usize,
+    /// The row of this input whose side in the last answer this row takes in the hot start
+    /// (one step later; the last step repeats, a slack keeps its own).
+    pub shift: usize,
+}
+
+/// One input's rows when there are rate or output limits: the box rows first (`C_i`), then
+/// the rate, output and slack rows; the variables `[y (N); ε (the input's slacks)]`.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct InputRows {
+    /// `y`-part of each row, `rows × N` row-major.
+    pub y: Vec<f64>,
+    /// `ε`-part of each row, `rows × s` row-major.
+    pub e: Vec<f64>,
+    /// The general form's index of each slack of this input (`ε_k` is variable `n_w + k`).
+    pub slacks: Vec<usize>,
+    /// `1 / w_s` of each slack (its Hessian entry is `w_s`, its linear term `w_s`).
+    pub inv_weight: Vec<f64>,
+    pub meta: Vec<RowMeta>,
+}
+
+/// The rows of a general-form QP that splits by input (see the module documentation).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct SplitRows {
+    pub inputs: Vec<InputRows>,
+    /// `n_w = N·m`, the input-sequence variables of the general form.
+    pub nw: usize,
+    /// `n_v`, all its variables (the box rows' count).
+    pub nv: usize,
+}
+
+impl SplitRows {
+    /// Most rows and most slacks of any input.
+    fn sizes(&self) -> (usize, usize) {
+        self.inputs.iter().fold((0, 0), |(r, s), i| {
+            (r.max(i.meta.len()), s.max(i.slacks.len()))
+        })
+    }
+}
+
+/// The row limits of one step in the general form's order (`[box; general]`).
+pub(crate) struct GeneralLimits<'a> {
+    pub lo: &'a [f64],
+    pub hi: &'a [f64],
+    pub glo: &'a [f64],
+    pub ghi: &'a [f64],
+}
+
+/// The rows of one input as the solve sees them: box rows (`meta` empty, no slacks) or an
+/// [`InputRows`].
+#[derive(Clone, Copy)]
+struct Rows<'a> {
+    n: usize,
+    y: &'a [f64],
+    s: usize,
+    e: &'a [f64],
+    inv_weight: &'a [f64],
+    meta: &'a [RowMeta],
+    d: f64,
+}
+
+impl<'a> Rows<'a> {
+    fn len(&self) -> usize {
+        self.y.len() / self.n
+    }
+
+    fn ry(&self, j: usize) -> &'a [f64] {
+        &self.y[j * self.n..(j + 1) * self.n]
+    }
+
+    fn re(&self, j: usize) -> &'a [f64] {
+        &self.e[j * self.s..(j + 1) * self.s]
+    }
+
+    /// `d_i` for an output row (its `y`-part scales with the gain), else 1.
+    fn scale(&self, j: usize) -> f64 {
+        match self.meta.get(j) {
+            Some(RowMeta {
+                kind: RowKind::Output(_),
+                ..
+            }) => self.d,
+            _ => 1.0,
+        }
+    }
+}
+
 /// The buffers of the split QP and the final active rows of the last answer (for the hot start).
 #[derive(Clone, Debug)]
 pub(crate) struct SplitQpWork {
+    /// Horizon `N` (the `y` variables per input).
     n: usize,
     m: usize,
+    /// Most variables of an input (`N` + its slacks): the stride of `gm` and `chol`.
+    nz: usize,
+    /// Most rows of an input.
+    nr: usize,
     t: Vec<f64>,
     h: Vec<f64>,
     inv_h: Vec<f64>,
     y0: Vec<f64>,
     y: Vec<f64>,
+    eps0: Vec<f64>,
+    eps: Vec<f64>,
     g0: Vec<f64>,
     g: Vec<f64>,
     w: Vec<f64>,
+    we: Vec<f64>,
     /// Working set: (row, side `+1` upper / `−1` lower).
     set: Vec<(usize, i8)>,
     lam: Vec<f64>,
@@ -51,10 +176,11 @@ pub(crate) struct SplitQpWork {
     rhs: Vec<f64>,
     /// Whether row `j` is in the working set.
     member: Vec<bool>,
-    /// The working set's Gram matrix (lower triangle, row-major `N × N`), kept as members come
+    /// The working set's Gram matrix (lower triangle, stride `nz`, with room for a row and its
+    /// diagonal past a full set, a dependent one), kept as members come
     /// and go so that a removal refactorises without new dot products.
     gm: Vec<f64>,
-    /// `c_jᵀ h⁻¹ c_l` by row pair (lower triangle, per input `N × N`), valid while the input's
+    /// Gram entries by row pair (lower triangle, per input `nr × nr`), valid while the input's
     /// gain factor (so its `h`) stays the same: a saturated input keeps its factor, and the
     /// shifted working set then finds most of its Gram entries already computed.
     pairs: Vec<f64>,
@@ -62,19 +188,21 @@ pub(crate) struct SplitQpWork {
     pair_stamp: Vec<u32>,
     /// Per input: the stamp of its current `h`, and the gain factor it was taken for.
     stamp: Vec<(u32, f64)>,
+    /// Whether `pairs` is kept (at most [`MAX_PAIRS`] entries; else every pair is computed).
+    cache: bool,
     /// The input being solved.
     input: usize,
-    /// Lower-triangular Cholesky factor of the working set's Gram matrix, row-major `N × N`.
+    /// Lower-triangular Cholesky factor of the working set's Gram matrix (stride `nz`, as `gm`).
     chol: Vec<f64>,
-    /// Final sides of the last answer, input-major (`i·N + j`).
+    /// `1 / chol[a][a]`.
+    inv_diag: Vec<f64>,
+    /// Final sides of the last answer, input-major (`i·nr + j`).
     sides: Vec<i8>,
     lo: Vec<f64>,
     hi: Vec<f64>,
-    /// `1 / chol[a][a]`.
-    inv_diag: Vec<f64>,
     /// Whether `g0[j]` is computed this solve (a hot start computes the rows it needs).
     g0_ok: Vec<bool>,
-    /// Per input, the data of a fixed gain factor ([`Frozen`]; only without a schedule).
+    /// Per input, the data of a fixed gain factor ([`Frozen`]; box rows without a schedule).
     frozen: Vec<Option<Frozen>>,
     /// Whether [`Frozen`] data are built (the QP has no schedule: `d = 1` at every step).
     fixed: bool,
@@ -82,8 +210,8 @@ pub(crate) struct SplitQpWork {
     last: (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>),
 }
 
-/// What a fixed gain factor `d_i` lets a step skip: the whole Gram matrix of the rows and the map
-/// from `w′` to the unconstrained row values, so no `N × N` product remains in the step.
+/// What a fixed gain factor `d_i` lets a box step skip: the whole Gram matrix of the rows and
+/// the map from `w′` to the unconstrained row values, so no `N × N` product remains in the step.
 #[derive(Clone, Debug)]
 struct Frozen {
     /// The gain factor these are for.
@@ -125,39 +253,53 @@ impl Frozen {
 }
 
 impl SplitQpWork {
-    /// Buffers for `split`'s sizes, no active rows remembered; `fixed`: the QP has no schedule
-    /// (every step at `d = 1`), so the per-input [`Frozen`] data pay off.
-    pub(crate) fn new(split: &InputSplit, fixed: bool) -> Self {
+    /// Buffers for `split`'s sizes (and `rows`' when there are rate or output limits), no
+    /// active rows remembered; `fixed`: the QP has no schedule (every step at `d = 1`), so the
+    /// per-input [`Frozen`] data of a box QP pay off.
+    pub(crate) fn new(split: &InputSplit, rows: Option<&SplitRows>, fixed: bool) -> Self {
         let (n, m) = (split.horizon(), split.ninputs());
+        let (nr, smax) = rows.map_or((n, 0), |r| {
+            let (nr, s) = r.sizes();
+            (nr.max(n), s)
+        });
+        let nz = n + smax;
+        let cache = m * nr * nr <= MAX_PAIRS;
+        let npairs = if cache { m * nr * nr } else { 0 };
         Self {
             n,
             m,
+            nz,
+            nr,
             t: vec![0.0; n],
             h: vec![0.0; n],
             inv_h: vec![0.0; n],
             y0: vec![0.0; n],
             y: vec![0.0; n],
-            g0: vec![0.0; n],
-            g: vec![0.0; n],
-            w: vec![0.0; n],
-            set: Vec::with_capacity(n),
-            lam: Vec::with_capacity(n),
-            lam_star: vec![0.0; n],
-            rhs: vec![0.0; n],
-            member: vec![false; n],
-            gm: vec![0.0; n * n],
-            pairs: vec![0.0; m * n * n],
-            pair_stamp: vec![0; m * n * n],
+            eps0: vec![0.0; smax],
+            eps: vec![0.0; smax],
+            g0: vec![0.0; nr],
+            g: vec![0.0; nr],
+            w: vec![0.0; nz + 1],
+            we: vec![0.0; smax],
+            set: Vec::with_capacity(nz + 1),
+            lam: Vec::with_capacity(nz + 1),
+            lam_star: vec![0.0; nz + 1],
+            rhs: vec![0.0; nz + 1],
+            member: vec![false; nr],
+            gm: vec![0.0; (nz + 1) * nz + 1],
+            pairs: vec![0.0; npairs],
+            pair_stamp: vec![0; npairs],
             stamp: vec![(0, f64::NAN); m],
+            cache,
             input: 0,
-            chol: vec![0.0; n * n],
-            sides: vec![0; n * m],
-            lo: vec![0.0; n],
-            hi: vec![0.0; n],
-            inv_diag: vec![0.0; n],
-            g0_ok: vec![false; n],
+            chol: vec![0.0; (nz + 1) * nz + 1],
+            inv_diag: vec![0.0; nz + 1],
+            sides: vec![0; nr * m],
+            lo: vec![0.0; nr],
+            hi: vec![0.0; nr],
+            g0_ok: vec![false; nr],
             frozen: vec![None; m],
-            fixed,
+            fixed: fixed && rows.is_none(),
             last: (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
         }
     }
@@ -192,6 +334,27 @@ impl SplitQpWork {
         self.sides.iter_mut().for_each(|s| *s = 0);
     }
 
+    /// Whether the sizes of a step fit `split` and this work, and the split is accurate for `d`.
+    fn fits(&self, split: &InputSplit, d: &[f64], x: &[f64], u_prev: &[f64], r: &[f64]) -> bool {
+        let (nx, nr, nh) = split.sizes();
+        split.horizon() == self.n
+            && split.ninputs() == self.m
+            && d.len() == self.m
+            && x.len() == nx
+            && u_prev.len() == self.m
+            && (r.len() == nr || r.len() == nh)
+            && split.complete
+            && split.accurate_for(d, QP_MAX_KAPPA_EPS)
+    }
+
+    fn remember(&mut self, x: &[f64], u_prev: &[f64], r: &[f64], d: &[f64]) {
+        let (lx, lu, lr, ld) = &mut self.last;
+        for (dst, src) in [(lx, x), (lu, u_prev), (lr, r), (ld, d)] {
+            dst.clear();
+            dst.extend_from_slice(src);
+        }
+    }
+
     /// Solve the scheduled box QP of one step for the gain factors `d` (see the module
     /// documentation). `lower`/`upper`: the absolute limits of `u(0..N−1)` (time-major, `N·m`).
     /// On success writes the decision `ΔU`, the inputs `u(0..N−1)` and the signed row multipliers
@@ -211,28 +374,36 @@ impl SplitQpWork {
         let (x, u_prev, r) = state;
         let (decision, inputs, lambda) = out;
         let (n, m) = (self.n, self.m);
-        let (nx, nr, nh) = split.sizes();
-        let held = r.len() != nr;
-        let sizes_ok = split.horizon() == n
-            && split.ninputs() == m
-            && d.len() == m
-            && x.len() == nx
-            && u_prev.len() == m
-            && r.len() == if held { nh } else { nr }
+        let sizes_ok = self.nr == n
+            && self.fits(split, d, x, u_prev, r)
             && [lower.len(), upper.len(), decision.len()]
                 .iter()
                 .chain(&[inputs.len(), lambda.len()])
                 .all(|&l| l == n * m);
-        if !sizes_ok || !split.complete || !split.accurate_for(d, QP_MAX_KAPPA_EPS) {
+        if !sizes_ok {
             self.forget();
             return None;
         }
+        let held = r.len() != split.sizes().1;
         let mut answer = SplitAnswer {
             iterations: 0,
             unconstrained: true,
         };
         for i in 0..m {
-            match self.solve_input(split, i, d, (x, u_prev, r, held), lower, upper) {
+            let rows = Rows {
+                n,
+                y: &split.c[i * n * n..(i + 1) * n * n],
+                s: 0,
+                e: &[],
+                inv_weight: &[],
+                meta: &[],
+                d: d[i],
+            };
+            for j in 0..n {
+                self.lo[j] = lower[j * m + i] - u_prev[i];
+                self.hi[j] = upper[j * m + i] - u_prev[i];
+            }
+            match self.solve_input(split, rows, i, d, (x, u_prev, r, held)) {
                 Some((iterations, free)) => {
                     answer.iterations += iterations;
                     answer.unconstrained &= free;
@@ -242,22 +413,126 @@ impl SplitQpWork {
                     return None;
                 }
             }
-            self.write_input(i, u_prev[i], (decision, inputs, lambda));
+            self.write_inputs(i, u_prev[i], (decision, inputs));
+            lambda.iter_mut().skip(i).step_by(m).for_each(|v| *v = 0.0);
+            for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
+                lambda[j * m + i] = f64::from(s) * l;
+            }
         }
-        let (lx, lu, lr, ld) = &mut self.last;
-        for (dst, src) in [(lx, x), (lu, u_prev), (lr, r), (ld, d)] {
-            dst.clear();
-            dst.extend_from_slice(src);
-        }
+        self.remember(x, u_prev, r, d);
         Some(answer)
     }
 
-    /// `y0` (unless frozen) and the unconstrained row values `g0` of input `i`: all of them
-    /// (`all`), or none yet (a hot start computes the rows it needs, [`ensure_g0`]).
+    /// Solve the step's QP with rate or output limits by input (module documentation), its
+    /// limits `limits` in the general form's order. On success writes the general form's
+    /// variables `gv = [w; ε]` and signed multipliers (`[box; general]`), and the condensed
+    /// decision and inputs (time-major); `None` otherwise (as [`solve`](Self::solve)).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn solve_general(
+        &mut self,
+        split: &InputSplit,
+        rows: &SplitRows,
+        d: &[f64],
+        state: (&[f64], &[f64], &[f64]),
+        limits: &GeneralLimits<'_>,
+        out: (&mut [f64], &mut [f64], &mut [f64], &mut [f64]),
+    ) -> Option<SplitAnswer> {
+        let (x, u_prev, r) = state;
+        let (gv, lambda, decision, inputs) = out;
+        let (n, m) = (self.n, self.m);
+        let nrows = limits.lo.len() + limits.glo.len();
+        let (nr, smax) = rows.sizes();
+        let sizes_ok = self.fits(split, d, x, u_prev, r)
+            && rows.inputs.len() == m
+            && nr <= self.nr
+            && smax + n <= self.nz
+            && rows.nw == n * m
+            && limits.lo.len() == rows.nv
+            && limits.hi.len() == rows.nv
+            && limits.ghi.len() == limits.glo.len()
+            && gv.len() == rows.nv
+            && lambda.len() == nrows
+            && decision.len() == n * m
+            && inputs.len() == n * m
+            && rows.inputs.iter().all(|ir| {
+                ir.y.len() == ir.meta.len() * n
+                    && ir.e.len() == ir.meta.len() * ir.slacks.len()
+                    && ir.inv_weight.len() == ir.slacks.len()
+                    && ir.meta.len() >= n
+                    && ir
+                        .meta
+                        .iter()
+                        .all(|mt| mt.index < nrows && mt.shift < ir.meta.len())
+                    && ir.slacks.iter().all(|&k| rows.nw + k < rows.nv)
+            });
+        if !sizes_ok {
+            self.forget();
+            return None;
+        }
+        let held = r.len() != split.sizes().1;
+        let mut answer = SplitAnswer {
+            iterations: 0,
+            unconstrained: true,
+        };
+        lambda.iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..m {
+            let ir = &rows.inputs[i];
+            let view = Rows {
+                n,
+                y: &ir.y,
+                s: ir.slacks.len(),
+                e: &ir.e,
+                inv_weight: &ir.inv_weight,
+                meta: &ir.meta,
+                d: d[i],
+            };
+            for (j, mt) in ir.meta.iter().enumerate() {
+                let (lo, hi) = if mt.index < rows.nv {
+                    (limits.lo[mt.index], limits.hi[mt.index])
+                } else {
+                    let g = mt.index - rows.nv;
+                    (limits.glo[g], limits.ghi[g])
+                };
+                let constant = match mt.kind {
+                    RowKind::Input | RowKind::RateFirst => u_prev[i],
+                    RowKind::Output(sum) => d[i] * u_prev[i] * sum,
+                    RowKind::Rate | RowKind::Slack => 0.0,
+                };
+                self.lo[j] = lo - constant;
+                self.hi[j] = hi - constant;
+            }
+            match self.solve_input(split, view, i, d, (x, u_prev, r, held)) {
+                Some((iterations, free)) => {
+                    answer.iterations += iterations;
+                    answer.unconstrained &= free;
+                }
+                None => {
+                    self.forget();
+                    return None;
+                }
+            }
+            self.write_inputs(i, u_prev[i], (decision, inputs));
+            for j in 0..n {
+                gv[j * m + i] = inputs[j * m + i];
+            }
+            for (k, &s) in ir.slacks.iter().enumerate() {
+                gv[rows.nw + s] = self.eps[k];
+            }
+            for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
+                lambda[ir.meta[j].index] = f64::from(s) * l;
+            }
+        }
+        self.remember(x, u_prev, r, d);
+        Some(answer)
+    }
+
+    /// `y0`, `ε0` (unless frozen) and the unconstrained row values `g0` of input `i`: all of
+    /// them (`all`), or none yet (a hot start computes the rows it needs, `ensure_g0`).
     #[allow(clippy::too_many_arguments)]
     fn unconstrained_rows(
         &mut self,
         split: &InputSplit,
+        rows: Rows<'_>,
         i: usize,
         d: &[f64],
         state: (&[f64], &[f64], &[f64], bool),
@@ -265,9 +540,8 @@ impl SplitQpWork {
     ) {
         let (x, u_prev, r, held) = state;
         let n = self.n;
-        let c = &split.c[i * n * n..(i + 1) * n * n];
         if let Some(fz) = &self.frozen[i] {
-            self.g0.iter_mut().for_each(|v| *v = 0.0);
+            self.g0[..n].iter_mut().for_each(|v| *v = 0.0);
             let (live, _) = split.live_columns(i);
             for (k, &col) in live.iter().enumerate() {
                 let v = split.w_prime(col, d, x, u_prev, r, held);
@@ -277,7 +551,7 @@ impl SplitQpWork {
                     }
                 }
             }
-            self.g0_ok.iter_mut().for_each(|b| *b = true);
+            self.g0_ok[..n].iter_mut().for_each(|b| *b = true);
             return;
         }
         split.projected_into(i, d, x, u_prev, r, held, &mut self.t);
@@ -295,103 +569,105 @@ impl SplitQpWork {
             *ih = 1.0 / *h;
             *y0 = -di * t * *ih;
         }
-        for j in 0..n {
-            self.g0_ok[j] = all;
+        // a slack's cost w·ε + ½·w·ε²: unconstrained at ε = −1
+        self.eps0[..rows.s].iter_mut().for_each(|e| *e = -1.0);
+        for j in 0..rows.len() {
+            self.g0_ok[j] = false;
             if all {
-                self.g0[j] = dot(&c[j * n..(j + 1) * n], &self.y0);
+                self.ensure_g0(rows, j);
             }
         }
     }
 
     /// `g0[j]` computed if it is not yet.
-    fn ensure_g0(&mut self, c: &[f64], j: usize) {
+    fn ensure_g0(&mut self, rows: Rows<'_>, j: usize) {
         if !self.g0_ok[j] {
-            let n = self.n;
-            self.g0[j] = dot(&c[j * n..(j + 1) * n], &self.y0);
+            let mut v = rows.scale(j) * dot(rows.ry(j), &self.y0);
+            if rows.s > 0 {
+                v += dot(rows.re(j), &self.eps0[..rows.s]);
+            }
+            self.g0[j] = v;
             self.g0_ok[j] = true;
         }
     }
 
-    /// The QP of input `i` into `g`, `set`, `lam` (and `y` unless frozen);
-    /// `(iterations, unconstrained)`.
+    /// The QP of input `i` (its limits in `lo`, `hi`) into `g`, `set`, `lam` (and `y`, `ε`
+    /// unless frozen); `(iterations, unconstrained)`.
     fn solve_input(
         &mut self,
         split: &InputSplit,
+        rows: Rows<'_>,
         i: usize,
         d: &[f64],
         state: (&[f64], &[f64], &[f64], bool),
-        lower: &[f64],
-        upper: &[f64],
     ) -> Option<(u32, bool)> {
-        let u_prev = state.1;
-        let (n, m) = (self.n, self.m);
-        let c = &split.c[i * n * n..(i + 1) * n * n];
+        let (n, nr) = (self.n, self.nr);
+        let nrow = rows.len();
+        let nvar = n + rows.s;
         let di = d[i];
         self.input = i;
-        if self.fixed
+        let frozen_ok = self.fixed && rows.meta.is_empty();
+        if frozen_ok
             && self.frozen[i]
                 .as_ref()
                 .is_none_or(|f| f.d.to_bits() != di.to_bits())
         {
             self.frozen[i] = Some(Frozen::new(split, i, di));
         }
-        if !self.fixed {
+        if !frozen_ok {
             self.frozen[i] = None;
         }
         let (st, last) = self.stamp[i];
         if last.to_bits() != di.to_bits() {
             // a new h: the kept pairs are stale (stamp 0 is never current)
             let next = st.wrapping_add(1).max(1);
-            if next < st {
-                self.pair_stamp[i * n * n..(i + 1) * n * n]
+            if next < st && self.cache {
+                self.pair_stamp[i * nr * nr..(i + 1) * nr * nr]
                     .iter_mut()
                     .for_each(|s| *s = 0);
             }
             self.stamp[i] = (next, di);
         }
-        for j in 0..n {
-            self.lo[j] = lower[j * m + i] - u_prev[i];
-            self.hi[j] = upper[j * m + i] - u_prev[i];
-        }
         self.set.clear();
         self.lam.clear();
-        self.member.iter_mut().for_each(|b| *b = false);
-        // hot start: row j takes row j+1's side of the last answer (the last row repeats)
-        for j in 0..n {
-            let side = self.sides[i * n + (j + 1).min(n - 1)];
-            let bound = if side > 0 { self.hi[j] } else { self.lo[j] };
-            if side != 0 && bound.is_finite() {
-                self.set.push((j, side));
-                self.lam.push(0.0);
-                self.member[j] = true;
-            }
-        }
-        let cold = self.set.is_empty();
-        self.unconstrained_rows(split, i, d, state, cold);
+        self.member[..nrow].iter_mut().for_each(|b| *b = false);
+        // hot start: each row takes the side of the row it follows in the last answer (box and
+        // rate rows j+1, output rows one step later, the last step repeated)
+        let hot = (0..nrow).filter(|&j| {
+            let from = rows.meta.get(j).map_or((j + 1).min(n - 1), |mt| mt.shift);
+            self.sides[i * nr + from] != 0
+        });
+        let cold = hot.count() == 0;
+        self.unconstrained_rows(split, rows, i, d, state, cold);
         if cold {
-            if !self.g0.iter().all(|v| v.is_finite()) {
+            let (g0, lo, hi) = (&self.g0[..nrow], &self.lo[..nrow], &self.hi[..nrow]);
+            if !g0.iter().all(|v| v.is_finite()) {
                 return None;
             }
-            if most_violated(&self.g0, &self.lo, &self.hi, &self.member).is_none() {
+            if most_violated(g0, lo, hi, &self.member[..nrow]).is_none() {
                 self.y.copy_from_slice(&self.y0);
-                self.g.copy_from_slice(&self.g0);
-                self.sides[i * n..(i + 1) * n]
+                self.eps[..rows.s].copy_from_slice(&self.eps0[..rows.s]);
+                self.g[..nrow].copy_from_slice(&self.g0[..nrow]);
+                self.sides[i * nr..(i + 1) * nr]
                     .iter_mut()
                     .for_each(|s| *s = 0);
                 return Some((0, true));
             }
         } else {
-            for a in 0..self.set.len() {
-                self.ensure_g0(c, self.set[a].0);
+            // the shifted rows, each kept only if independent of those before it (the repeated
+            // last step can make a box, a rate and an earlier box row dependent)
+            for j in 0..nrow {
+                let from = rows.meta.get(j).map_or((j + 1).min(n - 1), |mt| mt.shift);
+                let side = self.sides[i * nr + from];
+                let bound = if side > 0 { self.hi[j] } else { self.lo[j] };
+                if side != 0 && bound.is_finite() && self.set.len() < nvar {
+                    self.try_push(rows, j, side, 0.0);
+                }
             }
         }
         // working-set changes (reported), and passes of the loop (bounded)
         let (mut iterations, mut passes) = (0u32, 0u32);
-        let limit = 4 * n as u32 + 8;
-        for a in 0..self.set.len() {
-            self.gram_row(c, a);
-        }
-        self.factor_from(0)?;
+        let limit = 4 * nrow as u32 + 8;
         loop {
             passes += 1;
             if passes > limit {
@@ -418,141 +694,207 @@ impl SplitQpWork {
             }
             let k = self.set.len();
             self.lam.copy_from_slice(&self.lam_star[..k]);
-            self.primal(c);
-            if !self.g.iter().all(|v| v.is_finite()) {
+            self.primal(rows);
+            let g = &self.g[..nrow];
+            if !g.iter().all(|v| v.is_finite()) {
                 return None;
             }
-            match most_violated(&self.g, &self.lo, &self.hi, &self.member) {
+            let (lo, hi) = (&self.lo[..nrow], &self.hi[..nrow]);
+            match most_violated(g, lo, hi, &self.member[..nrow]) {
                 None => break,
                 Some((j, side)) => {
-                    if self.set.len() == n {
-                        return None;
+                    let worst = violation(g[j], lo[j], hi[j]).0;
+                    iterations += 1;
+                    if !self.try_push(rows, j, side, 0.0) {
+                        // dependent on the working set: a step in the dual alone (Goldfarb–
+                        // Idnani) until an active row's multiplier reaches 0; that row leaves
+                        // and the new one enters with the multiplier it has reached
+                        let t = self.dependent_step()?;
+                        iterations += 1;
+                        if !self.try_push(rows, j, side, t) {
+                            return None;
+                        }
+                        continue;
                     }
                     // with the most violated limit, every other one violated by at least half as
-                    // much enters too (each at λ = 0, so the dual stays feasible): a reference jump
-                    // activates a run of rows at once
-                    let worst = violation(self.g[j], self.lo[j], self.hi[j]).0;
-                    let first = self.set.len();
-                    self.set.push((j, side));
-                    self.lam.push(0.0);
-                    self.member[j] = true;
-                    iterations += 1;
-                    for r in 0..n {
+                    // much enters too (each at λ = 0, so the dual stays feasible), if independent
+                    // of those in: a reference jump activates a run of rows at once
+                    for r in 0..nrow {
                         let (v, sd) = violation(self.g[r], self.lo[r], self.hi[r]);
-                        if !self.member[r] && v > ADD_FRACTION * worst && self.set.len() < n {
-                            self.set.push((r, sd));
-                            self.lam.push(0.0);
-                            self.member[r] = true;
+                        if !self.member[r]
+                            && v > ADD_FRACTION * worst
+                            && self.set.len() < nvar
+                            && self.try_push(rows, r, sd, 0.0)
+                        {
                             iterations += 1;
                         }
                     }
-                    for a in first..self.set.len() {
-                        self.ensure_g0(c, self.set[a].0);
-                        self.gram_row(c, a);
-                    }
-                    self.factor_from(first)?;
                 }
             }
         }
         let free = self.set.is_empty();
-        self.certified().then_some((iterations, free))
+        self.certified(nrow).then_some((iterations, free))
     }
 
-    /// Row `a` of the Gram matrix, `s_a s_b c_aᵀ h⁻¹ c_b` for `b ≤ a`, into the working-set
-    /// copy `gm` (from the kept pairs where they are current).
-    fn gram_row(&mut self, c: &[f64], a: usize) {
-        let n = self.n;
+    /// Row `a` of the Gram matrix, `s_a s_b r_aᵀ diag(h, w)⁻¹ r_b` for `b ≤ a`, into the
+    /// working-set copy `gm` (from the kept pairs where they are current).
+    fn gram_row(&mut self, rows: Rows<'_>, a: usize) {
+        let (nz, nr) = (self.nz, self.nr);
+        let (ja, sa) = self.set[a];
         if let Some(fz) = &self.frozen[self.input] {
-            let (ja, sa) = self.set[a];
+            let n = self.n;
             for b in 0..=a {
                 let (jb, sb) = self.set[b];
-                self.gm[a * n + b] = f64::from(sa) * f64::from(sb) * fz.p[ja * n + jb];
+                self.gm[a * nz + b] = f64::from(sa) * f64::from(sb) * fz.p[ja * n + jb];
             }
             return;
         }
-        let base = self.input * n * n;
+        let base = self.input * nr * nr;
         let current = self.stamp[self.input].0;
-        let (ja, sa) = self.set[a];
         for b in 0..=a {
             let (jb, sb) = self.set[b];
             let (hi, lo) = if ja >= jb { (ja, jb) } else { (jb, ja) };
-            let at = base + hi * n + lo;
-            if self.pair_stamp[at] != current {
-                let (ca, cb) = (&c[hi * n..(hi + 1) * n], &c[lo * n..(lo + 1) * n]);
-                self.pairs[at] = weighted_dot(ca, cb, &self.inv_h);
-                self.pair_stamp[at] = current;
-            }
-            self.gm[a * n + b] = f64::from(sa) * f64::from(sb) * self.pairs[at];
+            let at = base + hi * nr + lo;
+            let pair = if self.cache && self.pair_stamp[at] == current {
+                self.pairs[at]
+            } else {
+                let mut v = rows.scale(hi)
+                    * rows.scale(lo)
+                    * weighted_dot(rows.ry(hi), rows.ry(lo), &self.inv_h);
+                if rows.s > 0 {
+                    v += weighted_dot(rows.re(hi), rows.re(lo), rows.inv_weight);
+                }
+                if self.cache {
+                    self.pairs[at] = v;
+                    self.pair_stamp[at] = current;
+                }
+                v
+            };
+            self.gm[a * nz + b] = f64::from(sa) * f64::from(sb) * pair;
         }
+    }
+
+    /// Row `j` into the working set at side `side` with multiplier `lam`, if it is independent
+    /// of the rows in (its factor row's pivot positive); false (nothing changed, but the
+    /// factor row `set.len()` holds `L⁻¹` of its Gram column for [`dependent_step`]) otherwise.
+    fn try_push(&mut self, rows: Rows<'_>, j: usize, side: i8, lam: f64) -> bool {
+        self.set.push((j, side));
+        self.lam.push(lam);
+        self.member[j] = true;
+        self.ensure_g0(rows, j);
+        let a = self.set.len() - 1;
+        self.gram_row(rows, a);
+        // (a full set has no room: the row is dependent whatever its rounded pivot)
+        if self.factor_row(a) && a < self.n + rows.s {
+            return true;
+        }
+        self.set.pop();
+        self.lam.pop();
+        self.member[j] = false;
+        false
+    }
+
+    /// For a row found dependent by [`try_push`] (its `L⁻¹` column left in factor row `k`):
+    /// its coefficients `α = L⁻ᵀ l` on the working set, the largest dual step `t` keeping every
+    /// `λ_b − t α_b ≥ 0`, the multipliers moved, and the row that reached 0 removed; `None`
+    /// when no `α_b > 0` (the new limit cannot be met with the others: infeasible here).
+    fn dependent_step(&mut self) -> Option<f64> {
+        let (nz, k) = (self.nz, self.set.len());
+        for a in (0..k).rev() {
+            let mut v = self.chol[k * nz + a];
+            for e in a + 1..k {
+                v -= self.chol[e * nz + a] * self.w[e];
+            }
+            self.w[a] = v * self.inv_diag[a];
+        }
+        let mut block: Option<(usize, f64)> = None;
+        for a in 0..k {
+            let alpha = self.w[a];
+            if alpha > 0.0 {
+                let t = self.lam[a] / alpha;
+                if block.is_none_or(|(_, b)| t < b) {
+                    block = Some((a, t));
+                }
+            }
+        }
+        let (b, t) = block?;
+        for a in 0..k {
+            self.lam[a] = (self.lam[a] - t * self.w[a]).max(0.0);
+        }
+        self.lam[b] = 0.0;
+        self.remove(b)?;
+        Some(t)
+    }
+
+    /// Factor row `a` from the cached Gram matrix (rows before it factored); false when its
+    /// pivot is not positive (the row depends on those before it).
+    fn factor_row(&mut self, a: usize) -> bool {
+        let nz = self.nz;
+        let diag = self.gm[a * nz + a];
+        let mut sum = 0.0;
+        for b in 0..a {
+            let (ra, rb) = (
+                &self.chol[a * nz..a * nz + b],
+                &self.chol[b * nz..b * nz + b],
+            );
+            let v = (self.gm[a * nz + b] - dot(ra, rb)) * self.inv_diag[b];
+            self.chol[a * nz + b] = v;
+            sum += v * v;
+        }
+        let pivot = diag - sum;
+        if pivot.partial_cmp(&(PIVOT_TOL * diag)) != Some(std::cmp::Ordering::Greater) {
+            return false;
+        }
+        let root = pivot.sqrt();
+        self.chol[a * nz + a] = root;
+        self.inv_diag[a] = 1.0 / root;
+        true
     }
 
     /// Take member `a` out of the working set: its Gram row and column out of the cache, and
     /// the factor updated in `O((k − a)²)` (the rows after `a` lose their column `a`, whose
     /// entries return to the trailing block as a rank-one update).
     fn remove(&mut self, a: usize) -> Option<()> {
-        let n = self.n;
+        let nz = self.nz;
         let k = self.set.len();
         self.member[self.set[a].0] = false;
         self.set.remove(a);
         self.lam.remove(a);
         let x = &mut self.w;
         for (r, xr) in x.iter_mut().enumerate().take(k - 1).skip(a) {
-            *xr = self.chol[(r + 1) * n + a];
+            *xr = self.chol[(r + 1) * nz + a];
             // row r takes row r+1 without its column a (Gram matrix and factor alike)
             for b in 0..a {
-                self.gm[r * n + b] = self.gm[(r + 1) * n + b];
-                self.chol[r * n + b] = self.chol[(r + 1) * n + b];
+                self.gm[r * nz + b] = self.gm[(r + 1) * nz + b];
+                self.chol[r * nz + b] = self.chol[(r + 1) * nz + b];
             }
             for b in a..=r {
-                self.gm[r * n + b] = self.gm[(r + 1) * n + b + 1];
-                self.chol[r * n + b] = self.chol[(r + 1) * n + b + 1];
+                self.gm[r * nz + b] = self.gm[(r + 1) * nz + b + 1];
+                self.chol[r * nz + b] = self.chol[(r + 1) * nz + b + 1];
             }
         }
         // L22 L22ᵀ + x xᵀ by Givens steps on the trailing block (rows and columns a..k−1)
         for j in a..k - 1 {
-            let d = self.chol[j * n + j];
+            let d = self.chol[j * nz + j];
             let r = d.hypot(x[j]);
             if !(r.is_finite() && r > 0.0) {
                 return None;
             }
             let (c, s) = (r / d, x[j] / d);
-            self.chol[j * n + j] = r;
+            self.chol[j * nz + j] = r;
             self.inv_diag[j] = 1.0 / r;
             for (i, xi) in x.iter_mut().enumerate().take(k - 1).skip(j + 1) {
-                let l = (self.chol[i * n + j] + s * *xi) / c;
+                let l = (self.chol[i * nz + j] + s * *xi) / c;
                 *xi = c * *xi - s * l;
-                self.chol[i * n + j] = l;
+                self.chol[i * nz + j] = l;
             }
         }
         Some(())
     }
 
-    /// The factor's rows `start..` from the cached Gram matrix (the rows before stay).
-    fn factor_from(&mut self, start: usize) -> Option<()> {
-        let n = self.n;
-        for a in start..self.set.len() {
-            let diag = self.gm[a * n + a];
-            let mut sum = 0.0;
-            for b in 0..a {
-                let (ra, rb) = (&self.chol[a * n..a * n + b], &self.chol[b * n..b * n + b]);
-                let v = (self.gm[a * n + b] - dot(ra, rb)) * self.inv_diag[b];
-                self.chol[a * n + b] = v;
-                sum += v * v;
-            }
-            let pivot = diag - sum;
-            if pivot.partial_cmp(&(PIVOT_TOL * diag)) != Some(std::cmp::Ordering::Greater) {
-                return None;
-            }
-            let root = pivot.sqrt();
-            self.chol[a * n + a] = root;
-            self.inv_diag[a] = 1.0 / root;
-        }
-        Some(())
-    }
-
-    /// `lam* = G⁻¹ s (C_W y0 − b_W)` by the factor.
+    /// `lam* = G⁻¹ s (R_W z0 − b_W)` by the factor.
     fn multipliers_star(&mut self) {
-        let n = self.n;
+        let nz = self.nz;
         let k = self.set.len();
         for (a, &(j, s)) in self.set.iter().enumerate() {
             let b = if s > 0 { self.hi[j] } else { self.lo[j] };
@@ -561,25 +903,25 @@ impl SplitQpWork {
         for a in 0..k {
             let mut v = self.rhs[a];
             for e in 0..a {
-                v -= self.chol[a * n + e] * self.lam_star[e];
+                v -= self.chol[a * nz + e] * self.lam_star[e];
             }
             self.lam_star[a] = v * self.inv_diag[a];
         }
         for a in (0..k).rev() {
             let mut v = self.lam_star[a];
             for e in a + 1..k {
-                v -= self.chol[e * n + a] * self.lam_star[e];
+                v -= self.chol[e * nz + a] * self.lam_star[e];
             }
             self.lam_star[a] = v * self.inv_diag[a];
         }
     }
 
-    /// `y = y0 − h⁻¹ C_Wᵀ s lam` and `g = C y`; frozen: `g = g0 − C h⁻¹ C_Wᵀ s lam` from the
-    /// whole Gram matrix (`y` not formed).
-    fn primal(&mut self, c: &[f64]) {
+    /// `z = z0 − diag(h, w)⁻¹ R_Wᵀ s lam` and `g = R z` (rows with no finite limit left out);
+    /// frozen: `g = g0 − C h⁻¹ C_Wᵀ s lam` from the whole Gram matrix (`y` not formed).
+    fn primal(&mut self, rows: Rows<'_>) {
         let n = self.n;
         if let Some(fz) = &self.frozen[self.input] {
-            self.g.copy_from_slice(&self.g0);
+            self.g[..n].copy_from_slice(&self.g0[..n]);
             for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
                 let coef = f64::from(s) * l;
                 if coef != 0.0 {
@@ -590,27 +932,48 @@ impl SplitQpWork {
             }
             return;
         }
+        let s = rows.s;
         self.y.copy_from_slice(&self.y0);
-        self.w.iter_mut().for_each(|v| *v = 0.0);
-        for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
-            let coef = f64::from(s) * l;
-            for (wk, ck) in self.w.iter_mut().zip(&c[j * n..(j + 1) * n]) {
-                *wk += coef * ck;
+        self.eps[..s].copy_from_slice(&self.eps0[..s]);
+        self.w[..n].iter_mut().for_each(|v| *v = 0.0);
+        self.we[..s].iter_mut().for_each(|v| *v = 0.0);
+        for (&(j, sd), &l) in self.set.iter().zip(&self.lam) {
+            let coef = f64::from(sd) * l;
+            let cy = coef * rows.scale(j);
+            for (wk, ck) in self.w[..n].iter_mut().zip(rows.ry(j)) {
+                *wk += cy * ck;
+            }
+            if s > 0 {
+                for (wk, ck) in self.we[..s].iter_mut().zip(rows.re(j)) {
+                    *wk += coef * ck;
+                }
             }
         }
         for ((yk, wk), ih) in self.y.iter_mut().zip(&self.w).zip(&self.inv_h) {
             *yk -= wk * ih;
         }
-        for j in 0..n {
-            self.g[j] = dot(&c[j * n..(j + 1) * n], &self.y);
+        for ((ek, wk), iw) in self.eps.iter_mut().zip(&self.we).zip(rows.inv_weight) {
+            *ek -= wk * iw;
+        }
+        for j in 0..rows.len() {
+            if self.lo[j] == f64::NEG_INFINITY && self.hi[j] == f64::INFINITY {
+                self.g[j] = 0.0;
+                continue;
+            }
+            let mut v = rows.scale(j) * dot(rows.ry(j), &self.y);
+            if s > 0 {
+                v += dot(rows.re(j), &self.eps[..s]);
+            }
+            self.g[j] = v;
         }
     }
 
     /// Every limit met, the active ones tight, every multiplier `≥ 0` and finite.
-    fn certified(&self) -> bool {
-        let met = self.g.iter().enumerate().all(|(j, &gj)| {
-            let tol = CERTIFY_TOL * self.hi[j].abs().max(self.lo[j].abs()).max(1.0);
-            gj <= self.hi[j] + tol && gj >= self.lo[j] - tol
+    fn certified(&self, nrow: usize) -> bool {
+        let met = (0..nrow).all(|j| {
+            let (gj, lo, hi) = (self.g[j], self.lo[j], self.hi[j]);
+            let tol = CERTIFY_TOL * scale_of(lo, hi);
+            gj <= hi + tol && gj >= lo - tol
         });
         let tight = self.set.iter().all(|&(j, s)| {
             let b = if s > 0 { self.hi[j] } else { self.lo[j] };
@@ -619,28 +982,32 @@ impl SplitQpWork {
         met && tight && self.lam.iter().all(|l| l.is_finite() && *l >= 0.0)
     }
 
-    /// Input `i`'s answer into the time-major outputs (`ΔU_i` as the differences of the rows
+    /// Input `i`'s plan into the time-major outputs (`ΔU_i` as the differences of the box rows
     /// `u_i(j) − u_i(k−1)`: `C = L V`), and its sides for the next hot start.
-    fn write_input(&mut self, i: usize, u_prev: f64, out: (&mut [f64], &mut [f64], &mut [f64])) {
-        let (decision, inputs, lambda) = out;
-        let (n, m) = (self.n, self.m);
+    fn write_inputs(&mut self, i: usize, u_prev: f64, out: (&mut [f64], &mut [f64])) {
+        let (decision, inputs) = out;
+        let (n, m, nr) = (self.n, self.m, self.nr);
         let mut before = 0.0;
         for j in 0..n {
             let g = self.g[j];
             decision[j * m + i] = g - before;
             before = g;
-            lambda[j * m + i] = 0.0;
             inputs[j * m + i] = u_prev + g;
         }
-        let sides = &mut self.sides[i * n..(i + 1) * n];
+        let sides = &mut self.sides[i * nr..(i + 1) * nr];
         sides.iter_mut().for_each(|s| *s = 0);
         for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
-            lambda[j * m + i] = f64::from(s) * l;
             if l > 0.0 {
                 sides[j] = s;
             }
         }
     }
+}
+
+/// `max(1, |lo|, |hi|)` over the finite limits.
+fn scale_of(lo: f64, hi: f64) -> f64 {
+    let finite = |v: f64| if v.is_finite() { v.abs() } else { 0.0 };
+    finite(lo).max(finite(hi)).max(1.0)
 }
 
 /// The violation of `lo ≤ g ≤ hi` and the side it is on.
@@ -657,12 +1024,8 @@ fn violation(g: f64, lo: f64, hi: f64) -> (f64, i8) {
 fn most_violated(g: &[f64], lo: &[f64], hi: &[f64], member: &[bool]) -> Option<(usize, i8)> {
     let mut worst: Option<(usize, i8, f64)> = None;
     for (j, &gj) in g.iter().enumerate() {
-        let tol = ADD_TOL * hi[j].abs().max(lo[j].abs()).max(1.0);
-        let (v, side) = if gj - hi[j] > lo[j] - gj {
-            (gj - hi[j], 1)
-        } else {
-            (lo[j] - gj, -1)
-        };
+        let tol = ADD_TOL * scale_of(lo[j], hi[j]);
+        let (v, side) = violation(gj, lo[j], hi[j]);
         if v > tol && !member[j] && worst.is_none_or(|(_, _, w)| v > w) {
             worst = Some((j, side, v));
         }

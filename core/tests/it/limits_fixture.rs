@@ -149,7 +149,7 @@ fn check_law(law: &mut dyn Law, run: &Value, reference: &Value, exact_only: bool
             .map(|x| x.as_f64().expect("number"))
             .collect()
     };
-    let mut compared = 0;
+    let (mut compared, mut splits) = (0, 0);
     let (mut worst_u, mut worst_s, mut worst_kkt, mut worst_hard) = (0f64, 0f64, 0f64, 0f64);
     for (s, rf) in run["steps"]
         .as_array()
@@ -165,9 +165,13 @@ fn check_law(law: &mut dyn Law, run: &Value, reference: &Value, exact_only: bool
             assert_eq!(info.status, StepStatus::Fallback);
             continue;
         }
-        // the factors the law used are the recorded ones
+        // the factors the law used are the recorded ones (a split answer keeps the nominal
+        // data and is checked against the step's own rebuilt QP below)
         let factors = vec(&s["gain_factors"]);
-        assert_eq!(law.qp().factors(), &factors[..]);
+        let split = law.last_solve().is_some_and(|l| l.split);
+        if !split {
+            assert_eq!(law.qp().factors(), &factors[..]);
+        }
         for j in 0..2 {
             worst_hard = worst_hard
                 .max((u[j] - u_prev[j]).abs() - RATE)
@@ -191,8 +195,13 @@ fn check_law(law: &mut dyn Law, run: &Value, reference: &Value, exact_only: bool
         for (a, b) in v[nw..].iter().zip(&vec(&rf["slacks"])) {
             worst_s = worst_s.max((a - b).abs());
         }
-        if last.solver_called || last.active_set_warm {
-            let qp = law.qp();
+        if last.solver_called || last.active_set_warm || last.split {
+            let mut own = law.qp().clone();
+            if own.factors() != &factors[..] {
+                own.rebuild_for(&factors).expect("rebuild");
+            }
+            splits += usize::from(last.split);
+            let qp = &own;
             let mut qw = vec![0.0; qp.ndecision()];
             qp.solver_linear_into(QpVariables::Inputs, last.linear_term, &u_prev, &mut qw);
             let mut f = GeneralForm::new(qp).expect("form");
@@ -201,7 +210,7 @@ fn check_law(law: &mut dyn Law, run: &Value, reference: &Value, exact_only: bool
         }
     }
     eprintln!(
-        "{}: {compared} steps compared; inputs {worst_u:e}, slacks {worst_s:e}, KKT \
+        "{}: {compared} steps compared ({splits} by the split); inputs {worst_u:e}, slacks {worst_s:e}, KKT \
          {worst_kkt:e}, hard limits {worst_hard:e}",
         law.name()
     );
@@ -241,12 +250,27 @@ fn answers_match_the_cvxpy_reference() {
         .filter(|s| s["slack_max"].as_f64().unwrap_or(0.0) > 1e-6)
         .count();
     assert!(softened > 0, "no recorded step softens the position limit");
+    // the default laws (the per-input split answers these steps), then the solvers themselves
     let mut clarabel =
         ltrmpc::mpc::ClarabelLaw::new(prep.qp().clone(), Default::default()).expect("law");
     let n = check_law(&mut clarabel, &run, &reference, false);
     assert!(n >= 20, "only {n} steps compared");
+    let settings = ltrmpc::mpc::ClarabelSettings {
+        split: false,
+        ..Default::default()
+    };
+    let mut clarabel = ltrmpc::mpc::ClarabelLaw::new(prep.qp().clone(), settings).expect("law");
+    let n = check_law(&mut clarabel, &run, &reference, false);
+    assert!(n >= 20, "only {n} steps compared");
     // DAQP, an active-set method, is exact at every step
     let mut daqp = ltrmpc::mpc::DaqpLaw::new(prep.qp().clone(), Default::default()).expect("law");
+    let n = check_law(&mut daqp, &run, &reference, false);
+    assert!(n >= 20, "only {n} steps compared");
+    let settings = ltrmpc::mpc::DaqpSettings {
+        split: false,
+        ..Default::default()
+    };
+    let mut daqp = ltrmpc::mpc::DaqpLaw::new(prep.qp().clone(), settings).expect("law");
     let n = check_law(&mut daqp, &run, &reference, false);
     assert!(n >= 20, "only {n} steps compared");
     #[cfg(feature = "osqp")]

@@ -5,7 +5,7 @@
 
 use super::{clipped_fallback, elapsed_us, LastSolve, StepInfo, StepStatus};
 use crate::mpc::rows::clip_first_move;
-use crate::mpc::split_qp::SplitQpWork;
+use crate::mpc::split_qp::{GeneralLimits, SplitQpWork, SplitRows};
 use crate::mpc::{ConstrainedQp, GeneralForm, LawError, QpVariables};
 use std::time::Instant;
 
@@ -177,6 +177,8 @@ pub(crate) struct QpDriver {
     split_work: Option<SplitQpWork>,
     /// The linear term of a split answer, formed when the record asks for it.
     split_q: std::cell::OnceCell<Vec<f64>>,
+    /// The general form's rows by input, when its QP splits (docs/method.md §9.3).
+    split_rows: Option<SplitRows>,
 }
 
 impl QpDriver {
@@ -201,6 +203,10 @@ impl QpDriver {
         let (nv, nrows) = general
             .as_ref()
             .map_or((n, n), |g| (g.nvars(), g.nvars() + g.ngeneral()));
+        let split_rows = match (&general, qp.input_split()) {
+            (Some(g), Some(split)) => g.split_rows(split),
+            _ => None,
+        };
         Ok(Self {
             qp,
             formulation,
@@ -222,6 +228,7 @@ impl QpDriver {
             split: true,
             split_work: None,
             split_q: std::cell::OnceCell::new(),
+            split_rows,
         })
     }
 
@@ -323,6 +330,12 @@ impl QpDriver {
         self.split_q.take();
         if self.split && self.general.is_none() {
             if let Some(info) = self.split_step(backend, start, (x, u_prev, reference), u_out)? {
+                return Ok(info);
+            }
+        }
+        if self.split && self.split_rows.is_some() {
+            let args = (x, u_prev, reference);
+            if let Some(info) = self.split_general_step(backend, start, args, u_out)? {
                 return Ok(info);
             }
         }
@@ -438,7 +451,7 @@ impl QpDriver {
         let Some((split, d)) = qp.split_step(u_prev)? else {
             return Ok(None);
         };
-        let work = split_work.get_or_insert_with(|| SplitQpWork::new(split, fixed));
+        let work = split_work.get_or_insert_with(|| SplitQpWork::new(split, None, fixed));
         let Some(answer) = work.solve(split, d, args, lo, hi, (decision, inputs, lambda)) else {
             return Ok(None);
         };
@@ -458,6 +471,77 @@ impl QpDriver {
             active_bounds: bounds.count_active(u_out),
             rebuilt: false,
             ..StepInfo::default()
+        }))
+    }
+
+    /// A step with rate or output limits solved by input (`split_qp.rs`, docs/method.md §9.3):
+    /// `None` when the answer is not certified (the caller goes on as usual).
+    fn split_general_step<B: QpBackend>(
+        &mut self,
+        backend: &mut B,
+        start: Instant,
+        args: (&[f64], &[f64], &[f64]),
+        u_out: &mut [f64],
+    ) -> Result<Option<StepInfo>, LawError> {
+        let (x, u_prev, _) = args;
+        let m = self.qp.ninputs();
+        let Self {
+            qp,
+            general,
+            split_rows,
+            split_work,
+            gv,
+            lambda,
+            decision,
+            inputs,
+            ..
+        } = self;
+        let (Some(form), Some(rows)) = (general.as_mut(), split_rows.as_ref()) else {
+            return Ok(None);
+        };
+        form.fill_limits(qp.step_limits(), x, u_prev);
+        let Some((split, d)) = qp.split_step(u_prev)? else {
+            return Ok(None);
+        };
+        let work = split_work.get_or_insert_with(|| SplitQpWork::new(split, Some(rows), false));
+        let limits = GeneralLimits {
+            lo: &form.lo,
+            hi: &form.hi,
+            glo: &form.glo,
+            ghi: &form.ghi,
+        };
+        let out = (
+            &mut gv[..],
+            &mut lambda[..],
+            &mut decision[..],
+            &mut inputs[..],
+        );
+        let Some(answer) = work.solve_general(split, rows, d, args, &limits, out) else {
+            return Ok(None);
+        };
+        self.stepped = true;
+        self.solver_called = false;
+        self.warm_answer = false;
+        self.split_answer = true;
+        u_out.copy_from_slice(&self.inputs[..m]);
+        backend.finished(&self.gv, &self.lambda);
+        let limits = self.qp.step_limits();
+        clip_first_move(limits, u_prev, u_out);
+        let Some(form) = self.general.as_mut() else {
+            return Err(LawError::Settings("no general form".into()));
+        };
+        let (slack_max, active_rate_bounds, active_output_bounds) =
+            form.report(&self.gv, u_prev, limits);
+        Ok(Some(StepInfo {
+            status: StepStatus::Optimal,
+            iterations: answer.iterations,
+            solve_time_us: elapsed_us(start),
+            unconstrained_feasible: answer.unconstrained,
+            active_bounds: self.qp.bounds().count_active(u_out),
+            rebuilt: false,
+            slack_max,
+            active_rate_bounds,
+            active_output_bounds,
         }))
     }
 
