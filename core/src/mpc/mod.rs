@@ -31,6 +31,7 @@ mod error;
 mod factor;
 mod gains;
 mod input_map;
+mod kernels;
 mod kkt;
 mod law;
 mod limits;

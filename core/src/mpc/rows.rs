@@ -15,7 +15,7 @@
 //!   side with its slack: `Γ_i w − ε⁺ ≤ ub_j − Φ_i x̂`, `Γ_i w + ε⁻ ≥ lb_j − Φ_i x̂`.
 
 use super::split::InputSplit;
-use super::split_qp::{InputRows, RowKind, RowMeta, SplitRows};
+use super::split_qp::{Derive, InputRows, RowKind, RowMeta, SplitRows};
 use super::{ConstrainedQp, LawError, Limits, QpVariables, Side, ACTIVE_TOL};
 use crate::lti::Mat;
 
@@ -447,11 +447,14 @@ impl GeneralForm {
                 inv_weight: slacks.iter().map(|&s| 1.0 / self.slacks[s].2).collect(),
                 slacks: slacks.clone(),
                 meta: Vec::new(),
+                derive: Vec::new(),
+                gamma: Vec::new(),
             };
-            let push = |ir: &mut InputRows, y: &[f64], e: &[f64], meta: RowMeta| {
+            let push = |ir: &mut InputRows, y: &[f64], e: &[f64], meta: RowMeta, dv: Derive| {
                 ir.y.extend_from_slice(y);
                 ir.e.extend_from_slice(e);
                 ir.meta.push(meta);
+                ir.derive.push(dv);
             };
             let zeros = vec![0.0; ns];
             for j in 0..n {
@@ -460,7 +463,7 @@ impl GeneralForm {
                     index: j * m + i,
                     shift: (j + 1).min(n - 1),
                 };
-                push(&mut ir, &c[j * n..(j + 1) * n], &zeros, meta);
+                push(&mut ir, &c[j * n..(j + 1) * n], &zeros, meta, Derive::Box);
             }
             if self.rate {
                 let mut row = vec![0.0; n];
@@ -477,7 +480,7 @@ impl GeneralForm {
                         index: nv + j * m + i,
                         shift: n + (j + 1).min(n - 1),
                     };
-                    push(&mut ir, &row, &zeros, meta);
+                    push(&mut ir, &row, &zeros, meta, Derive::Rate(j));
                 }
             }
             // output rows: local indices first (for the shift), then the rows
@@ -488,20 +491,28 @@ impl GeneralForm {
             let local = |r: usize| mine.binary_search(&r).ok().map(|k| first + k);
             let mut yrow = vec![0.0; n];
             let mut erow = vec![0.0; ns];
+            let mut last_src: Option<usize> = None;
             for &r in &mine {
                 let row = self.out_rows[r];
                 let src = (row.step - 1) * p_out + row.output;
                 yrow.iter_mut().for_each(|y| *y = 0.0);
                 let mut sum = 0.0;
+                let at = ir.gamma.len();
+                let mut len = 0;
                 for t in 0..n {
                     let gam = self.gamma_nominal[(src, t * m + i)];
+                    ir.gamma.push(gam);
                     if gam != 0.0 {
+                        len = t + 1;
                         sum += gam;
                         for (yk, ck) in yrow.iter_mut().zip(&c[t * n..(t + 1) * n]) {
                             *yk += gam * ck;
                         }
                     }
                 }
+                ir.gamma.truncate(at + len);
+                let twin = last_src == Some(src);
+                last_src = Some(src);
                 erow.iter_mut().for_each(|e| *e = 0.0);
                 if let OutKind::Soft(side, s) = row.kind {
                     let k = slacks.iter().position(|&x| x == s)?;
@@ -518,7 +529,13 @@ impl GeneralForm {
                     index: base + r,
                     shift: local(later).unwrap_or(own),
                 };
-                push(&mut ir, &yrow, &erow, meta);
+                push(
+                    &mut ir,
+                    &yrow,
+                    &erow,
+                    meta,
+                    Derive::Output { at, len, twin },
+                );
             }
             for (k, &s) in slacks.iter().enumerate() {
                 erow.iter_mut().for_each(|e| *e = 0.0);
@@ -530,7 +547,7 @@ impl GeneralForm {
                     shift: own,
                 };
                 yrow.iter_mut().for_each(|y| *y = 0.0);
-                push(&mut ir, &yrow, &erow, meta);
+                push(&mut ir, &yrow, &erow, meta, Derive::Slack(k));
             }
             if !ir.y.iter().chain(&ir.e).all(|x| x.is_finite()) {
                 return None;

@@ -251,9 +251,7 @@ impl InputSplit {
         for &c in &self.live[i] {
             let v = self.w_prime(c, d, x, u_prev, r, held);
             if v != 0.0 {
-                for (tk, wk) in t.iter_mut().zip(&cols[c * n..(c + 1) * n]) {
-                    *tk += wk * v;
-                }
+                super::kernels::axpy(v, &cols[c * n..(c + 1) * n], t);
             }
         }
     }

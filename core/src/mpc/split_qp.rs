@@ -15,10 +15,11 @@
 //! `ε ≥ 0` ([`SplitRows`], built by the general form when every output row and every slack
 //! belongs to one input).
 
+use super::kernels::{axpy, dot, weighted_dot};
 use super::split::{InputSplit, QP_MAX_KAPPA_EPS};
 
 /// A limit violated by more than this (absolute, in input units) enters the working set.
-const ADD_TOL: f64 = 1e-11;
+const ADD_TOL: f64 = 1e-10;
 /// Violated limits within this fraction of the largest violation enter the working set with it:
 /// on the aggressive run the per-step p99 drops from 136 µs to 88 µs (the median unchanged, 25 µs;
 /// fastest of 7 replays per step, 0.3 / 0.4 / 0.6 / 0.7 measured 112 / 102 / 93 / 92 µs).
@@ -81,6 +82,26 @@ pub(crate) struct InputRows {
     /// `1 / w_s` of each slack (its Hessian entry is `w_s`, its linear term `w_s`).
     pub inv_weight: Vec<f64>,
     pub meta: Vec<RowMeta>,
+    /// How each row's value follows from the box rows' (the step's row values without a
+    /// product of their own), row by row.
+    pub derive: Vec<Derive>,
+    /// The `Γ_{r,t}` of the output rows over the box rows `t` (see [`Derive::Output`]).
+    pub gamma: Vec<f64>,
+}
+
+/// A row value from the box row values `g_t = u_i(t) − u_i(k−1)` and the slacks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Derive {
+    /// A box row (its own product `c_tᵀ y`).
+    Box,
+    /// Rate row `t`: `g_t − g_{t−1}` (`g_0` for the first).
+    Rate(usize),
+    /// An output row: `d Σ_{t<len} gamma[at + t] g_t` (the input sequence through its Markov
+    /// parameters; `twin`: the row before has the same `y`-part, its other side) plus its
+    /// slack term.
+    Output { at: usize, len: usize, twin: bool },
+    /// Slack `k` of the input.
+    Slack(usize),
 }
 
 /// The rows of a general-form QP that splits by input (see the module documentation).
@@ -120,6 +141,8 @@ struct Rows<'a> {
     e: &'a [f64],
     inv_weight: &'a [f64],
     meta: &'a [RowMeta],
+    derive: &'a [Derive],
+    gamma: &'a [f64],
     d: f64,
 }
 
@@ -397,6 +420,8 @@ impl SplitQpWork {
                 e: &[],
                 inv_weight: &[],
                 meta: &[],
+                derive: &[],
+                gamma: &[],
                 d: d[i],
             };
             for j in 0..n {
@@ -458,6 +483,13 @@ impl SplitQpWork {
                 ir.y.len() == ir.meta.len() * n
                     && ir.e.len() == ir.meta.len() * ir.slacks.len()
                     && ir.inv_weight.len() == ir.slacks.len()
+                    && ir.derive.len() == ir.meta.len()
+                    && ir.derive.iter().all(|dv| match *dv {
+                        Derive::Box => true,
+                        Derive::Rate(t) => t < n,
+                        Derive::Output { at, len, .. } => len <= n && at + len <= ir.gamma.len(),
+                        Derive::Slack(k) => k < ir.slacks.len(),
+                    })
                     && ir.meta.len() >= n
                     && ir
                         .meta
@@ -484,6 +516,8 @@ impl SplitQpWork {
                 e: &ir.e,
                 inv_weight: &ir.inv_weight,
                 meta: &ir.meta,
+                derive: &ir.derive,
+                gamma: &ir.gamma,
                 d: d[i],
             };
             for (j, mt) in ir.meta.iter().enumerate() {
@@ -546,9 +580,7 @@ impl SplitQpWork {
             for (k, &col) in live.iter().enumerate() {
                 let v = split.w_prime(col, d, x, u_prev, r, held);
                 if v != 0.0 {
-                    for (g, a) in self.g0.iter_mut().zip(&fz.g0map[k * n..(k + 1) * n]) {
-                        *g += a * v;
-                    }
+                    axpy(v, &fz.g0map[k * n..(k + 1) * n], &mut self.g0[..n]);
                 }
             }
             self.g0_ok[..n].iter_mut().for_each(|b| *b = true);
@@ -800,12 +832,11 @@ impl SplitQpWork {
     /// when no `α_b > 0` (the new limit cannot be met with the others: infeasible here).
     fn dependent_step(&mut self) -> Option<f64> {
         let (nz, k) = (self.nz, self.set.len());
+        self.w[..k].copy_from_slice(&self.chol[k * nz..k * nz + k]);
         for a in (0..k).rev() {
-            let mut v = self.chol[k * nz + a];
-            for e in a + 1..k {
-                v -= self.chol[e * nz + a] * self.w[e];
-            }
-            self.w[a] = v * self.inv_diag[a];
+            let x = self.w[a] * self.inv_diag[a];
+            self.w[a] = x;
+            axpy(-x, &self.chol[a * nz..a * nz + a], &mut self.w[..a]);
         }
         let mut block: Option<(usize, f64)> = None;
         for a in 0..k {
@@ -876,7 +907,7 @@ impl SplitQpWork {
         // L22 L22ᵀ + x xᵀ by Givens steps on the trailing block (rows and columns a..k−1)
         for j in a..k - 1 {
             let d = self.chol[j * nz + j];
-            let r = d.hypot(x[j]);
+            let r = (d * d + x[j] * x[j]).sqrt();
             if !(r.is_finite() && r > 0.0) {
                 return None;
             }
@@ -900,19 +931,16 @@ impl SplitQpWork {
             let b = if s > 0 { self.hi[j] } else { self.lo[j] };
             self.rhs[a] = f64::from(s) * (self.g0[j] - b);
         }
+        // L x = rhs by rows (dot products), then Lᵀ λ = x by rows of L as axpys (no chain of
+        // dependent subtractions down a strided column)
         for a in 0..k {
-            let mut v = self.rhs[a];
-            for e in 0..a {
-                v -= self.chol[a * nz + e] * self.lam_star[e];
-            }
+            let v = self.rhs[a] - dot(&self.chol[a * nz..a * nz + a], &self.lam_star[..a]);
             self.lam_star[a] = v * self.inv_diag[a];
         }
         for a in (0..k).rev() {
-            let mut v = self.lam_star[a];
-            for e in a + 1..k {
-                v -= self.chol[e * nz + a] * self.lam_star[e];
-            }
-            self.lam_star[a] = v * self.inv_diag[a];
+            let x = self.lam_star[a] * self.inv_diag[a];
+            self.lam_star[a] = x;
+            axpy(-x, &self.chol[a * nz..a * nz + a], &mut self.lam_star[..a]);
         }
     }
 
@@ -925,9 +953,7 @@ impl SplitQpWork {
             for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
                 let coef = f64::from(s) * l;
                 if coef != 0.0 {
-                    for (gk, pk) in self.g.iter_mut().zip(&fz.p[j * n..(j + 1) * n]) {
-                        *gk -= coef * pk;
-                    }
+                    axpy(-coef, &fz.p[j * n..(j + 1) * n], &mut self.g[..n]);
                 }
             }
             return;
@@ -940,9 +966,7 @@ impl SplitQpWork {
         for (&(j, sd), &l) in self.set.iter().zip(&self.lam) {
             let coef = f64::from(sd) * l;
             let cy = coef * rows.scale(j);
-            for (wk, ck) in self.w[..n].iter_mut().zip(rows.ry(j)) {
-                *wk += cy * ck;
-            }
+            axpy(cy, rows.ry(j), &mut self.w[..n]);
             if s > 0 {
                 for (wk, ck) in self.we[..s].iter_mut().zip(rows.re(j)) {
                     *wk += coef * ck;
@@ -955,15 +979,35 @@ impl SplitQpWork {
         for ((ek, wk), iw) in self.eps.iter_mut().zip(&self.we).zip(rows.inv_weight) {
             *ek -= wk * iw;
         }
+        if rows.derive.is_empty() {
+            for j in 0..rows.len() {
+                self.g[j] = dot(rows.ry(j), &self.y);
+            }
+            return;
+        }
+        // the box rows by their products, the others from them (rows without a finite limit
+        // left out; an output row's other side reuses its input part)
+        let mut before: Option<f64> = None;
         for j in 0..rows.len() {
-            if self.lo[j] == f64::NEG_INFINITY && self.hi[j] == f64::INFINITY {
-                self.g[j] = 0.0;
-                continue;
-            }
-            let mut v = rows.scale(j) * dot(rows.ry(j), &self.y);
-            if s > 0 {
-                v += dot(rows.re(j), &self.eps[..s]);
-            }
+            let free = self.lo[j] == f64::NEG_INFINITY && self.hi[j] == f64::INFINITY;
+            let v = match rows.derive[j] {
+                Derive::Box => dot(rows.ry(j), &self.y),
+                _ if free => {
+                    before = None;
+                    0.0
+                }
+                Derive::Rate(0) => self.g[0],
+                Derive::Rate(t) => self.g[t] - self.g[t - 1],
+                Derive::Output { at, len, twin } => {
+                    let part = match (twin, before) {
+                        (true, Some(p)) => p,
+                        _ => rows.d * dot(&rows.gamma[at..at + len], &self.g[..len]),
+                    };
+                    before = Some(part);
+                    part + dot(rows.re(j), &self.eps[..s])
+                }
+                Derive::Slack(k) => self.eps[k],
+            };
             self.g[j] = v;
         }
     }
@@ -1031,41 +1075,4 @@ fn most_violated(g: &[f64], lo: &[f64], hi: &[f64], member: &[bool]) -> Option<(
         }
     }
     worst.map(|(j, s, _)| (j, s))
-}
-
-/// `aᵀ b` with four accumulators (a reduction the compiler can pipeline and vectorise).
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let tail: f64 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
-    let mut acc = [0.0; 4];
-    for (x, y) in ca.zip(cb) {
-        for q in 0..4 {
-            acc[q] += x[q] * y[q];
-        }
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
-}
-
-/// `Σ a_k b_k w_k` with four accumulators.
-fn weighted_dot(a: &[f64], b: &[f64], w: &[f64]) -> f64 {
-    let (ca, cb, cw) = (a.chunks_exact(4), b.chunks_exact(4), w.chunks_exact(4));
-    let tail: f64 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .zip(cw.remainder())
-        .map(|((x, y), z)| x * y * z)
-        .sum();
-    let mut acc = [0.0; 4];
-    for ((x, y), z) in ca.zip(cb).zip(cw) {
-        for q in 0..4 {
-            acc[q] += x[q] * y[q] * z[q];
-        }
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
