@@ -5,7 +5,8 @@
 //! loop (true plant, Clarabel in the loop) is recorded once; the benches replay its steps
 //! through fresh laws: `unconstrained` (the LS law, clipped), `clarabel` (the session's default:
 //! warm active set, polish), `clarabel_ipm` (an interior-point solve at every QP step), `daqp`
-//! (the DAQP law, hot-started from the shifted working set), and with
+//! (the DAQP law: the per-input split of docs/method.md §9.3 first, then DAQP hot-started from
+//! the shifted working set; `daqp_without_split` skips the split), and with
 //! `--features osqp` `osqp`; each over all steps and over the steps that needed the QP
 //! (`*_qp_only`). Reported, no target yet (the speed issue sets them).
 //!
@@ -71,6 +72,13 @@ fn limits_n50(c: &mut Criterion) {
     bench_law(&mut g, "daqp", &mut dq, &all);
     let mut dq = DaqpLaw::new(qp.clone(), Default::default()).expect("law");
     bench_law(&mut g, "daqp_qp_only", &mut dq, &qp_only);
+    // the same law without the per-input split: the rebuild for B(u(k−1)) and DAQP itself
+    let no_split = ltrmpc::mpc::DaqpSettings {
+        split: false,
+        ..Default::default()
+    };
+    let mut dq = DaqpLaw::new(qp.clone(), no_split).expect("law");
+    bench_law(&mut g, "daqp_without_split_qp_only", &mut dq, &qp_only);
     #[cfg(feature = "osqp")]
     {
         let mut osqp = ltrmpc::mpc::OsqpLaw::new(qp.clone(), Default::default()).expect("law");

@@ -764,7 +764,16 @@ impl SplitQpWork {
                 }
             }
         }
-        let free = self.set.is_empty();
+        // (a slack's `ε ≥ 0` alone active: the unconstrained plan, its soft limits met)
+        let free = self.set.iter().all(|&(j, _)| {
+            matches!(
+                rows.meta.get(j),
+                Some(RowMeta {
+                    kind: RowKind::Slack,
+                    ..
+                })
+            )
+        });
         self.certified(nrow).then_some((iterations, free))
     }
 

@@ -210,3 +210,142 @@ fn frozen_split_agrees_with_daqp_on_random_steps() {
     random_steps(30, false);
     random_steps(120, false);
 }
+
+/// The quadrotor with rate limits ±0.15 per sample and a position limit ±1 (soft with weight
+/// `weight`, hard with 0) at N = 30, scheduled B.
+fn limits_qp(weight: f64) -> ltrmpc::mpc::ConstrainedQp {
+    use ltrmpc::mpc::{OutputBounds, RateBounds};
+    use ltrmpc::quadrotor;
+    use ltrmpc::tuning::{self, WeightPreset};
+    let mut spec = quadrotor::spec(WeightPreset::InputDisturbance);
+    spec.horizon = 30;
+    spec.rate_bounds = Some(RateBounds::symmetric(2, 0.15).unwrap());
+    spec.output_bounds = Some(
+        OutputBounds::new(
+            vec![-1.0, f64::NEG_INFINITY],
+            vec![1.0, f64::INFINITY],
+            vec![weight, 0.0],
+            0,
+            0,
+        )
+        .unwrap(),
+    );
+    let ctrl = tuning::tune_without_sweep(&quadrotor::plant(), &spec).unwrap();
+    Prepared::new(std::sync::Arc::new(ctrl))
+        .unwrap()
+        .qp()
+        .clone()
+}
+
+/// 400 random steps with rate and output limits (states, u(k−1), previews, per-step rate and
+/// output limits every fourth step) through the DAQP law with and without the split
+/// (docs/method.md §9.3): the same inputs and slacks, and every split answer a KKT point of the
+/// step's own general form (rebuilt for B(u(k−1))).
+fn random_general_steps(weight: f64) {
+    use ltrmpc::mpc::{GeneralForm, LimitsOverride, OutputBounds, QpVariables, RateBounds};
+    let qp = limits_qp(weight);
+    let nx = qp.nstates();
+    let n_h = qp.horizon();
+    let schedule = qp.schedule().expect("the quadrotor schedules B(u)").clone();
+    let mut split = DaqpLaw::new(qp.clone(), DaqpSettings::default()).unwrap();
+    let settings = DaqpSettings {
+        split: false,
+        ..DaqpSettings::default()
+    };
+    let mut plain = DaqpLaw::new(qp.clone(), settings).unwrap();
+    let mut rng = Lcg(11);
+    let (mut by_split, mut constrained, mut worst, mut worst_kkt) = (0, 0, 0f64, 0f64);
+    let (mut u, mut v) = ([0.0; 2], [0.0; 2]);
+    for case in 0..400 {
+        // every eighth case near the origin (no limit binds, the slacks stay 0)
+        let scale = match case % 8 {
+            0 => 1e-3,
+            c if c % 2 == 0 => 0.05,
+            _ => 1.0,
+        };
+        let x: Vec<f64> = (0..nx).map(|_| scale * rng.uniform(-2.0, 2.0)).collect();
+        let su = if case % 8 == 0 { 1e-3 } else { 1.0 };
+        let u_prev = [su * rng.uniform(-0.9, 0.9), su * rng.uniform(-0.9, 0.9)];
+        let reference: Vec<f64> = (0..2 * n_h)
+            .map(|_| scale * rng.uniform(-2.0, 2.0))
+            .collect();
+        let limits = (case % 4 == 1).then(|| LimitsOverride {
+            rate: Some(
+                RateBounds::new(
+                    vec![rng.uniform(-0.3, -0.05), rng.uniform(-0.3, -0.05)],
+                    vec![rng.uniform(0.05, 0.3), rng.uniform(0.05, 0.3)],
+                )
+                .unwrap(),
+            ),
+            output: Some(
+                OutputBounds::new(
+                    vec![rng.uniform(-1.5, -0.5), f64::NEG_INFINITY],
+                    vec![rng.uniform(0.5, 1.5), f64::INFINITY],
+                    vec![weight, 0.0],
+                    0,
+                    0,
+                )
+                .unwrap(),
+            ),
+            ..LimitsOverride::default()
+        });
+        split.set_step_limits(limits.as_ref()).unwrap();
+        plain.set_step_limits(limits.as_ref()).unwrap();
+        let a = split.step(&x, &u_prev, &reference, &mut u).unwrap();
+        let b = plain.step(&x, &u_prev, &reference, &mut v).unwrap();
+        if b.status != StepStatus::Optimal {
+            // a hard output limit no input sequence meets: both flag it
+            assert_eq!(a.status, b.status, "case {case}");
+            continue;
+        }
+        assert_eq!(a.status, StepStatus::Optimal, "case {case}");
+        let d = max_abs_diff(&u, &v);
+        assert!(d <= 1e-8, "case {case}: |Δu| = {d:e}");
+        worst = worst.max(d);
+        // a soft limit's ε ≥ 0 active alone is still the unconstrained plan
+        assert_eq!(
+            a.unconstrained_feasible, b.unconstrained_feasible,
+            "case {case}"
+        );
+        constrained += usize::from(!b.unconstrained_feasible);
+        let last = split.last_solve().unwrap();
+        let (ls, lp) = (last.general_solution.unwrap(), plain.last_solve().unwrap());
+        let ds = max_abs_diff(&ls[2 * n_h..], &lp.general_solution.unwrap()[2 * n_h..]);
+        assert!(ds <= 1e-7, "case {case}: slacks differ by {ds:e}");
+        if last.split && !a.unconstrained_feasible {
+            by_split += 1;
+            let mut factors = vec![0.0; 2];
+            schedule.factors(&u_prev, &mut factors).unwrap();
+            let mut own = qp.clone();
+            own.rebuild_for(&factors).unwrap();
+            own.set_step_limits(limits.as_ref()).unwrap();
+            let mut qw = vec![0.0; own.ndecision()];
+            own.solver_linear_into(QpVariables::Inputs, last.linear_term, &u_prev, &mut qw);
+            let mut f = GeneralForm::new(&own).unwrap();
+            f.fill_step(own.step_limits(), &x, &u_prev, &qw);
+            let r = f.kkt_residual(ls, last.multipliers);
+            assert!(r <= 1e-9, "case {case}: KKT residual {r:e}");
+            worst_kkt = worst_kkt.max(r);
+        }
+    }
+    println!(
+        "weight {weight}, 400 random steps with rate and output limits: {constrained} \
+         constrained, {by_split} of them by the split; |Δu| vs DAQP ≤ {worst:.1e}, KKT ≤ \
+         {worst_kkt:.1e}"
+    );
+    assert!(constrained >= 100, "{constrained}");
+    assert!(
+        constrained <= 360,
+        "{constrained}: too few unconstrained steps"
+    );
+    assert!(
+        by_split * 10 >= constrained * 9,
+        "{by_split} of {constrained}"
+    );
+}
+
+#[test]
+fn general_split_agrees_with_daqp_on_random_steps() {
+    random_general_steps(50.0);
+    random_general_steps(0.0);
+}
