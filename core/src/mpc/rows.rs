@@ -304,6 +304,18 @@ impl GeneralForm {
     /// What a step reports of an answer `v`: the largest slack, the number of inputs whose
     /// first move is at a rate limit, the number of output rows at or beyond a limit.
     pub fn report(&mut self, v: &[f64], u_prev: &[f64], limits: &Limits) -> (f64, u32, u32) {
+        self.report_with(v, None, u_prev, limits)
+    }
+
+    /// [`report`](Self::report) with the general rows' values `G v` given when the caller has
+    /// them (`gvals`, `n_g`; the split QP's rows), else formed here.
+    pub(crate) fn report_with(
+        &mut self,
+        v: &[f64],
+        gvals: Option<&[f64]>,
+        u_prev: &[f64],
+        limits: &Limits,
+    ) -> (f64, u32, u32) {
         let nw = self.nw;
         let slack_max = v[nw..].iter().fold(0f64, |a, s| a.max(*s));
         let mut rate_active = 0;
@@ -324,7 +336,10 @@ impl GeneralForm {
         }
         let mut out_active = 0;
         if limits.output.is_some() {
-            self.product(v);
+            match gvals {
+                Some(g) if g.len() == self.gv.len() => self.gv.copy_from_slice(g),
+                _ => self.product(v),
+            }
             let base = self.rate_rows();
             for (r, row) in self.out_rows.iter().enumerate() {
                 let (l, h) = (self.glo[base + r], self.ghi[base + r]);

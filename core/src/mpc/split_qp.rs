@@ -28,7 +28,9 @@ const ADD_FRACTION: f64 = 0.5;
 const CERTIFY_TOL: f64 = 1e-9;
 /// Relative pivot below which the Gram matrix is taken as singular.
 const PIVOT_TOL: f64 = 1e-13;
-/// Most kept Gram pairs (`m·rows²`, 12 bytes each: 3 MiB); a larger problem computes them.
+/// Fewest hot-start rows whose pairs under a new gain factor are formed by one matrix product.
+const BULK_GRAM: usize = 8;
+/// Most kept Gram pairs (`m·rows²`, 16 bytes each: 4 MiB); a larger problem computes them.
 const MAX_PAIRS: usize = 1 << 18;
 
 /// What a certified split answer was.
@@ -203,16 +205,19 @@ pub(crate) struct SplitQpWork {
     /// diagonal past a full set, a dependent one), kept as members come
     /// and go so that a removal refactorises without new dot products.
     gm: Vec<f64>,
-    /// Gram entries by row pair (lower triangle, per input `nr × nr`), valid while the input's
+    /// Gram entries by row pair with the stamp each was computed under (lower triangle, per
+    /// input `nr × nr`), valid while the input's
     /// gain factor (so its `h`) stays the same: a saturated input keeps its factor, and the
     /// shifted working set then finds most of its Gram entries already computed.
-    pairs: Vec<f64>,
-    /// The stamp each entry of `pairs` was computed under.
-    pair_stamp: Vec<u32>,
+    pairs: Vec<(f64, u32)>,
     /// Per input: the stamp of its current `h`, and the gain factor it was taken for.
     stamp: Vec<(u32, f64)>,
     /// Whether `pairs` is kept (at most [`MAX_PAIRS`] entries; else every pair is computed).
     cache: bool,
+    /// The hot-start rows of a solve, and the buffers of their pairs' product.
+    cand: Vec<(usize, i8)>,
+    gather: Vec<f64>,
+    bulk: Vec<f64>,
     /// The input being solved.
     input: usize,
     /// Lower-triangular Cholesky factor of the working set's Gram matrix (stride `nz`, as `gm`).
@@ -223,6 +228,8 @@ pub(crate) struct SplitQpWork {
     sides: Vec<i8>,
     lo: Vec<f64>,
     hi: Vec<f64>,
+    /// Each row's constant (its value at `y = 0`, `ε = 0`), moved out of its limits.
+    konst: Vec<f64>,
     /// Whether `g0[j]` is computed this solve (a hot start computes the rows it needs).
     g0_ok: Vec<bool>,
     /// Per input, the data of a fixed gain factor ([`Frozen`]; box rows without a schedule).
@@ -310,16 +317,19 @@ impl SplitQpWork {
             rhs: vec![0.0; nz + 1],
             member: vec![false; nr],
             gm: vec![0.0; (nz + 1) * nz + 1],
-            pairs: vec![0.0; npairs],
-            pair_stamp: vec![0; npairs],
+            pairs: vec![(0.0, 0); npairs],
             stamp: vec![(0, f64::NAN); m],
             cache,
+            cand: Vec::with_capacity(nr),
+            gather: Vec::with_capacity(nz * nr),
+            bulk: Vec::with_capacity(nr * nr),
             input: 0,
             chol: vec![0.0; (nz + 1) * nz + 1],
             inv_diag: vec![0.0; nz + 1],
             sides: vec![0; nr * m],
             lo: vec![0.0; nr],
             hi: vec![0.0; nr],
+            konst: vec![0.0; nr],
             g0_ok: vec![false; nr],
             frozen: vec![None; m],
             fixed: fixed && rows.is_none(),
@@ -450,8 +460,9 @@ impl SplitQpWork {
 
     /// Solve the step's QP with rate or output limits by input (module documentation), its
     /// limits `limits` in the general form's order. On success writes the general form's
-    /// variables `gv = [w; ε]` and signed multipliers (`[box; general]`), and the condensed
-    /// decision and inputs (time-major); `None` otherwise (as [`solve`](Self::solve)).
+    /// variables `gv = [w; ε]` and signed multipliers (`[box; general]`), the general rows'
+    /// values `G gv` (`rowvals`: those with a finite limit), and the condensed decision and
+    /// inputs (time-major); `None` otherwise (as [`solve`](Self::solve)).
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn solve_general(
         &mut self,
@@ -461,6 +472,7 @@ impl SplitQpWork {
         state: (&[f64], &[f64], &[f64]),
         limits: &GeneralLimits<'_>,
         out: (&mut [f64], &mut [f64], &mut [f64], &mut [f64]),
+        rowvals: &mut [f64],
     ) -> Option<SplitAnswer> {
         let (x, u_prev, r) = state;
         let (gv, lambda, decision, inputs) = out;
@@ -479,6 +491,7 @@ impl SplitQpWork {
             && lambda.len() == nrows
             && decision.len() == n * m
             && inputs.len() == n * m
+            && rowvals.len() == limits.glo.len()
             && rows.inputs.iter().all(|ir| {
                 ir.y.len() == ir.meta.len() * n
                     && ir.e.len() == ir.meta.len() * ir.slacks.len()
@@ -534,6 +547,7 @@ impl SplitQpWork {
                 };
                 self.lo[j] = lo - constant;
                 self.hi[j] = hi - constant;
+                self.konst[j] = constant;
             }
             match self.solve_input(split, view, i, d, (x, u_prev, r, held)) {
                 Some((iterations, free)) => {
@@ -554,6 +568,11 @@ impl SplitQpWork {
             }
             for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
                 lambda[ir.meta[j].index] = f64::from(s) * l;
+            }
+            for (j, mt) in ir.meta.iter().enumerate() {
+                if mt.index >= rows.nv {
+                    rowvals[mt.index - rows.nv] = self.g[j] + self.konst[j];
+                }
             }
         }
         self.remember(x, u_prev, r, d);
@@ -650,13 +669,14 @@ impl SplitQpWork {
             self.frozen[i] = None;
         }
         let (st, last) = self.stamp[i];
-        if last.to_bits() != di.to_bits() {
+        let stale = last.to_bits() != di.to_bits();
+        if stale {
             // a new h: the kept pairs are stale (stamp 0 is never current)
             let next = st.wrapping_add(1).max(1);
             if next < st && self.cache {
-                self.pair_stamp[i * nr * nr..(i + 1) * nr * nr]
+                self.pairs[i * nr * nr..(i + 1) * nr * nr]
                     .iter_mut()
-                    .for_each(|s| *s = 0);
+                    .for_each(|p| p.1 = 0);
             }
             self.stamp[i] = (next, di);
         }
@@ -686,13 +706,23 @@ impl SplitQpWork {
                 return Some((0, true));
             }
         } else {
-            // the shifted rows, each kept only if independent of those before it (the repeated
-            // last step can make a box, a rate and an earlier box row dependent)
+            self.cand.clear();
             for j in 0..nrow {
                 let from = rows.meta.get(j).map_or((j + 1).min(n - 1), |mt| mt.shift);
                 let side = self.sides[i * nr + from];
                 let bound = if side > 0 { self.hi[j] } else { self.lo[j] };
-                if side != 0 && bound.is_finite() && self.set.len() < nvar {
+                if side != 0 && bound.is_finite() {
+                    self.cand.push((j, side));
+                }
+            }
+            if stale && self.cache && self.frozen[i].is_none() && self.cand.len() >= BULK_GRAM {
+                self.bulk_pairs(rows);
+            }
+            // the shifted rows, each kept only if independent of those before it (the repeated
+            // last step can make a box, a rate and an earlier box row dependent)
+            for c in 0..self.cand.len() {
+                let (j, side) = self.cand[c];
+                if self.set.len() < nvar {
                     self.try_push(rows, j, side, 0.0);
                 }
             }
@@ -796,22 +826,74 @@ impl SplitQpWork {
             let (jb, sb) = self.set[b];
             let (hi, lo) = if ja >= jb { (ja, jb) } else { (jb, ja) };
             let at = base + hi * nr + lo;
-            let pair = if self.cache && self.pair_stamp[at] == current {
-                self.pairs[at]
+            let pair = if self.cache && self.pairs[at].1 == current {
+                self.pairs[at].0
             } else {
                 let mut v = rows.scale(hi)
                     * rows.scale(lo)
                     * weighted_dot(rows.ry(hi), rows.ry(lo), &self.inv_h);
-                if rows.s > 0 {
-                    v += weighted_dot(rows.re(hi), rows.re(lo), rows.inv_weight);
+                for ((x, y), w) in rows.re(hi).iter().zip(rows.re(lo)).zip(rows.inv_weight) {
+                    v += x * y * w;
                 }
                 if self.cache {
-                    self.pairs[at] = v;
-                    self.pair_stamp[at] = current;
+                    self.pairs[at] = (v, current);
                 }
                 v
             };
             self.gm[a * nz + b] = f64::from(sa) * f64::from(sb) * pair;
+        }
+    }
+
+    /// The kept pairs of the hot-start rows `cand` under a new gain factor, all at once: the
+    /// rows scaled by `diag(h, w)^{-1/2}` gathered as the columns of `M`, and `MᵀM` by one
+    /// matrix product (`O(k² N)` as the pairs one by one, at the product's speed).
+    fn bulk_pairs(&mut self, rows: Rows<'_>) {
+        let (n, nr, s) = (self.n, self.nr, rows.s);
+        let (nzi, kc) = (n + s, self.cand.len());
+        self.gather.resize(nzi * kc, 0.0);
+        self.bulk.resize(kc * kc, 0.0);
+        for (a, &(j, _)) in self.cand.iter().enumerate() {
+            let col = &mut self.gather[a * nzi..(a + 1) * nzi];
+            let sc = rows.scale(j);
+            for ((ck, rk), ih) in col[..n].iter_mut().zip(rows.ry(j)).zip(&self.inv_h) {
+                *ck = sc * rk * ih.sqrt();
+            }
+            for ((ck, rk), iw) in col[n..].iter_mut().zip(rows.re(j)).zip(rows.inv_weight) {
+                *ck = rk * iw.sqrt();
+            }
+        }
+        // SAFETY: `gather` holds `nzi × kc` values (column-major: row stride 1, column stride
+        // `nzi`), read as `Mᵀ` (kc × nzi) and `M` (nzi × kc); `bulk` holds `kc × kc` (row-major),
+        // written; the three do not overlap.
+        unsafe {
+            let g = self.gather.as_ptr();
+            matrixmultiply::dgemm(
+                kc,
+                nzi,
+                kc,
+                1.0,
+                g,
+                nzi as isize,
+                1,
+                g,
+                1,
+                nzi as isize,
+                0.0,
+                self.bulk.as_mut_ptr(),
+                kc as isize,
+                1,
+            );
+        }
+        let base = self.input * nr * nr;
+        let current = self.stamp[self.input].0;
+        for a in 0..kc {
+            let ja = self.cand[a].0;
+            for b in 0..=a {
+                let jb = self.cand[b].0;
+                let (hi, lo) = if ja >= jb { (ja, jb) } else { (jb, ja) };
+                let at = base + hi * nr + lo;
+                self.pairs[at] = (self.bulk[a * kc + b], current);
+            }
         }
     }
 

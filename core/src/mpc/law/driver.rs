@@ -179,6 +179,8 @@ pub(crate) struct QpDriver {
     split_q: std::cell::OnceCell<Vec<f64>>,
     /// The general form's rows by input, when its QP splits (docs/method.md §9.3).
     split_rows: Option<SplitRows>,
+    /// The general rows' values of a split answer (for the step's report).
+    rowvals: Vec<f64>,
 }
 
 impl QpDriver {
@@ -203,6 +205,7 @@ impl QpDriver {
         let (nv, nrows) = general
             .as_ref()
             .map_or((n, n), |g| (g.nvars(), g.nvars() + g.ngeneral()));
+        let rowvals = vec![0.0; general.as_ref().map_or(0, |g| g.ngeneral())];
         let split_rows = match (&general, qp.input_split()) {
             (Some(g), Some(split)) => g.split_rows(split),
             _ => None,
@@ -229,6 +232,7 @@ impl QpDriver {
             split_work: None,
             split_q: std::cell::OnceCell::new(),
             split_rows,
+            rowvals,
         })
     }
 
@@ -467,7 +471,7 @@ impl QpDriver {
             status: StepStatus::Optimal,
             iterations: answer.iterations,
             solve_time_us: elapsed_us(start),
-            unconstrained_feasible: answer.unconstrained,
+            unconstrained_feasible: answer.unconstrained && self.shortcut,
             active_bounds: bounds.count_active(u_out),
             rebuilt: false,
             ..StepInfo::default()
@@ -494,6 +498,7 @@ impl QpDriver {
             lambda,
             decision,
             inputs,
+            rowvals,
             ..
         } = self;
         let (Some(form), Some(rows)) = (general.as_mut(), split_rows.as_ref()) else {
@@ -516,7 +521,7 @@ impl QpDriver {
             &mut decision[..],
             &mut inputs[..],
         );
-        let Some(answer) = work.solve_general(split, rows, d, args, &limits, out) else {
+        let Some(answer) = work.solve_general(split, rows, d, args, &limits, out, rowvals) else {
             return Ok(None);
         };
         self.stepped = true;
@@ -531,12 +536,12 @@ impl QpDriver {
             return Err(LawError::Settings("no general form".into()));
         };
         let (slack_max, active_rate_bounds, active_output_bounds) =
-            form.report(&self.gv, u_prev, limits);
+            form.report_with(&self.gv, Some(&self.rowvals), u_prev, limits);
         Ok(Some(StepInfo {
             status: StepStatus::Optimal,
             iterations: answer.iterations,
             solve_time_us: elapsed_us(start),
-            unconstrained_feasible: answer.unconstrained,
+            unconstrained_feasible: answer.unconstrained && self.shortcut,
             active_bounds: self.qp.bounds().count_active(u_out),
             rebuilt: false,
             slack_max,
