@@ -438,17 +438,8 @@ impl SplitQpWork {
                 self.lo[j] = lower[j * m + i] - u_prev[i];
                 self.hi[j] = upper[j * m + i] - u_prev[i];
             }
-            match self.solve_input(split, rows, i, d, (x, u_prev, r, held)) {
-                Some((iterations, free)) => {
-                    answer.iterations += iterations;
-                    answer.unconstrained &= free;
-                }
-                None => {
-                    self.forget();
-                    return None;
-                }
-            }
-            self.write_inputs(i, u_prev[i], (decision, inputs));
+            self.solve_counted(split, rows, i, d, (x, u_prev, r, held), &mut answer)
+                .map(|()| self.write_inputs(i, u_prev[i], (&mut *decision, &mut *inputs)))?;
             lambda.iter_mut().skip(i).step_by(m).for_each(|v| *v = 0.0);
             for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
                 lambda[j * m + i] = f64::from(s) * l;
@@ -549,17 +540,8 @@ impl SplitQpWork {
                 self.hi[j] = hi - constant;
                 self.konst[j] = constant;
             }
-            match self.solve_input(split, view, i, d, (x, u_prev, r, held)) {
-                Some((iterations, free)) => {
-                    answer.iterations += iterations;
-                    answer.unconstrained &= free;
-                }
-                None => {
-                    self.forget();
-                    return None;
-                }
-            }
-            self.write_inputs(i, u_prev[i], (decision, inputs));
+            self.solve_counted(split, view, i, d, (x, u_prev, r, held), &mut answer)
+                .map(|()| self.write_inputs(i, u_prev[i], (&mut *decision, &mut *inputs)))?;
             for j in 0..n {
                 gv[j * m + i] = inputs[j * m + i];
             }
@@ -577,6 +559,30 @@ impl SplitQpWork {
         }
         self.remember(x, u_prev, r, d);
         Some(answer)
+    }
+
+    /// Input `i`'s QP into `answer`; `None` (the remembered rows forgotten) when it is not
+    /// certified.
+    fn solve_counted(
+        &mut self,
+        split: &InputSplit,
+        rows: Rows<'_>,
+        i: usize,
+        d: &[f64],
+        state: (&[f64], &[f64], &[f64], bool),
+        answer: &mut SplitAnswer,
+    ) -> Option<()> {
+        match self.solve_input(split, rows, i, d, state) {
+            Some((iterations, free)) => {
+                answer.iterations += iterations;
+                answer.unconstrained &= free;
+                Some(())
+            }
+            None => {
+                self.forget();
+                None
+            }
+        }
     }
 
     /// `y0`, `ε0` (unless frozen) and the unconstrained row values `g0` of input `i`: all of

@@ -428,6 +428,15 @@ impl QpDriver {
         })
     }
 
+    /// The record of a step the split answered, and its first move into `u_out` (`m`).
+    fn split_answered(&mut self, u_out: &mut [f64]) {
+        self.stepped = true;
+        self.solver_called = false;
+        self.warm_answer = false;
+        self.split_answer = true;
+        u_out.copy_from_slice(&self.inputs[..u_out.len()]);
+    }
+
     /// A scheduled box step solved by input from the nominal split (`split_qp.rs`): `None` when
     /// the step is not of that kind or the answer is not certified (the caller goes on as usual).
     fn split_step<B: QpBackend>(
@@ -459,11 +468,7 @@ impl QpDriver {
         let Some(answer) = work.solve(split, d, args, lo, hi, (decision, inputs, lambda)) else {
             return Ok(None);
         };
-        self.stepped = true;
-        self.solver_called = false;
-        self.warm_answer = false;
-        self.split_answer = true;
-        u_out.copy_from_slice(&self.inputs[..m]);
+        self.split_answered(&mut u_out[..m]);
         backend.finished(&self.inputs, &self.lambda);
         let bounds = self.qp.bounds();
         bounds.clip(u_out);
@@ -524,11 +529,7 @@ impl QpDriver {
         let Some(answer) = work.solve_general(split, rows, d, args, &limits, out, rowvals) else {
             return Ok(None);
         };
-        self.stepped = true;
-        self.solver_called = false;
-        self.warm_answer = false;
-        self.split_answer = true;
-        u_out.copy_from_slice(&self.inputs[..m]);
+        self.split_answered(&mut u_out[..m]);
         backend.finished(&self.gv, &self.lambda);
         let limits = self.qp.step_limits();
         clip_first_move(limits, u_prev, u_out);
