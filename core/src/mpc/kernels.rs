@@ -1,4 +1,4 @@
-//! The dense kernels of the split QP (`split_qp.rs`): dot products and row updates of a few
+//! The dense kernels of the split QP (`split_qp`): dot products and row updates of a few
 //! dozen entries, most of its time. Compiled twice, for the baseline target and for AVX2 + FMA,
 //! and the second used when the CPU has them (checked at run time): the portable build otherwise
 //! runs two lanes where the hardware has four, and no fused multiply-add.

@@ -391,7 +391,7 @@ impl GeneralForm {
 }
 
 impl GeneralForm {
-    /// The rows by input for the split QP (docs/method.md §9.3, `split_qp.rs`) in the
+    /// The rows by input for the split QP (docs/method.md §9.3, `split_qp`) in the
     /// coordinates of `split`: `None` when an output row acts through more than one input or a
     /// slack serves rows of two inputs, or a slack weight is not positive (the QP does not split).
     pub(crate) fn split_rows(&self, split: &InputSplit) -> Option<SplitRows> {

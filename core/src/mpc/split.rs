@@ -55,7 +55,7 @@ pub(crate) struct InputSplit {
     stride: usize,
     /// `min_k λ_k` and `max_k λ_k` per input, for the condition check.
     lambda_range: Vec<(f64, f64)>,
-    /// `V_i` per input, `N × N` column-major (the constrained split, `split_qp.rs`).
+    /// `V_i` per input, `N × N` column-major (the constrained split, `split_qp`).
     pub(super) v: Vec<f64>,
     /// `C_i = L V_i` per input (`L` the lower-triangular ones: row `j` gives `u_i(j) − u_i(k−1)`
     /// in the coordinates `Vᵀ ΔU_i`), `N × N` row-major.

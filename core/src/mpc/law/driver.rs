@@ -437,7 +437,7 @@ impl QpDriver {
         u_out.copy_from_slice(&self.inputs[..u_out.len()]);
     }
 
-    /// A scheduled box step solved by input from the nominal split (`split_qp.rs`): `None` when
+    /// A scheduled box step solved by input from the nominal split (`split_qp`): `None` when
     /// the step is not of that kind or the answer is not certified (the caller goes on as usual).
     fn split_step<B: QpBackend>(
         &mut self,
@@ -483,7 +483,7 @@ impl QpDriver {
         }))
     }
 
-    /// A step with rate or output limits solved by input (`split_qp.rs`, docs/method.md §9.3):
+    /// A step with rate or output limits solved by input (`split_qp`, docs/method.md §9.3):
     /// `None` when the answer is not certified (the caller goes on as usual).
     fn split_general_step<B: QpBackend>(
         &mut self,
