@@ -569,7 +569,13 @@ impl GeneralForm {
             }
             inputs.push(ir);
         }
-        Some(SplitRows { inputs, nw, nv })
+        let rows = SplitRows {
+            inputs,
+            nw,
+            nv,
+            checked: std::cell::Cell::new(None),
+        };
+        rows.consistent(n, nv + self.ngeneral()).then_some(rows)
     }
 
     /// The relative KKT residual of `(v, λ)` (λ signed over `[box; general]` rows): the largest of

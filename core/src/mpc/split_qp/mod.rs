@@ -318,24 +318,7 @@ impl SplitQpWork {
             && decision.len() == n * m
             && inputs.len() == n * m
             && rowvals.len() == limits.glo.len()
-            && rows.inputs.iter().all(|ir| {
-                ir.y.len() == ir.meta.len() * n
-                    && ir.e.len() == ir.meta.len() * ir.slacks.len()
-                    && ir.inv_weight.len() == ir.slacks.len()
-                    && ir.derive.len() == ir.meta.len()
-                    && ir.derive.iter().all(|dv| match *dv {
-                        Derive::Box => true,
-                        Derive::Rate(t) => t < n,
-                        Derive::Output { at, len, .. } => len <= n && at + len <= ir.gamma.len(),
-                        Derive::Slack(k) => k < ir.slacks.len(),
-                    })
-                    && ir.meta.len() >= n
-                    && ir
-                        .meta
-                        .iter()
-                        .all(|mt| mt.index < nrows && mt.shift < ir.meta.len())
-                    && ir.slacks.iter().all(|&k| rows.nw + k < rows.nv)
-            });
+            && rows.consistent(n, nrows);
         if !sizes_ok {
             self.forget();
             return None;

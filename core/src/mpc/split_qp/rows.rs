@@ -73,9 +73,41 @@ pub(crate) struct SplitRows {
     pub nw: usize,
     /// `n_v`, all its variables (the box rows' count).
     pub nv: usize,
+    /// The `(n, nrows)` [`consistent`](Self::consistent) last accepted.
+    pub checked: std::cell::Cell<Option<(usize, usize)>>,
 }
 
 impl SplitRows {
+    /// Whether every input's rows fit the horizon `n` and the general form's `nrows` rows (their
+    /// sizes, derivations, indices and shifts): checked once when built, and cheaply per step.
+    pub(crate) fn consistent(&self, n: usize, nrows: usize) -> bool {
+        if self.checked.get() == Some((n, nrows)) {
+            return true;
+        }
+        let ok = self.inputs.iter().all(|ir| {
+            ir.y.len() == ir.meta.len() * n
+                && ir.e.len() == ir.meta.len() * ir.slacks.len()
+                && ir.inv_weight.len() == ir.slacks.len()
+                && ir.derive.len() == ir.meta.len()
+                && ir.derive.iter().all(|dv| match *dv {
+                    Derive::Box => true,
+                    Derive::Rate(t) => t < n,
+                    Derive::Output { at, len, .. } => len <= n && at + len <= ir.gamma.len(),
+                    Derive::Slack(k) => k < ir.slacks.len(),
+                })
+                && ir.meta.len() >= n
+                && ir
+                    .meta
+                    .iter()
+                    .all(|mt| mt.index < nrows && mt.shift < ir.meta.len())
+                && ir.slacks.iter().all(|&k| self.nw + k < self.nv)
+        });
+        if ok {
+            self.checked.set(Some((n, nrows)));
+        }
+        ok
+    }
+
     /// Most rows and most slacks of any input.
     pub(super) fn sizes(&self) -> (usize, usize) {
         self.inputs.iter().fold((0, 0), |(r, s), i| {
