@@ -512,22 +512,21 @@ impl GeneralForm {
                 let src = (row.step - 1) * p_out + row.output;
                 yrow.iter_mut().for_each(|y| *y = 0.0);
                 let mut sum = 0.0;
-                let at = ir.gamma.len();
-                let mut len = 0;
+                let twin = last_src == Some(src);
+                last_src = Some(src);
                 for t in 0..n {
                     let gam = self.gamma_nominal[(src, t * m + i)];
-                    ir.gamma.push(gam);
+                    if !twin {
+                        ir.gamma.push(gam);
+                    }
                     if gam != 0.0 {
-                        len = t + 1;
                         sum += gam;
                         for (yk, ck) in yrow.iter_mut().zip(&c[t * n..(t + 1) * n]) {
                             *yk += gam * ck;
                         }
                     }
                 }
-                ir.gamma.truncate(at + len);
-                let twin = last_src == Some(src);
-                last_src = Some(src);
+                let dense = ir.gamma.len() / n - 1;
                 erow.iter_mut().for_each(|e| *e = 0.0);
                 if let OutKind::Soft(side, s) = row.kind {
                     let k = slacks.iter().position(|&x| x == s)?;
@@ -544,13 +543,7 @@ impl GeneralForm {
                     index: base + r,
                     shift: local(later).unwrap_or(own),
                 };
-                push(
-                    &mut ir,
-                    &yrow,
-                    &erow,
-                    meta,
-                    Derive::Output { at, len, twin },
-                );
+                push(&mut ir, &yrow, &erow, meta, Derive::Output(dense));
             }
             for (k, &s) in slacks.iter().enumerate() {
                 erow.iter_mut().for_each(|e| *e = 0.0);

@@ -3,9 +3,11 @@
 //! of a step is `m` independent `N`-variable QPs. In the coordinates `y = V_iᵀ ΔU_i` each has the
 //! diagonal Hessian `h = d_i² λ + 2 r_i` and the rows `u_i(j) − u_i(k−1) = c_jᵀ y` (`C_i = L V_i`,
 //! computed once), and a dual active-set method (Goldfarb–Idnani, as DAQP) solves it from the
-//! previous step's active rows shifted one step: the Gram matrix `C_W h⁻¹ C_Wᵀ` of the working
-//! set is small, grown by one row per added limit, refactorised only when a limit leaves.
-//! Nothing of size `N·m` is factorised. An answer is returned only when it is certified (every
+//! previous step's active rows and multipliers, each row taking those of the row one step later
+//! or of itself, whichever start was the closer last step (`hot`): the Gram matrix
+//! `C_W h⁻¹ C_Wᵀ` of that working set is formed and factored at once (`gram`), then grown by
+//! one row per added limit and updated by rotations when one leaves. Nothing of size `N·m` is
+//! factorised. An answer is returned only when it is certified (every
 //! limit met to [`CERTIFY_TOL`], the active ones tight to it, every multiplier `≥ 0`); otherwise
 //! `None`, and the law takes its ordinary route.
 //!
@@ -17,26 +19,29 @@
 
 mod frozen;
 mod gram;
+mod hot;
+mod plan;
 mod rows;
 
 pub(crate) use rows::{Derive, GeneralLimits, InputRows, RowKind, RowMeta, SplitRows};
 
-use super::kernels::{axpy, dot};
 use super::split::{InputSplit, QP_MAX_KAPPA_EPS};
 use frozen::Frozen;
+use hot::Memory;
 use rows::Rows;
 
 /// A limit violated by more than this (absolute, in input units) enters the working set.
 const ADD_TOL: f64 = 1e-10;
 /// Violated limits within this fraction of the largest violation enter the working set with it:
-/// on the aggressive run the per-step p99 drops from 136 µs to 88 µs (the median unchanged, 25 µs;
+/// on the aggressive run with box limits the per-step p99 drops from 136 µs to 88 µs (the median unchanged, 25 µs;
 /// fastest of 7 replays per step, 0.3 / 0.4 / 0.6 / 0.7 measured 112 / 102 / 93 / 92 µs).
 const ADD_FRACTION: f64 = 0.5;
 /// The certificate: limits met, and the active ones tight, to this (absolute, input units).
 const CERTIFY_TOL: f64 = 1e-9;
 /// Relative pivot below which the Gram matrix is taken as singular.
 const PIVOT_TOL: f64 = 1e-13;
-/// Fewest hot-start rows whose pairs under a new gain factor are formed by one matrix product.
+/// Fewest hot-start rows whose Gram matrix is formed by the blocked product (`gram_upper`)
+/// rather than pair by pair.
 const BULK_GRAM: usize = 8;
 /// Most kept Gram pairs (`m·rows²`, 16 bytes each: 4 MiB); a larger problem computes them.
 const MAX_PAIRS: usize = 1 << 18;
@@ -56,7 +61,7 @@ pub(crate) struct SplitQpWork {
     /// Horizon `N` (the `y` variables per input).
     n: usize,
     m: usize,
-    /// Most variables of an input (`N` + its slacks): the stride of `gm` and `chol`.
+    /// Most variables of an input (`N` + its slacks): the stride of `chol`.
     nz: usize,
     /// Most rows of an input.
     nr: usize,
@@ -76,33 +81,55 @@ pub(crate) struct SplitQpWork {
     lam: Vec<f64>,
     lam_star: Vec<f64>,
     rhs: Vec<f64>,
+    /// `L⁻¹ rhs` of the working set, kept as members come and go.
+    fwd: Vec<f64>,
     /// Whether row `j` is in the working set.
     member: Vec<bool>,
-    /// The working set's Gram matrix (lower triangle, stride `nz`, with room for a row and its
-    /// diagonal past a full set, a dependent one), kept as members come
-    /// and go so that a removal refactorises without new dot products.
-    gm: Vec<f64>,
+    /// The Gram row of the member being factored (`b ≤ a`; room for one past a full set, a
+    /// dependent row): only a new member's row is ever needed, a removal updates the factor.
+    grow: Vec<f64>,
+    /// Per row, the violation above which it enters ([`ADD_TOL`] scaled by its limits).
+    tol: Vec<f64>,
+    /// The hot-start rows' Gram diagonal before elimination, and the rows kept.
+    diag0: Vec<f64>,
+    kept: Vec<usize>,
+    /// Each row's place among the hot-start rows `cand` of this solve (`u32::MAX`: none).
+    pos: Vec<u32>,
+    /// A new member's Gram entries not at hand: their places in the set, rows, values, and
+    /// its row scaled by `diag(h)⁻¹`.
+    miss: Vec<usize>,
+    miss_rows: Vec<usize>,
+    miss_val: Vec<f64>,
+    scaled: Vec<f64>,
+    /// `Γ g` of the output rows (see [`Derive::Output`]).
+    outs: Vec<f64>,
+    /// The violated rows of the current plan: (row, side, violation).
+    viol: Vec<(usize, i8, f64)>,
+    /// The working set's rows and their coefficients in the primal update.
+    terms: Vec<(usize, f64)>,
     /// Gram entries by row pair with the stamp each was computed under (lower triangle, per
-    /// input `nr × nr`), valid while the input's
-    /// gain factor (so its `h`) stays the same: a saturated input keeps its factor, and the
-    /// shifted working set then finds most of its Gram entries already computed.
+    /// input `nr × nr`), valid while the input's gain factor (so its `h`) stays the same: the
+    /// pairs of rows added during a solve, found again when a row leaves and comes back, and at
+    /// the next step when a saturated input keeps its factor.
     pairs: Vec<(f64, u32)>,
     /// Per input: the stamp of its current `h`, and the gain factor it was taken for.
     stamp: Vec<(u32, f64)>,
     /// Whether `pairs` is kept (at most [`MAX_PAIRS`] entries; else every pair is computed).
     cache: bool,
-    /// The hot-start rows of a solve, and the buffers of their pairs' product.
-    cand: Vec<(usize, i8)>,
+    /// The hot-start rows of a solve (row, side, multiplier), their scaled rows gathered, and
+    /// their signed Gram matrix (its upper triangle then the factor, see `hot_factor`).
+    cand: Vec<(usize, i8, f64)>,
     gather: Vec<f64>,
     bulk: Vec<f64>,
     /// The input being solved.
     input: usize,
-    /// Lower-triangular Cholesky factor of the working set's Gram matrix (stride `nz`, as `gm`).
+    /// Lower-triangular Cholesky factor of the working set's Gram matrix (stride `nz`, room
+    /// for a row past a full set).
     chol: Vec<f64>,
     /// `1 / chol[a][a]`.
     inv_diag: Vec<f64>,
-    /// Final sides of the last answer, input-major (`i·nr + j`).
-    sides: Vec<i8>,
+    /// The last answers, for the hot start.
+    memory: Memory,
     lo: Vec<f64>,
     hi: Vec<f64>,
     /// Each row's constant (its value at `y = 0`, `ε = 0`), moved out of its limits.
@@ -150,8 +177,20 @@ impl SplitQpWork {
             lam: Vec::with_capacity(nz + 1),
             lam_star: vec![0.0; nz + 1],
             rhs: vec![0.0; nz + 1],
+            fwd: vec![0.0; nz + 1],
             member: vec![false; nr],
-            gm: vec![0.0; (nz + 1) * nz + 1],
+            grow: vec![0.0; nz + 1],
+            tol: vec![0.0; nr],
+            diag0: Vec::with_capacity(nr),
+            pos: vec![u32::MAX; nr],
+            miss: Vec::with_capacity(nz + 1),
+            miss_rows: Vec::with_capacity(nz + 1),
+            miss_val: vec![0.0; nz + 1],
+            scaled: vec![0.0; n],
+            outs: vec![0.0; nr],
+            kept: Vec::with_capacity(nr),
+            viol: Vec::with_capacity(nr),
+            terms: Vec::with_capacity(nz + 1),
             pairs: vec![(0.0, 0); npairs],
             stamp: vec![(0, f64::NAN); m],
             cache,
@@ -161,7 +200,7 @@ impl SplitQpWork {
             input: 0,
             chol: vec![0.0; (nz + 1) * nz + 1],
             inv_diag: vec![0.0; nz + 1],
-            sides: vec![0; nr * m],
+            memory: Memory::new(nr, m),
             lo: vec![0.0; nr],
             hi: vec![0.0; nr],
             konst: vec![0.0; nr],
@@ -199,7 +238,7 @@ impl SplitQpWork {
 
     /// Forget the remembered active rows (the next solve starts from an empty working set).
     pub(crate) fn forget(&mut self) {
-        self.sides.iter_mut().for_each(|s| *s = 0);
+        self.memory.forget();
     }
 
     /// Whether the sizes of a step fit `split` and this work, and the split is accurate for `d`.
@@ -403,69 +442,6 @@ impl SplitQpWork {
         }
     }
 
-    /// `y0`, `ε0` (unless frozen) and the unconstrained row values `g0` of input `i`: all of
-    /// them (`all`), or none yet (a hot start computes the rows it needs, `ensure_g0`).
-    #[allow(clippy::too_many_arguments)]
-    fn unconstrained_rows(
-        &mut self,
-        split: &InputSplit,
-        rows: Rows<'_>,
-        i: usize,
-        d: &[f64],
-        state: (&[f64], &[f64], &[f64], bool),
-        all: bool,
-    ) {
-        let (x, u_prev, r, held) = state;
-        let n = self.n;
-        if let Some(fz) = &self.frozen[i] {
-            self.g0[..n].iter_mut().for_each(|v| *v = 0.0);
-            let (live, _) = split.live_columns(i);
-            for (k, &col) in live.iter().enumerate() {
-                let v = split.w_prime(col, d, x, u_prev, r, held);
-                if v != 0.0 {
-                    axpy(v, &fz.g0map[k * n..(k + 1) * n], &mut self.g0[..n]);
-                }
-            }
-            self.g0_ok[..n].iter_mut().for_each(|b| *b = true);
-            return;
-        }
-        split.projected_into(i, d, x, u_prev, r, held, &mut self.t);
-        let (ridge, lambda) = split.block(i);
-        let di = d[i];
-        for ((((h, ih), y0), t), l) in self
-            .h
-            .iter_mut()
-            .zip(&mut self.inv_h)
-            .zip(&mut self.y0)
-            .zip(&self.t)
-            .zip(lambda)
-        {
-            *h = di * di * l + ridge;
-            *ih = 1.0 / *h;
-            *y0 = -di * t * *ih;
-        }
-        // a slack's cost w·ε + ½·w·ε²: unconstrained at ε = −1
-        self.eps0[..rows.s].iter_mut().for_each(|e| *e = -1.0);
-        for j in 0..rows.len() {
-            self.g0_ok[j] = false;
-            if all {
-                self.ensure_g0(rows, j);
-            }
-        }
-    }
-
-    /// `g0[j]` computed if it is not yet.
-    fn ensure_g0(&mut self, rows: Rows<'_>, j: usize) {
-        if !self.g0_ok[j] {
-            let mut v = rows.scale(j) * dot(rows.ry(j), &self.y0);
-            if rows.s > 0 {
-                v += dot(rows.re(j), &self.eps0[..rows.s]);
-            }
-            self.g0[j] = v;
-            self.g0_ok[j] = true;
-        }
-    }
-
     /// The QP of input `i` (its limits in `lo`, `hi`) into `g`, `set`, `lam` (and `y`, `ε`
     /// unless frozen); `(iterations, unconstrained)`.
     fn solve_input(
@@ -506,50 +482,47 @@ impl SplitQpWork {
         }
         self.set.clear();
         self.lam.clear();
+        self.clear_hot();
         self.member[..nrow].iter_mut().for_each(|b| *b = false);
-        // hot start: each row takes the side of the row it follows in the last answer (box and
-        // rate rows j+1, output rows one step later, the last step repeated)
-        let hot = (0..nrow).filter(|&j| {
-            let from = rows.meta.get(j).map_or((j + 1).min(n - 1), |mt| mt.shift);
-            self.sides[i * nr + from] != 0
-        });
-        let cold = hot.count() == 0;
+        // hot start: each row takes the side and multiplier of the row it follows in the last
+        // answer (hot.rs: one step later, or the same row)
+        self.memory.describe(rows);
+        for j in 0..nrow {
+            self.tol[j] = ADD_TOL * scale_of(self.lo[j], self.hi[j]);
+        }
+        let cold = !self.memory.any(i);
         self.unconstrained_rows(split, rows, i, d, state, cold);
         if cold {
             let (g0, lo, hi) = (&self.g0[..nrow], &self.lo[..nrow], &self.hi[..nrow]);
             if !g0.iter().all(|v| v.is_finite()) {
                 return None;
             }
-            if most_violated(g0, lo, hi, &self.member[..nrow]).is_none() {
+            violated(
+                g0,
+                lo,
+                hi,
+                &self.tol[..nrow],
+                &self.member[..nrow],
+                &mut self.viol,
+            );
+            if self.viol.is_empty() {
                 self.y.copy_from_slice(&self.y0);
                 self.eps[..rows.s].copy_from_slice(&self.eps0[..rows.s]);
                 self.g[..nrow].copy_from_slice(&self.g0[..nrow]);
-                self.sides[i * nr..(i + 1) * nr]
-                    .iter_mut()
-                    .for_each(|s| *s = 0);
+                self.memory.clear(i);
                 return Some((0, true));
             }
         } else {
-            self.cand.clear();
             for j in 0..nrow {
-                let from = rows.meta.get(j).map_or((j + 1).min(n - 1), |mt| mt.shift);
-                let side = self.sides[i * nr + from];
+                let (side, lam) = self.memory.start(i, j);
                 let bound = if side > 0 { self.hi[j] } else { self.lo[j] };
                 if side != 0 && bound.is_finite() {
-                    self.cand.push((j, side));
+                    self.cand.push((j, side, lam));
                 }
             }
-            if stale && self.cache && self.frozen[i].is_none() && self.cand.len() >= BULK_GRAM {
-                self.bulk_pairs(rows);
-            }
-            // the shifted rows, each kept only if independent of those before it (the repeated
-            // last step can make a box, a rate and an earlier box row dependent)
-            for c in 0..self.cand.len() {
-                let (j, side) = self.cand[c];
-                if self.set.len() < nvar {
-                    self.try_push(rows, j, side, 0.0);
-                }
-            }
+            // the rows kept only if independent of those before them (the repeated last step
+            // can make a box, a rate and an earlier box row dependent)
+            self.hot_factor(rows, nvar);
         }
         // working-set changes (reported), and passes of the loop (bounded)
         let (mut iterations, mut passes) = (0u32, 0u32);
@@ -585,36 +558,42 @@ impl SplitQpWork {
             if !g.iter().all(|v| v.is_finite()) {
                 return None;
             }
-            let (lo, hi) = (&self.lo[..nrow], &self.hi[..nrow]);
-            match most_violated(g, lo, hi, &self.member[..nrow]) {
-                None => break,
-                Some((j, side)) => {
-                    let worst = violation(g[j], lo[j], hi[j]).0;
+            violated(
+                g,
+                &self.lo[..nrow],
+                &self.hi[..nrow],
+                &self.tol[..nrow],
+                &self.member[..nrow],
+                &mut self.viol,
+            );
+            let Some(&(j, side, worst)) = self.viol.iter().max_by(|a, b| a.2.total_cmp(&b.2))
+            else {
+                break;
+            };
+            iterations += 1;
+            let pushed = self.try_push(rows, j, side, 0.0);
+            if !pushed {
+                // dependent on the working set: a step in the dual alone (Goldfarb–Idnani)
+                // until an active row's multiplier reaches 0; that row leaves and the new one
+                // enters with the multiplier it has reached
+                let t = self.dependent_step()?;
+                iterations += 1;
+                if !self.try_push(rows, j, side, t) {
+                    return None;
+                }
+                continue;
+            }
+            // with the most violated limit, every other one violated by at least half as much
+            // enters too (each at λ = 0, so the dual stays feasible), if independent of those
+            // in: a reference jump activates a run of rows at once
+            for c in 0..self.viol.len() {
+                let (r, sd, v) = self.viol[c];
+                if r != j
+                    && v > ADD_FRACTION * worst
+                    && self.set.len() < nvar
+                    && self.try_push(rows, r, sd, 0.0)
+                {
                     iterations += 1;
-                    if !self.try_push(rows, j, side, 0.0) {
-                        // dependent on the working set: a step in the dual alone (Goldfarb–
-                        // Idnani) until an active row's multiplier reaches 0; that row leaves
-                        // and the new one enters with the multiplier it has reached
-                        let t = self.dependent_step()?;
-                        iterations += 1;
-                        if !self.try_push(rows, j, side, t) {
-                            return None;
-                        }
-                        continue;
-                    }
-                    // with the most violated limit, every other one violated by at least half as
-                    // much enters too (each at λ = 0, so the dual stays feasible), if independent
-                    // of those in: a reference jump activates a run of rows at once
-                    for r in 0..nrow {
-                        let (v, sd) = violation(self.g[r], self.lo[r], self.hi[r]);
-                        if !self.member[r]
-                            && v > ADD_FRACTION * worst
-                            && self.set.len() < nvar
-                            && self.try_push(rows, r, sd, 0.0)
-                        {
-                            iterations += 1;
-                        }
-                    }
                 }
             }
         }
@@ -631,93 +610,11 @@ impl SplitQpWork {
         self.certified(nrow).then_some((iterations, free))
     }
 
-    /// `z = z0 − diag(h, w)⁻¹ R_Wᵀ s lam` and `g = R z` (rows with no finite limit left out);
-    /// frozen: `g = g0 − C h⁻¹ C_Wᵀ s lam` from the whole Gram matrix (`y` not formed).
-    fn primal(&mut self, rows: Rows<'_>) {
-        let n = self.n;
-        if let Some(fz) = &self.frozen[self.input] {
-            self.g[..n].copy_from_slice(&self.g0[..n]);
-            for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
-                let coef = f64::from(s) * l;
-                if coef != 0.0 {
-                    axpy(-coef, &fz.p[j * n..(j + 1) * n], &mut self.g[..n]);
-                }
-            }
-            return;
-        }
-        let s = rows.s;
-        self.y.copy_from_slice(&self.y0);
-        self.eps[..s].copy_from_slice(&self.eps0[..s]);
-        self.w[..n].iter_mut().for_each(|v| *v = 0.0);
-        self.we[..s].iter_mut().for_each(|v| *v = 0.0);
-        for (&(j, sd), &l) in self.set.iter().zip(&self.lam) {
-            let coef = f64::from(sd) * l;
-            let cy = coef * rows.scale(j);
-            axpy(cy, rows.ry(j), &mut self.w[..n]);
-            if s > 0 {
-                for (wk, ck) in self.we[..s].iter_mut().zip(rows.re(j)) {
-                    *wk += coef * ck;
-                }
-            }
-        }
-        for ((yk, wk), ih) in self.y.iter_mut().zip(&self.w).zip(&self.inv_h) {
-            *yk -= wk * ih;
-        }
-        for ((ek, wk), iw) in self.eps.iter_mut().zip(&self.we).zip(rows.inv_weight) {
-            *ek -= wk * iw;
-        }
-        if rows.derive.is_empty() {
-            for j in 0..rows.len() {
-                self.g[j] = dot(rows.ry(j), &self.y);
-            }
-            return;
-        }
-        // the box rows by their products, the others from them (rows without a finite limit
-        // left out; an output row's other side reuses its input part)
-        let mut before: Option<f64> = None;
-        for j in 0..rows.len() {
-            let free = self.lo[j] == f64::NEG_INFINITY && self.hi[j] == f64::INFINITY;
-            let v = match rows.derive[j] {
-                Derive::Box => dot(rows.ry(j), &self.y),
-                _ if free => {
-                    before = None;
-                    0.0
-                }
-                Derive::Rate(0) => self.g[0],
-                Derive::Rate(t) => self.g[t] - self.g[t - 1],
-                Derive::Output { at, len, twin } => {
-                    let part = match (twin, before) {
-                        (true, Some(p)) => p,
-                        _ => rows.d * dot(&rows.gamma[at..at + len], &self.g[..len]),
-                    };
-                    before = Some(part);
-                    part + dot(rows.re(j), &self.eps[..s])
-                }
-                Derive::Slack(k) => self.eps[k],
-            };
-            self.g[j] = v;
-        }
-    }
-
-    /// Every limit met, the active ones tight, every multiplier `≥ 0` and finite.
-    fn certified(&self, nrow: usize) -> bool {
-        let met = (0..nrow).all(|j| {
-            let (gj, lo, hi) = (self.g[j], self.lo[j], self.hi[j]);
-            let tol = CERTIFY_TOL * scale_of(lo, hi);
-            gj <= hi + tol && gj >= lo - tol
-        });
-        let tight = self.set.iter().all(|&(j, s)| {
-            let b = if s > 0 { self.hi[j] } else { self.lo[j] };
-            (self.g[j] - b).abs() <= CERTIFY_TOL * b.abs().max(1.0)
-        });
-        met && tight && self.lam.iter().all(|l| l.is_finite() && *l >= 0.0)
-    }
-
     /// Input `i`'s plan into the time-major outputs (`ΔU_i` as the differences of the box rows
     /// `u_i(j) − u_i(k−1)`: `C = L V`), and its sides for the next hot start.
     fn write_inputs(&mut self, i: usize, u_prev: f64, out: (&mut [f64], &mut [f64])) {
         let (decision, inputs) = out;
-        let (n, m, nr) = (self.n, self.m, self.nr);
+        let (n, m) = (self.n, self.m);
         let mut before = 0.0;
         for j in 0..n {
             let g = self.g[j];
@@ -725,13 +622,7 @@ impl SplitQpWork {
             before = g;
             inputs[j * m + i] = u_prev + g;
         }
-        let sides = &mut self.sides[i * nr..(i + 1) * nr];
-        sides.iter_mut().for_each(|s| *s = 0);
-        for (&(j, s), &l) in self.set.iter().zip(&self.lam) {
-            if l > 0.0 {
-                sides[j] = s;
-            }
-        }
+        self.memory.record(i, &self.set, &self.lam);
     }
 }
 
@@ -750,16 +641,21 @@ fn violation(g: f64, lo: f64, hi: f64) -> (f64, i8) {
     }
 }
 
-/// `(row, side)` of the largest violation of `lo ≤ g ≤ hi` above [`ADD_TOL`] among the rows not
-/// in the working set (`member`).
-fn most_violated(g: &[f64], lo: &[f64], hi: &[f64], member: &[bool]) -> Option<(usize, i8)> {
-    let mut worst: Option<(usize, i8, f64)> = None;
-    for (j, &gj) in g.iter().enumerate() {
-        let tol = ADD_TOL * scale_of(lo[j], hi[j]);
-        let (v, side) = violation(gj, lo[j], hi[j]);
-        if v > tol && !member[j] && worst.is_none_or(|(_, _, w)| v > w) {
-            worst = Some((j, side, v));
+/// The rows not in the working set (`member`) whose limits `lo ≤ g ≤ hi` are violated by more
+/// than their tolerance, with the side and the violation, into `out`.
+fn violated(
+    g: &[f64],
+    lo: &[f64],
+    hi: &[f64],
+    tol: &[f64],
+    member: &[bool],
+    out: &mut Vec<(usize, i8, f64)>,
+) {
+    out.clear();
+    for (j, (((&gj, &l), &h), &t)) in g.iter().zip(lo).zip(hi).zip(tol).enumerate() {
+        let (v, side) = violation(gj, l, h);
+        if v > t && !member[j] {
+            out.push((j, side, v));
         }
     }
-    worst.map(|(j, s, _)| (j, s))
 }

@@ -46,7 +46,8 @@ pub(crate) struct InputRows {
     /// How each row's value follows from the box rows' (the step's row values without a
     /// product of their own), row by row.
     pub derive: Vec<Derive>,
-    /// The `Γ_{r,t}` of the output rows over the box rows `t` (see [`Derive::Output`]).
+    /// The `Γ_{r,t}` of the output rows over the box rows `t`, a row of `N` per output (an
+    /// output's two sides share it; see [`Derive::Output`]).
     pub gamma: Vec<f64>,
 }
 
@@ -57,10 +58,9 @@ pub(crate) enum Derive {
     Box,
     /// Rate row `t`: `g_t − g_{t−1}` (`g_0` for the first).
     Rate(usize),
-    /// An output row: `d Σ_{t<len} gamma[at + t] g_t` (the input sequence through its Markov
-    /// parameters; `twin`: the row before has the same `y`-part, its other side) plus its
-    /// slack term.
-    Output { at: usize, len: usize, twin: bool },
+    /// An output row: `d Σ_t Γ_{r,t} g_t` (the input sequence through its Markov parameters,
+    /// `Γ_r` row `r` of `gamma`) plus its slack term.
+    Output(usize),
     /// Slack `k` of the input.
     Slack(usize),
 }
@@ -92,9 +92,10 @@ impl SplitRows {
                 && ir.derive.iter().all(|dv| match *dv {
                     Derive::Box => true,
                     Derive::Rate(t) => t < n,
-                    Derive::Output { at, len, .. } => len <= n && at + len <= ir.gamma.len(),
+                    Derive::Output(r) => (r + 1) * n <= ir.gamma.len(),
                     Derive::Slack(k) => k < ir.slacks.len(),
                 })
+                && ir.gamma.len() % n == 0
                 && ir.meta.len() >= n
                 && ir
                     .meta
