@@ -11,15 +11,15 @@
 //! (`*_qp_only`). Reported, no target yet (the speed issue sets them).
 //!
 //! `cargo bench -p ltrmpc-benches --bench limits [--features osqp]`. Besides Criterion's means it
-//! prints medians and p99 of individually timed steps.
+//! prints medians and p99 of individually timed steps (three passes over the run per law).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use ltrmpc::mpc::{ClarabelLaw, ClarabelSettings, DaqpLaw, Law, UnconstrainedLaw};
 use ltrmpc::qp_sequence::LoopStep;
 use ltrmpc::session::{Prepared, SolverKind};
 use ltrmpc_benches::{
-    percentile, quadrotor_limits_controller, quadrotor_params, record_loop, replay_step,
-    timed_steps,
+    best_per_step, percentile, quadrotor_limits_controller, quadrotor_params, record_loop,
+    replay_step, timed_steps,
 };
 use std::sync::Arc;
 use std::time::Duration;
@@ -30,12 +30,18 @@ fn bench_law<L: Law>(
     law: &mut L,
     steps: &[LoopStep],
 ) {
-    let t = timed_steps(law, steps, 1);
+    // three passes over the run: a slow patch of the host (tens of ms here) then moves one
+    // pass's median, not the figure
+    let t = timed_steps(law, steps, 3);
+    let best = best_per_step(&t, steps.len());
     println!(
-        "  {name:<26} median {:>9.2} µs  p99 {:>9.2} µs  ({} steps timed)",
+        "  {name:<26} median {:>9.2} µs  p99 {:>9.2} µs  ({} steps timed; each step's best \
+         of 3: median {:.2} µs, p99 {:.2} µs)",
         percentile(&t, 0.5),
         percentile(&t, 0.99),
-        t.len()
+        t.len(),
+        percentile(&best, 0.5),
+        percentile(&best, 0.99),
     );
     let mut u = vec![0.0; law.qp().ninputs()];
     let mut k = 0;

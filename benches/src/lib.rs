@@ -102,6 +102,17 @@ pub fn timed_steps<L: Law + ?Sized>(law: &mut L, steps: &[LoopStep], passes: usi
     t
 }
 
+/// Each step's fastest of the `passes` replays in `timed` (as [`timed_steps`] returns them,
+/// pass after pass over `len` steps): a slow patch of the host then costs a step one pass.
+pub fn best_per_step(timed: &[f64], len: usize) -> Vec<f64> {
+    let mut best = vec![f64::INFINITY; len];
+    for (k, t) in timed.iter().enumerate() {
+        let b = &mut best[k % len.max(1)];
+        *b = b.min(*t);
+    }
+    best
+}
+
 /// Nearest-rank percentile `q ∈ (0, 1]` of `v` (NaN when empty).
 pub fn percentile(v: &[f64], q: f64) -> f64 {
     if v.is_empty() {

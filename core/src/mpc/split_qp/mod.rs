@@ -191,7 +191,7 @@ impl SplitQpWork {
             kept: Vec::with_capacity(nr),
             viol: Vec::with_capacity(nr),
             terms: Vec::with_capacity(nz + 1),
-            pairs: vec![(0.0, 0); npairs],
+            pairs: touched(npairs),
             stamp: vec![(0, f64::NAN); m],
             cache,
             cand: Vec::with_capacity(nr),
@@ -624,6 +624,14 @@ impl SplitQpWork {
         }
         self.memory.record(i, &self.set, &self.lam);
     }
+}
+
+/// `len` kept pairs, every page written now: zeroed memory from the allocator is mapped on
+/// first touch, which would otherwise fall on the first steps of a session.
+fn touched(len: usize) -> Vec<(f64, u32)> {
+    let mut v = Vec::with_capacity(len);
+    v.resize(len, (0.0, 0));
+    v
 }
 
 /// `max(1, |lo|, |hi|)` over the finite limits.
