@@ -19,74 +19,76 @@ use ltrmpc::session::Prepared;
 use ltrmpc_benches::{percentile, quadrotor_controller, quadrotor_params, record, solver_steps};
 
 /// Replay passes per law.
-const PASSES: usize = 2;
+const PASSES: usize = 6;
 
-/// `law`'s per-step wall time over `steps` (replayed in order, `PASSES` times) and its largest
-/// first-move difference from the recorded answers.
-fn timing<L: Law>(name: &str, law: &mut L, steps: &[LoopStep]) -> LawTiming {
-    let mut u = vec![0.0; law.qp().ninputs()];
-    let (mut t, mut diff) = (Vec::with_capacity(PASSES * steps.len()), 0f64);
-    for _ in 0..PASSES {
-        for s in steps {
-            let start = std::time::Instant::now();
-            law.step(&s.x, &s.u_prev, &s.reference, &mut u)
-                .expect("replayed step");
-            t.push(start.elapsed().as_secs_f64() * 1e6);
-            for (a, b) in u.iter().zip(&s.u) {
-                diff = diff.max((a - b).abs());
-            }
-        }
-    }
-    LawTiming {
-        name: name.into(),
-        steps: t.len(),
-        median_us: percentile(&t, 0.5),
-        p99_us: percentile(&t, 0.99),
-        max_first_move_diff: diff,
-    }
-}
-
-/// Every law of the build on the solver steps of a recording (QP data as the session has them).
+/// Every law of the build on the solver steps of a recording (QP data as the session has them):
+/// each law's per-step wall time over `steps` (replayed in order, `PASSES` times, the laws taking
+/// turns pass by pass, so that a slow patch of the host falls on one pass of each rather than on
+/// every pass of one) and its largest first-move difference from the recorded answers.
 fn law_timings(qp: &ConstrainedQp, steps: &[LoopStep]) -> Vec<LawTiming> {
     #[cfg_attr(not(feature = "osqp"), allow(unused_mut))]
-    let mut out = vec![
-        timing(
+    let mut laws: Vec<(&str, Box<dyn Law>)> = vec![
+        (
             "unconstrained",
-            &mut UnconstrainedLaw::new(qp.clone(), false),
-            steps,
+            Box::new(UnconstrainedLaw::new(qp.clone(), false)),
         ),
-        timing(
+        (
             "clarabel_qp",
-            &mut ClarabelLaw::new(qp.clone(), ClarabelSettings::default()).expect("law"),
-            steps,
+            Box::new(ClarabelLaw::new(qp.clone(), ClarabelSettings::default()).expect("law")),
         ),
-        timing(
+        (
             "daqp_qp",
-            &mut DaqpLaw::new(qp.clone(), DaqpSettings::default()).expect("law"),
-            steps,
+            Box::new(DaqpLaw::new(qp.clone(), DaqpSettings::default()).expect("law")),
         ),
         // without the per-input split: every scheduled step rebuilds H(D) and calls DAQP
-        timing(
+        (
             "daqp_qp_rebuild",
-            &mut DaqpLaw::new(
-                qp.clone(),
-                DaqpSettings {
-                    split: false,
-                    ..DaqpSettings::default()
-                },
-            )
-            .expect("law"),
-            steps,
+            Box::new(
+                DaqpLaw::new(
+                    qp.clone(),
+                    DaqpSettings {
+                        split: false,
+                        ..DaqpSettings::default()
+                    },
+                )
+                .expect("law"),
+            ),
         ),
     ];
     #[cfg(feature = "osqp")]
-    out.push(timing(
+    laws.push((
         "osqp_qp",
-        &mut ltrmpc::mpc::OsqpLaw::new(qp.clone(), ltrmpc::mpc::OsqpSettings::default())
-            .expect("law"),
-        steps,
+        Box::new(
+            ltrmpc::mpc::OsqpLaw::new(qp.clone(), ltrmpc::mpc::OsqpSettings::default())
+                .expect("law"),
+        ),
     ));
-    out
+    let mut times = vec![Vec::with_capacity(PASSES * steps.len()); laws.len()];
+    let mut diffs = vec![0f64; laws.len()];
+    for _ in 0..PASSES {
+        for ((_, law), (t, diff)) in laws.iter_mut().zip(times.iter_mut().zip(&mut diffs)) {
+            let mut u = vec![0.0; law.qp().ninputs()];
+            for s in steps {
+                let start = std::time::Instant::now();
+                law.step(&s.x, &s.u_prev, &s.reference, &mut u)
+                    .expect("replayed step");
+                t.push(start.elapsed().as_secs_f64() * 1e6);
+                for (a, b) in u.iter().zip(&s.u) {
+                    *diff = diff.max((a - b).abs());
+                }
+            }
+        }
+    }
+    laws.iter()
+        .zip(times.iter().zip(&diffs))
+        .map(|((name, _), (t, &diff))| LawTiming {
+            name: (*name).into(),
+            steps: t.len(),
+            median_us: percentile(t, 0.5),
+            p99_us: percentile(t, 0.99),
+            max_first_move_diff: diff,
+        })
+        .collect()
 }
 
 /// Export the quadrotor's QP sequences (normal and aggressive waypoint references).
