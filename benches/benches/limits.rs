@@ -8,7 +8,7 @@
 //! (the DAQP law: the per-input split of docs/method.md §9.3 first, then DAQP hot-started from
 //! the shifted working set; `daqp_without_split` skips the split), and with
 //! `--features osqp` `osqp`; each over all steps and over the steps that needed the QP
-//! (`*_qp_only`). Reported, no target yet (the speed issue sets them).
+//! (`*_qp_only`). The speed issue's target: the fastest law's median per QP step ≤ 100 µs.
 //!
 //! `cargo bench -p ltrmpc-benches --bench limits [--features osqp]`. Besides Criterion's means it
 //! prints medians and p99 of individually timed steps (three passes over the run per law).

@@ -15,17 +15,20 @@ impl SplitQpWork {
         if let Some(v) = self.known_pair(ja, jb) {
             return v;
         }
-        let (hi, lo) = if ja >= jb { (ja, jb) } else { (jb, ja) };
-        let mut v =
-            rows.scale(hi) * rows.scale(lo) * weighted_dot(rows.ry(hi), rows.ry(lo), &self.inv_h);
-        for ((x, y), w) in rows.re(hi).iter().zip(rows.re(lo)).zip(rows.inv_weight) {
-            v += x * y * w;
-        }
+        let v =
+            rows.scale(ja) * rows.scale(jb) * weighted_dot(rows.ry(ja), rows.ry(jb), &self.inv_h)
+                + slack_part(rows, ja, jb);
+        self.keep_pair(ja, jb, v);
+        v
+    }
+
+    /// Keep the Gram entry `v` of rows `ja`, `jb`, computed under the input's current `h`.
+    fn keep_pair(&mut self, ja: usize, jb: usize, v: f64) {
         if self.cache {
+            let (hi, lo) = if ja >= jb { (ja, jb) } else { (jb, ja) };
             let at = self.input * self.nr * self.nr + hi * self.nr + lo;
             self.pairs[at] = (v, self.stamp[self.input].0);
         }
-        v
     }
 
     /// The Gram entry of rows `ja`, `jb` if it is at hand: frozen, among the hot start's, or
@@ -58,13 +61,11 @@ impl SplitQpWork {
     /// with `diag(h)⁻¹ r_a`.
     pub(super) fn gram_row(&mut self, rows: Rows<'_>, a: usize) {
         let (ja, sa) = self.set[a];
-        let frozen = self.frozen[self.input].is_some();
         self.miss.clear();
         for b in 0..=a {
             let (jb, sb) = self.set[b];
             match self.known_pair(ja, jb) {
                 Some(v) => self.grow[b] = f64::from(sa) * f64::from(sb) * v,
-                None if frozen => {}
                 None => self.miss.push(b),
             }
         }
@@ -87,17 +88,10 @@ impl SplitQpWork {
             &self.scaled[..n],
             &mut self.miss_val[..cnt],
         );
-        let current = self.stamp[self.input].0;
         for t in 0..cnt {
             let (b, jb) = (self.miss[t], self.miss_rows[t]);
-            let mut v = rows.scale(jb) * self.miss_val[t];
-            for ((x, y), w) in rows.re(ja).iter().zip(rows.re(jb)).zip(rows.inv_weight) {
-                v += x * y * w;
-            }
-            if self.cache {
-                let (hi, lo) = if ja >= jb { (ja, jb) } else { (jb, ja) };
-                self.pairs[self.input * self.nr * self.nr + hi * self.nr + lo] = (v, current);
-            }
+            let v = rows.scale(jb) * self.miss_val[t] + slack_part(rows, ja, jb);
+            self.keep_pair(ja, jb, v);
             self.grow[b] = f64::from(sa) * f64::from(self.set[b].1) * v;
         }
     }
@@ -331,4 +325,14 @@ impl SplitQpWork {
         self.lam_star[..k].copy_from_slice(&self.fwd[..k]);
         backward_rows(&self.chol, self.nz, &self.inv_diag, &mut self.lam_star[..k]);
     }
+}
+
+/// The slacks' part `Σ_k e_{ja,k} e_{jb,k} / w_k` of a Gram entry.
+fn slack_part(rows: Rows<'_>, ja: usize, jb: usize) -> f64 {
+    rows.re(ja)
+        .iter()
+        .zip(rows.re(jb))
+        .zip(rows.inv_weight)
+        .map(|((x, y), w)| x * y * w)
+        .sum()
 }
